@@ -1,0 +1,38 @@
+cmake_minimum_required(VERSION 3.25)
+project(vkflow VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(VKFLOW_BUILD_TESTS "Build the test suite" ON)
+option(VKFLOW_BUILD_BENCHMARKS "Build the benchmarks" ON)
+
+find_package(Vulkan REQUIRED COMPONENTS glslc)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(nlohmann_json REQUIRED)
+find_package(Threads REQUIRED)
+
+# Warnings for project code only (not for generated SPIR-V arrays).
+add_library(vkflow_warnings INTERFACE)
+target_compile_options(vkflow_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+                                                 -Wno-sign-conversion)
+
+include(cmake/shaders.cmake)
+add_subdirectory(shaders)
+add_subdirectory(runtime)
+add_subdirectory(raft)
+add_subdirectory(host)
+
+if(VKFLOW_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(VKFLOW_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
