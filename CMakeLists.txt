@@ -21,7 +21,8 @@ find_package(Threads REQUIRED)
 # Warnings for project code only (not for generated SPIR-V arrays).
 add_library(vkflow_warnings INTERFACE)
 target_compile_options(vkflow_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
-                                                 -Wno-sign-conversion)
+                                                 -Wno-sign-conversion
+                                                 -Wno-missing-field-initializers)
 
 include(cmake/shaders.cmake)
 add_subdirectory(shaders)

@@ -1,0 +1,128 @@
+// The Vulkan instance, the chosen device and its compute queue. Either vkflow creates them,
+// or a host application hands in its own (vkflow then never destroys them).
+#pragma once
+
+#include <vulkan/vulkan.h>
+
+#include <array>
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "runtime/error.hpp"
+
+namespace vkflow::rt {
+
+class Allocator;
+class PipelineCache;
+
+struct DeviceInfo {
+  uint32_t index = 0;
+  std::string name;
+  std::string uuid;  // VkPhysicalDeviceIDProperties::deviceUUID as 32 hex digits
+  VkPhysicalDeviceType type = VK_PHYSICAL_DEVICE_TYPE_OTHER;
+  bool is_cpu = false;
+  uint32_t api_version = 0;
+  uint32_t driver_version = 0;
+  uint64_t max_storage_buffer_range = 0;
+  uint64_t max_memory_allocation_size = 0;
+  uint64_t device_local_heap_bytes = 0;
+  uint32_t max_compute_shared_memory = 0;
+  uint32_t max_workgroup_invocations = 0;
+  std::array<uint32_t, 3> max_workgroup_count{};
+  uint32_t max_push_constants_size = 0;
+  uint32_t subgroup_size = 0;
+  float timestamp_period_ns = 0.f;
+  bool timestamps_supported = false;
+
+  std::string describe() const;  // one line: name, type, key limits
+};
+
+// Lists the physical devices the loader reports.
+Result<std::vector<DeviceInfo>> enumerate_devices();
+
+struct ContextOptions {
+  // "" = automatic (discrete GPU first, then integrated, virtual, CPU); a decimal index; or a
+  // UUID (32 hex digits, dashes allowed). The environment variable VKFLOW_DEVICE overrides.
+  std::string device;
+  // Enable VK_LAYER_KHRONOS_validation and count its messages. VKFLOW_VALIDATION=1 forces it.
+  bool validation = false;
+  // Refuse device allocations past this many bytes in total (0 = only the device's limit).
+  uint64_t device_memory_budget = 0;
+  // Always go through staging buffers, even where device memory is host visible (tests the
+  // discrete-GPU path on a unified-memory device).
+  bool force_staging = false;
+};
+
+// A device owned by the caller. vkflow uses `queue` from `queue_family` and never destroys
+// any of these handles. The caller keeps them alive longer than the Context.
+struct ExternalDevice {
+  VkInstance instance = VK_NULL_HANDLE;
+  VkPhysicalDevice physical_device = VK_NULL_HANDLE;
+  VkDevice device = VK_NULL_HANDLE;
+  uint32_t queue_family = 0;
+  VkQueue queue = VK_NULL_HANDLE;
+  // Called around every vkQueueSubmit vkflow makes, so the caller can serialise access to a
+  // queue it also submits to. Without it, vkflow serialises its own submits only.
+  std::function<void()> lock_queue;
+  std::function<void()> unlock_queue;
+};
+
+class Context {
+ public:
+  static Result<std::shared_ptr<Context>> create(const ContextOptions& options = {});
+  static Result<std::shared_ptr<Context>> create(const ExternalDevice& external,
+                                                 const ContextOptions& options = {});
+  ~Context();
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+
+  VkInstance instance() const { return instance_; }
+  VkPhysicalDevice physical_device() const { return physical_device_; }
+  VkDevice device() const { return device_; }
+  uint32_t queue_family() const { return queue_family_; }
+  const DeviceInfo& info() const { return info_; }
+  const ContextOptions& options() const { return options_; }
+  const VkPhysicalDeviceMemoryProperties& memory_properties() const { return memory_properties_; }
+
+  Allocator& allocator() { return *allocator_; }
+  PipelineCache& pipelines() { return *pipelines_; }
+
+  // Submits and waits; serialised with every other submit on this queue. Throws on failure.
+  void submit_and_wait(VkCommandBuffer command_buffer, VkFence fence);
+
+  // Validation layer messages seen so far (debug mode only).
+  uint64_t validation_message_count() const { return validation_count_.load(); }
+  std::vector<std::string> validation_messages() const;
+  void record_validation_message(std::string message);
+
+ private:
+  Context() = default;
+  void init_device_objects();
+
+  ContextOptions options_;
+  bool owns_handles_ = false;
+  VkInstance instance_ = VK_NULL_HANDLE;
+  VkDebugUtilsMessengerEXT messenger_ = VK_NULL_HANDLE;
+  VkPhysicalDevice physical_device_ = VK_NULL_HANDLE;
+  VkDevice device_ = VK_NULL_HANDLE;
+  uint32_t queue_family_ = 0;
+  VkQueue queue_ = VK_NULL_HANDLE;
+  DeviceInfo info_;
+  VkPhysicalDeviceMemoryProperties memory_properties_{};
+  std::function<void()> lock_queue_, unlock_queue_;
+  std::mutex queue_mutex_;
+
+  std::unique_ptr<Allocator> allocator_;
+  std::unique_ptr<PipelineCache> pipelines_;
+
+  std::atomic<uint64_t> validation_count_{0};
+  mutable std::mutex validation_mutex_;
+  std::vector<std::string> validation_messages_;
+};
+
+}  // namespace vkflow::rt

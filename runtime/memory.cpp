@@ -1,0 +1,204 @@
+#include "runtime/memory.hpp"
+
+#include <algorithm>
+#include <cstdio>
+
+#include "runtime/context.hpp"
+
+namespace vkflow::rt {
+namespace {
+
+constexpr uint64_t kBlockBytes = 64ull << 20;
+
+std::string mib(uint64_t bytes) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.1f MiB (%llu bytes)", static_cast<double>(bytes) / (1 << 20),
+                static_cast<unsigned long long>(bytes));
+  return buf;
+}
+
+uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
+
+}  // namespace
+
+Buffer::Buffer(Buffer&& o) noexcept { *this = std::move(o); }
+
+Buffer& Buffer::operator=(Buffer&& o) noexcept {
+  if (this == &o) return *this;
+  this->~Buffer();
+  buffer_ = std::move(o.buffer_);
+  allocator_ = std::exchange(o.allocator_, nullptr);
+  block_ = o.block_;
+  offset_ = o.offset_;
+  reserved_ = o.reserved_;
+  size_ = o.size_;
+  mapped_ = std::exchange(o.mapped_, nullptr);
+  name_ = std::move(o.name_);
+  return *this;
+}
+
+Buffer::~Buffer() {
+  buffer_.reset();
+  if (allocator_) allocator_->release(block_, offset_, reserved_);
+  allocator_ = nullptr;
+}
+
+Allocator::Allocator(Context& context) : context_(context) {}
+Allocator::~Allocator() = default;
+
+uint32_t Allocator::choose_memory_type(uint32_t type_bits, MemoryKind kind,
+                                       bool& host_visible) const {
+  const auto& mem = context_.memory_properties();
+  auto find = [&](VkMemoryPropertyFlags want) -> int {
+    for (uint32_t i = 0; i < mem.memoryTypeCount; ++i)
+      if ((type_bits & (1u << i)) && (mem.memoryTypes[i].propertyFlags & want) == want)
+        return static_cast<int>(i);
+    return -1;
+  };
+  const VkMemoryPropertyFlags host = VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT |
+                                     VK_MEMORY_PROPERTY_HOST_COHERENT_BIT;
+  int type = -1;
+  if (kind == MemoryKind::kDevice) {
+    if (!context_.options().force_staging) type = find(VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT | host);
+    if (type < 0) type = find(VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
+    if (type < 0) type = find(0);
+  } else {
+    type = find(host | VK_MEMORY_PROPERTY_HOST_CACHED_BIT);
+    if (type < 0) type = find(host);
+  }
+  if (type < 0) fail(ErrorCode::kUnsupported, "no suitable Vulkan memory type");
+  const auto flags = mem.memoryTypes[type].propertyFlags;
+  host_visible = (flags & host) == host &&
+                 !(kind == MemoryKind::kDevice && context_.options().force_staging);
+  return static_cast<uint32_t>(type);
+}
+
+Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
+  const auto& info = context_.info();
+  if (bytes == 0) bytes = 4;
+  if (kind == MemoryKind::kDevice && bytes > info.max_storage_buffer_range)
+    fail(ErrorCode::kTooLarge, "buffer '" + name + "' needs " + mib(bytes) +
+                                   " but the device binds at most " +
+                                   mib(info.max_storage_buffer_range) +
+                                   " per storage buffer (maxStorageBufferRange)");
+  if (info.max_memory_allocation_size && bytes > info.max_memory_allocation_size)
+    fail(ErrorCode::kTooLarge, "buffer '" + name + "' needs " + mib(bytes) +
+                                   " but the device allocates at most " +
+                                   mib(info.max_memory_allocation_size) + " at once");
+
+  VkDevice device = context_.device();
+  VkBufferCreateInfo bci{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
+  bci.size = bytes;
+  bci.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT |
+              VK_BUFFER_USAGE_TRANSFER_DST_BIT;
+  bci.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
+  VkBuffer raw = VK_NULL_HANDLE;
+  vk_check(vkCreateBuffer(device, &bci, nullptr, &raw), "vkCreateBuffer");
+  Buffer buffer;
+  buffer.buffer_ = own<VkBuffer, vkDestroyBuffer>(device, raw);
+  buffer.size_ = bytes;
+  buffer.name_ = std::move(name);
+
+  VkMemoryRequirements req;
+  vkGetBufferMemoryRequirements(device, raw, &req);
+  bool host_visible = false;
+  const uint32_t type = choose_memory_type(req.memoryTypeBits, kind, host_visible);
+  const uint64_t need = align_up(req.size, req.alignment);
+
+  std::lock_guard lock(mutex_);
+  // First fit in an existing block of the same memory type.
+  for (uint32_t b = 0; b < blocks_.size(); ++b) {
+    auto& block = blocks_[b];
+    if (block.type_index != type || (block.mapped != nullptr) != host_visible) continue;
+    for (size_t i = 0; i < block.free.size(); ++i) {
+      Range& r = block.free[i];
+      const uint64_t start = align_up(r.offset, req.alignment);
+      if (start + need > r.offset + r.size) continue;
+      const uint64_t reserved_end = start + need;
+      // Split: the head (alignment gap) stays free, the tail too.
+      Range head{r.offset, start - r.offset};
+      Range tail{reserved_end, r.offset + r.size - reserved_end};
+      block.free.erase(block.free.begin() + static_cast<std::ptrdiff_t>(i));
+      if (tail.size) block.free.insert(block.free.begin() + static_cast<std::ptrdiff_t>(i), tail);
+      if (head.size) block.free.insert(block.free.begin() + static_cast<std::ptrdiff_t>(i), head);
+      vk_check(vkBindBufferMemory(device, raw, block.memory.get(), start), "vkBindBufferMemory");
+      buffer.allocator_ = this;
+      buffer.block_ = b;
+      buffer.offset_ = start;
+      buffer.reserved_ = need;
+      buffer.mapped_ = host_visible && block.mapped ? static_cast<char*>(block.mapped) + start
+                                                    : nullptr;
+      stats_.buffers_created++;
+      stats_.live_bytes += need;
+      stats_.peak_live_bytes = std::max(stats_.peak_live_bytes, stats_.live_bytes);
+      return buffer;
+    }
+  }
+
+  // A new block: large enough for this buffer, at least kBlockBytes where allowed.
+  uint64_t block_size = std::max(need, kBlockBytes);
+  if (info.max_memory_allocation_size)
+    block_size = std::min(block_size, std::max(need, info.max_memory_allocation_size));
+  const uint64_t budget = context_.options().device_memory_budget;
+  if (budget && stats_.reserved_bytes + block_size > budget) {
+    block_size = std::max(need, budget > stats_.reserved_bytes ? budget - stats_.reserved_bytes : 0);
+    if (stats_.reserved_bytes + block_size > budget)
+      fail(ErrorCode::kOutOfDeviceMemory,
+           "buffer '" + buffer.name_ + "' needs " + mib(need) + " but only " +
+               mib(budget - std::min(budget, stats_.reserved_bytes)) +
+               " of the configured device memory budget remain");
+  }
+  VkMemoryAllocateInfo mai{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
+  mai.allocationSize = block_size;
+  mai.memoryTypeIndex = type;
+  VkDeviceMemory memory = VK_NULL_HANDLE;
+  VkResult r = vkAllocateMemory(device, &mai, nullptr, &memory);
+  if (r == VK_ERROR_OUT_OF_DEVICE_MEMORY || r == VK_ERROR_OUT_OF_HOST_MEMORY)
+    fail(ErrorCode::kOutOfDeviceMemory, "the device could not allocate " + mib(block_size) +
+                                            " for buffer '" + buffer.name_ + "' (" +
+                                            vk_result_name(r) + "); " + mib(stats_.reserved_bytes) +
+                                            " already allocated");
+  vk_check(r, "vkAllocateMemory");
+  Block block{own<VkDeviceMemory, vkFreeMemory>(device, memory), type, block_size, nullptr, {}};
+  if (host_visible)
+    vk_check(vkMapMemory(device, memory, 0, VK_WHOLE_SIZE, 0, &block.mapped), "vkMapMemory");
+  if (block_size > need) block.free.push_back({need, block_size - need});
+  stats_.device_memory_allocations++;
+  stats_.reserved_bytes += block_size;
+  vk_check(vkBindBufferMemory(device, raw, memory, 0), "vkBindBufferMemory");
+  buffer.allocator_ = this;
+  buffer.block_ = static_cast<uint32_t>(blocks_.size());
+  buffer.offset_ = 0;
+  buffer.reserved_ = need;
+  buffer.mapped_ = block.mapped;
+  blocks_.push_back(std::move(block));
+  stats_.buffers_created++;
+  stats_.live_bytes += need;
+  stats_.peak_live_bytes = std::max(stats_.peak_live_bytes, stats_.live_bytes);
+  return buffer;
+}
+
+void Allocator::release(uint32_t block_index, uint64_t offset, uint64_t size) {
+  std::lock_guard lock(mutex_);
+  auto& free = blocks_[block_index].free;
+  auto it = std::lower_bound(free.begin(), free.end(), offset,
+                             [](const Range& r, uint64_t o) { return r.offset < o; });
+  it = free.insert(it, Range{offset, size});
+  // Coalesce with the neighbours.
+  if (it + 1 != free.end() && it->offset + it->size == (it + 1)->offset) {
+    it->size += (it + 1)->size;
+    free.erase(it + 1);
+  }
+  if (it != free.begin() && (it - 1)->offset + (it - 1)->size == it->offset) {
+    (it - 1)->size += it->size;
+    free.erase(it);
+  }
+  stats_.live_bytes -= size;
+}
+
+AllocatorStats Allocator::stats() const {
+  std::lock_guard lock(mutex_);
+  return stats_;
+}
+
+}  // namespace vkflow::rt

@@ -1,0 +1,90 @@
+// Device buffers sub-allocated from a few large memory blocks. Freed ranges go back to the
+// block's free list and are handed out again, so steady-state frames allocate nothing.
+#pragma once
+
+#include <vulkan/vulkan.h>
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "runtime/vk_check.hpp"
+
+namespace vkflow::rt {
+
+class Context;
+class Allocator;
+
+enum class MemoryKind {
+  kDevice,   // storage buffer for kernels; host-mapped only on unified-memory devices
+  kStaging,  // host-visible transfer buffer
+};
+
+class Buffer {
+ public:
+  Buffer() = default;
+  Buffer(Buffer&&) noexcept;
+  Buffer& operator=(Buffer&&) noexcept;
+  ~Buffer();
+
+  VkBuffer handle() const { return buffer_.get(); }
+  uint64_t size() const { return size_; }
+  const std::string& name() const { return name_; }
+  bool valid() const { return static_cast<bool>(buffer_); }
+  // Non-null when the host can read and write this buffer directly.
+  void* mapped() const { return mapped_; }
+
+ private:
+  friend class Allocator;
+  OwnedBuffer buffer_;
+  Allocator* allocator_ = nullptr;
+  uint32_t block_ = 0;
+  uint64_t offset_ = 0, reserved_ = 0, size_ = 0;
+  void* mapped_ = nullptr;
+  std::string name_;
+};
+
+struct AllocatorStats {
+  uint64_t device_memory_allocations = 0;  // vkAllocateMemory calls so far
+  uint64_t buffers_created = 0;            // Buffer objects created so far
+  uint64_t reserved_bytes = 0;             // total size of all memory blocks
+  uint64_t live_bytes = 0;                 // bytes held by live buffers
+  uint64_t peak_live_bytes = 0;
+};
+
+class Allocator {
+ public:
+  explicit Allocator(Context& context);
+  ~Allocator();
+  Allocator(const Allocator&) = delete;
+  Allocator& operator=(const Allocator&) = delete;
+
+  // Throws kTooLarge if `bytes` exceeds the device's storage binding or allocation limits,
+  // kOutOfDeviceMemory if the device (or the configured budget) cannot hold it.
+  Buffer create(uint64_t bytes, MemoryKind kind, std::string name);
+  AllocatorStats stats() const;
+
+ private:
+  friend class Buffer;
+  struct Range {
+    uint64_t offset, size;
+  };
+  struct Block {
+    OwnedMemory memory;
+    uint32_t type_index;
+    uint64_t size;
+    void* mapped;
+    std::vector<Range> free;  // sorted by offset, coalesced
+  };
+  void release(uint32_t block, uint64_t offset, uint64_t size);
+  uint32_t choose_memory_type(uint32_t type_bits, MemoryKind kind, bool& host_visible) const;
+
+  Context& context_;
+  mutable std::mutex mutex_;
+  std::vector<Block> blocks_;
+  AllocatorStats stats_;
+};
+
+}  // namespace vkflow::rt

@@ -1,0 +1,97 @@
+// A recorded list of dispatches and copies: record once, submit as often as needed.
+// The sequence tracks which buffers each dispatch reads and writes and inserts the buffer
+// barriers a dependent dispatch needs; nothing else is synchronised.
+#pragma once
+
+#include <vulkan/vulkan.h>
+
+#include <cstdint>
+#include <initializer_list>
+#include <memory>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "runtime/memory.hpp"
+#include "runtime/pipeline.hpp"
+
+namespace vkflow::rt {
+
+class Context;
+
+enum class Access { kRead, kWrite, kReadWrite };
+
+struct BufferArg {
+  const Buffer* buffer;
+  Access access;
+};
+
+inline BufferArg in(const Buffer& b) { return {&b, Access::kRead}; }
+inline BufferArg out(const Buffer& b) { return {&b, Access::kWrite}; }
+inline BufferArg inout(const Buffer& b) { return {&b, Access::kReadWrite}; }
+
+struct StageTiming {
+  std::string label;
+  double milliseconds;
+};
+
+class Sequence {
+ public:
+  explicit Sequence(Context& context);
+  ~Sequence();
+  Sequence(const Sequence&) = delete;
+  Sequence& operator=(const Sequence&) = delete;
+
+  // Starts a new recording (discarding any previous one).
+  void begin();
+  // Binds `args` to bindings 0..n-1, pushes `push` bytes, dispatches `groups`.
+  void dispatch(const Pipeline& pipeline, std::span<const BufferArg> args,
+                std::span<const std::byte> push, std::array<uint32_t, 3> groups);
+  void dispatch(const Pipeline& pipeline, std::initializer_list<BufferArg> args,
+                std::span<const std::byte> push, std::array<uint32_t, 3> groups) {
+    dispatch(pipeline, std::span<const BufferArg>(args.begin(), args.size()), push, groups);
+  }
+  void copy(const Buffer& src, const Buffer& dst, uint64_t bytes, uint64_t src_offset = 0,
+            uint64_t dst_offset = 0);
+  // Timestamp scopes: everything recorded between begin_label and end_label.
+  void begin_label(std::string label);
+  void end_label();
+  void end();
+
+  // Submits the recording and waits; afterwards timings() holds this run's stage times.
+  void submit_and_wait();
+  std::vector<StageTiming> timings() const;
+  size_t dispatch_count() const { return dispatches_; }
+
+  template <class T>
+  static std::span<const std::byte> bytes_of(const T& value) {
+    return std::as_bytes(std::span<const T, 1>(&value, 1));
+  }
+
+ private:
+  void hazard(const Buffer& buffer, Access access, VkPipelineStageFlags stage);
+  void flush_barriers(VkPipelineStageFlags dst_stage);
+  VkDescriptorSet allocate_set(VkDescriptorSetLayout layout, uint32_t bindings);
+
+  Context& context_;
+  OwnedCommandPool pool_;
+  VkCommandBuffer cmd_ = VK_NULL_HANDLE;
+  OwnedFence fence_;
+  std::vector<OwnedDescriptorPool> descriptor_pools_;
+  uint32_t sets_in_current_pool_ = 0;
+  OwnedQueryPool queries_;
+  uint32_t query_capacity_ = 0;
+  uint32_t query_count_ = 0;
+  std::vector<std::pair<std::string, uint32_t>> labels_;  // label, first query index
+  std::vector<uint32_t> open_labels_;
+  std::vector<uint64_t> last_results_;
+  bool recording_ = false, recorded_ = false;
+  size_t dispatches_ = 0;
+
+  // Hazard tracking since the last barrier.
+  std::vector<VkBuffer> written_, read_;
+  VkPipelineStageFlags src_stages_ = 0;
+};
+
+}  // namespace vkflow::rt

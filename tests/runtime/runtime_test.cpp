@@ -1,0 +1,162 @@
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+
+#include "runtime/context.hpp"
+#include "runtime/sequence.hpp"
+#include "runtime/transfer.hpp"
+#include "support/vulkan_fixture.hpp"
+#include "vkflow_spirv.hpp"
+
+namespace vkflow::rt {
+namespace {
+
+using testing::VulkanTest;
+
+class RuntimeTest : public VulkanTest {};
+
+TEST_F(RuntimeTest, ReportsTheChosenDevice) {
+  const auto& info = ctx().info();
+  EXPECT_FALSE(info.name.empty());
+  EXPECT_EQ(info.uuid.size(), 32u);
+  EXPECT_GT(info.max_storage_buffer_range, 0u);
+  EXPECT_GT(info.max_workgroup_invocations, 0u);
+  std::cout << info.describe() << (info.is_cpu ? " [CPU]" : "") << "\n";
+}
+
+TEST_F(RuntimeTest, FillKernelWritesEveryElement) {
+  constexpr uint32_t kCount = 1000;  // not a multiple of the workgroup size
+  Buffer out_buf = ctx().allocator().create(kCount * 4, MemoryKind::kDevice, "fill");
+  const Pipeline& p = ctx().pipelines().get({"noop", shaders::spirv_noop(), 1, 8, {64, 1, 1}, {}});
+  struct {
+    uint32_t count;
+    float value;
+  } push{kCount, 3.5f};
+  Sequence seq(ctx());
+  seq.begin();
+  seq.begin_label("fill");
+  seq.dispatch(p, {out(out_buf)}, Sequence::bytes_of(push), {(kCount + 63) / 64, 1, 1});
+  seq.end_label();
+  seq.end();
+  seq.submit_and_wait();
+  auto v = download_floats(ctx(), out_buf, kCount);
+  for (uint32_t i = 0; i < kCount; ++i) ASSERT_EQ(v[i], 3.5f) << i;
+  auto t = seq.timings();
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].label, "fill");
+  EXPECT_GE(t[0].milliseconds, 0.0);
+}
+
+TEST_F(RuntimeTest, PipelinesAreCachedBySpecialisation) {
+  const size_t before = ctx().pipelines().size();
+  const Pipeline& a = ctx().pipelines().get({"noop", shaders::spirv_noop(), 1, 8, {32, 1, 1}, {}});
+  const Pipeline& b = ctx().pipelines().get({"noop", shaders::spirv_noop(), 1, 8, {32, 1, 1}, {}});
+  const Pipeline& c = ctx().pipelines().get({"noop", shaders::spirv_noop(), 1, 8, {16, 1, 1}, {}});
+  EXPECT_EQ(&a, &b);
+  EXPECT_NE(&a, &c);
+  EXPECT_EQ(ctx().pipelines().size(), before + 2);
+}
+
+TEST_F(RuntimeTest, AllocatorReusesFreedMemory) {
+  const auto before = ctx().allocator().stats();
+  for (int frame = 0; frame < 5; ++frame) {
+    Buffer a = ctx().allocator().create(1 << 20, MemoryKind::kDevice, "a");
+    Buffer b = ctx().allocator().create(3 << 20, MemoryKind::kDevice, "b");
+  }
+  const auto after = ctx().allocator().stats();
+  // At most one new block for all ten buffers: freed ranges are handed out again.
+  EXPECT_LE(after.device_memory_allocations - before.device_memory_allocations, 1u);
+  EXPECT_EQ(after.buffers_created - before.buffers_created, 10u);
+  EXPECT_EQ(after.live_bytes, before.live_bytes);
+}
+
+TEST_F(RuntimeTest, RefusesABindingLargerThanTheDeviceAllows) {
+  const uint64_t too_big = ctx().info().max_storage_buffer_range + 16;
+  auto r = capture([&] { return ctx().allocator().create(too_big, MemoryKind::kDevice, "huge"); });
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::kTooLarge);
+  EXPECT_NE(r.error().message.find("huge"), std::string::npos);
+  EXPECT_NE(r.error().message.find("maxStorageBufferRange"), std::string::npos);
+}
+
+TEST_F(RuntimeTest, StagingPathRoundTrips) {
+  ContextOptions opts;
+  opts.force_staging = true;
+  auto staged = Context::create(opts);
+  ASSERT_TRUE(staged.ok()) << staged.error().message;
+  std::vector<float> values(777);
+  for (size_t i = 0; i < values.size(); ++i) values[i] = static_cast<float>(i) * 0.5f;
+  Buffer b = upload_floats(**staged, values, "staged");
+  EXPECT_EQ(b.mapped(), nullptr);
+  EXPECT_EQ(download_floats(**staged, b, values.size()), values);
+}
+
+TEST(RuntimeErrors, BudgetExhaustionIsOutOfDeviceMemory) {
+  ContextOptions opts;
+  opts.device_memory_budget = 8 << 20;
+  auto ctx = Context::create(opts);
+  ASSERT_TRUE(ctx.ok()) << ctx.error().message;
+  Buffer fits = (*ctx)->allocator().create(4 << 20, MemoryKind::kDevice, "fits");
+  auto r = capture([&] { return (*ctx)->allocator().create(6 << 20, MemoryKind::kDevice, "big"); });
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::kOutOfDeviceMemory);
+  EXPECT_NE(r.error().message.find("budget"), std::string::npos);
+}
+
+TEST(RuntimeErrors, NoDriverIsAClearError) {
+  // The loader reads VK_ICD_FILENAMES when an instance is created.
+  const char* old = std::getenv("VK_ICD_FILENAMES");
+  std::string saved = old ? old : "";
+  setenv("VK_ICD_FILENAMES", "/nonexistent/icd.json", 1);
+  auto r = Context::create();
+  if (old) setenv("VK_ICD_FILENAMES", saved.c_str(), 1);
+  else unsetenv("VK_ICD_FILENAMES");
+  ASSERT_FALSE(r.ok());
+  EXPECT_TRUE(r.error().code == ErrorCode::kNoVulkan || r.error().code == ErrorCode::kNoDevice)
+      << to_string(r.error().code);
+  EXPECT_FALSE(r.error().message.empty());
+  std::cout << "message: " << r.error().message << "\n";
+}
+
+TEST(RuntimeErrors, UnknownDeviceIndexAndUuidAreRejected) {
+  ContextOptions opts;
+  opts.device = "57";
+  auto r = Context::create(opts);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::kNoDevice);
+  opts.device = "00112233-4455-6677-8899-aabbccddeeff";
+  r = Context::create(opts);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::kNoDevice);
+  EXPECT_NE(r.error().message.find("available"), std::string::npos);
+}
+
+TEST(RuntimeErrors, DeviceCanBeChosenByUuidAndEnvironment) {
+  auto devices = enumerate_devices();
+  ASSERT_TRUE(devices.ok()) << devices.error().message;
+  ASSERT_FALSE(devices->empty());
+  ContextOptions opts;
+  opts.device = devices->back().uuid;
+  auto by_uuid = Context::create(opts);
+  ASSERT_TRUE(by_uuid.ok()) << by_uuid.error().message;
+  EXPECT_EQ((*by_uuid)->info().uuid, devices->back().uuid);
+
+  setenv("VKFLOW_DEVICE", "99", 1);
+  auto by_env = Context::create();
+  unsetenv("VKFLOW_DEVICE");
+  ASSERT_FALSE(by_env.ok());
+  EXPECT_EQ(by_env.error().code, ErrorCode::kNoDevice);
+}
+
+TEST(RuntimeErrors, VkResultsMapToActionableCodes) {
+  EXPECT_EQ(error_code_for(VK_ERROR_DEVICE_LOST), ErrorCode::kDeviceLost);
+  EXPECT_EQ(error_code_for(VK_ERROR_OUT_OF_DEVICE_MEMORY), ErrorCode::kOutOfDeviceMemory);
+  EXPECT_EQ(error_code_for(VK_ERROR_INCOMPATIBLE_DRIVER), ErrorCode::kNoVulkan);
+  auto r = capture([] { vk_check(VK_ERROR_DEVICE_LOST, "vkQueueSubmit"); });
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::kDeviceLost);
+  EXPECT_NE(r.error().message.find("VK_ERROR_DEVICE_LOST"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace vkflow::rt
