@@ -1,0 +1,1 @@
+"""vkflow's weight format: canonical RAFT tensor names in a safetensors file (see convert.py)."""
