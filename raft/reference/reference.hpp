@@ -2,6 +2,7 @@
 // It is the oracle the shader tests compare against, so clarity beats speed here.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
