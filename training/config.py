@@ -47,6 +47,8 @@ DEFAULTS: dict = {
     "validation": {"every": 5000, "iters": 24, "sets": []},  # sets: like data.mixture entries, plus "max_samples"
     "checkpoint_every": 5000,
     "log_every": 50,
+    "stop_after": None,  # stop (checkpointed) after this many steps, as if interrupted
+    "save_rank_params": False,  # each rank writes params_rank<r>.pt at the end (DDP check)
 }
 
 
@@ -102,12 +104,21 @@ def resolve_path(path: str) -> Path:
     raise FileNotFoundError(f"no config {path!r} (nor {named})")
 
 
+def read_file(path: str, depth: int = 0) -> dict:
+    """A config file; ``"extends": NAME`` merges it over another config first."""
+    if depth > 8:
+        raise ValueError("config 'extends' chain too deep")
+    with open(resolve_path(path)) as f:
+        values = json.load(f)
+    base = values.pop("extends", None)
+    return deep_merge(read_file(base, depth + 1), values) if base else values
+
+
 def load_config(path: str | None = None, overrides: list[str] | None = None) -> dict:
     env_defaults()
     cfg = copy.deepcopy(DEFAULTS)
     if path is not None:
-        with open(resolve_path(path)) as f:
-            cfg = deep_merge(cfg, json.load(f))
+        cfg = deep_merge(cfg, read_file(path))
     for assignment in overrides or []:
         apply_override(cfg, assignment)
     return _expand(cfg, {"name": str(cfg["name"])})

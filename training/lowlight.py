@@ -80,7 +80,8 @@ def trajectory_psf(size: int, intensity: float, generator: torch.Generator, poin
     A particle moves with a velocity that turns by Gaussian angles whose spread grows with
     ``intensity`` (0: a straight line, 1: a tangled path) and jerks now and then. The path
     is scaled so its longer extent is ``max(1, intensity·(size−1))`` pixels and centred on
-    its mean, so convolving with the PSF does not shift the image (the GT flow stays valid).
+    its mean (shrunk if needed to fit the kernel around it), so convolving with the PSF does
+    not shift the image and the GT flow stays valid.
     """
     if size % 2 == 0 or size < 3:
         raise ValueError("PSF size must be odd and >= 3")
@@ -94,8 +95,11 @@ def trajectory_psf(size: int, intensity: float, generator: torch.Generator, poin
             angle += math.pi * (float(torch.rand(1, generator=generator)) - 0.5)
         position[t] = position[t - 1] + torch.tensor([math.cos(angle), math.sin(angle)], dtype=torch.float64)
     position -= position.mean(dim=0)
-    extent = (position.max(dim=0).values - position.min(dim=0).values).max().clamp(min=1e-9)
-    position *= max(1.0, intensity * (size - 1)) / float(extent)
+    extent = float((position.max(dim=0).values - position.min(dim=0).values).max().clamp(min=1e-9))
+    reach = float(position.abs().max().clamp(min=1e-9))
+    # Scale to the wanted extent, but keep every sample within the kernel around the mean:
+    # bilinear splatting then preserves the centroid exactly.
+    position *= min(max(1.0, intensity * (size - 1)) / extent, (size - 1) / 2 / reach)
     centred = position + (size - 1) / 2
     psf = torch.zeros(size, size, dtype=torch.float64)
     # Bilinear splat of each trajectory sample.

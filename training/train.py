@@ -332,9 +332,15 @@ def train(cfg: dict, resume: bool = False) -> dict:
             if step % int(cfg["log_every"]) == 0 or step == steps or val_due:
                 log.write(info)
             progress.update(step, info)
-            if step % int(cfg["checkpoint_every"]) == 0 or step == steps:
+            stopping = cfg.get("stop_after") is not None and step >= int(cfg["stop_after"])
+            if step % int(cfg["checkpoint_every"]) == 0 or step == steps or stopping:
                 save_checkpoint(checkpoint_path, model, optimizer, scheduler, scaler, step, cfg)
         ddp.barrier()
+        if cfg.get("stop_after") is not None and step >= int(cfg["stop_after"]):
+            # An interruption on purpose (tests of --resume): checkpointed, no final.pt.
+            progress.close()
+            ddp.close()
+            return info
     progress.close()
     if ddp.main:
         torch.save({"model": unwrap(model).state_dict(), "step": step, "config": cfg}, out / "final.pt")
