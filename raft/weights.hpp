@@ -38,6 +38,9 @@ struct Weights {
   size_t parameter_count() const;                        // conv weights + biases, after folding
 };
 
+// Errors: whatever st::read_safetensors reports (kIo, kFormat, kUnsupported); kFormat for a
+// missing, unknown, misshapen or non-float tensor or an unknown arch; kInvalidArgument when the
+// file's arch differs from `expected`.
 Result<Weights> load_weights(const std::filesystem::path& file, std::optional<Arch> expected = {});
 Result<Weights> load_weights(std::span<const uint8_t> bytes, std::optional<Arch> expected = {});
 
