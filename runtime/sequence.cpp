@@ -98,12 +98,19 @@ VkDescriptorSet Sequence::allocate_set(VkDescriptorSetLayout layout, uint32_t bi
 
 void Sequence::flush_barriers(VkPipelineStageFlags dst_stage) {
   if (written_.empty() && read_.empty()) return;
+  // Access masks must match the stages they are paired with.
+  VkAccessFlags src_access = 0, dst_access = 0;
+  if (src_stages_ & VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT) src_access |= VK_ACCESS_SHADER_WRITE_BIT;
+  if (src_stages_ & VK_PIPELINE_STAGE_TRANSFER_BIT) src_access |= VK_ACCESS_TRANSFER_WRITE_BIT;
+  if (dst_stage & VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT)
+    dst_access |= VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_SHADER_WRITE_BIT;
+  if (dst_stage & VK_PIPELINE_STAGE_TRANSFER_BIT)
+    dst_access |= VK_ACCESS_TRANSFER_READ_BIT | VK_ACCESS_TRANSFER_WRITE_BIT;
   std::vector<VkBufferMemoryBarrier> barriers;
   for (VkBuffer b : written_) {
     VkBufferMemoryBarrier bb{VK_STRUCTURE_TYPE_BUFFER_MEMORY_BARRIER};
-    bb.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT | VK_ACCESS_TRANSFER_WRITE_BIT;
-    bb.dstAccessMask = VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_SHADER_WRITE_BIT |
-                       VK_ACCESS_TRANSFER_READ_BIT | VK_ACCESS_TRANSFER_WRITE_BIT;
+    bb.srcAccessMask = src_access;
+    bb.dstAccessMask = dst_access;
     bb.srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
     bb.dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
     bb.buffer = b;

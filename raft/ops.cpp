@@ -1,0 +1,399 @@
+#include "raft/ops.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "runtime/transfer.hpp"
+#include "vkflow_spirv.hpp"
+
+namespace vkflow::raft {
+namespace {
+
+constexpr uint32_t kWorkgroup = 64;
+
+uint32_t groups_for(size_t items, uint32_t per_group) {
+  return static_cast<uint32_t>((items + per_group - 1) / per_group);
+}
+
+uint32_t u32(size_t v) {
+  if (v > 0xffffffffu) fail(ErrorCode::kTooLarge, "tensor index exceeds 32 bits");
+  return static_cast<uint32_t>(v);
+}
+
+const rt::Pipeline& pipeline(rt::Context& ctx, const char* name, std::span<const uint32_t> spirv,
+                             uint32_t bindings, uint32_t push_bytes, uint32_t workgroup,
+                             std::vector<uint32_t> constants) {
+  return ctx.pipelines().get(
+      {name, spirv, bindings, push_bytes, {workgroup, 1, 1}, std::move(constants)});
+}
+
+void check(bool ok, const std::string& message) {
+  if (!ok) fail(ErrorCode::kInvalidArgument, message);
+}
+
+}  // namespace
+
+DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name) {
+  check(n > 0 && c > 0 && h > 0 && w > 0, "tensor '" + name + "' has an empty shape");
+  DeviceTensor t;
+  t.n = n;
+  t.c = c;
+  t.h = h;
+  t.w = w;
+  t.buffer = ctx.allocator().create(t.elements() * sizeof(float), rt::MemoryKind::kDevice, name);
+  return t;
+}
+
+int conv_out_size(int in, int k, int stride, int pad) { return (in + 2 * pad - k) / stride + 1; }
+
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride,
+                               int out_c) {
+  (void)device;  // one table for now; per-device tables go here once measured
+  ConvTiling t;
+  if (kh == 1 && kw == 1) {
+    t.pixels = 8;
+    t.oc_vecs = out_c >= 16 ? 4 : 1;
+  } else if (stride == 2) {
+    t.pixels = 4;
+    t.oc_vecs = 1;
+  } else {
+    t.pixels = 8;
+    t.oc_vecs = out_c >= 8 ? 2 : 1;
+  }
+  return t;
+}
+
+DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
+                     const std::vector<float>& bias, int out_c, int in_c, int kh, int kw,
+                     int stride, int pad_y, int pad_x, Activation activation,
+                     const std::string& name, const ConvTiling* tiling) {
+  check(out_c > 0 && in_c > 0 && kh > 0 && kw > 0 && stride > 0, name + ": empty conv shape");
+  check(weight.size() == size_t(out_c) * in_c * kh * kw,
+        name + ": weight has " + std::to_string(weight.size()) + " values, expected " +
+            std::to_string(size_t(out_c) * in_c * kh * kw));
+  check(bias.empty() || bias.size() == size_t(out_c), name + ": bias size mismatch");
+  DeviceConv conv;
+  conv.out_c = out_c;
+  conv.in_c = in_c;
+  conv.kh = kh;
+  conv.kw = kw;
+  conv.stride = stride;
+  conv.pad_y = pad_y;
+  conv.pad_x = pad_x;
+  conv.activation = activation;
+  conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride, out_c);
+
+  const int oc_per_group = 4 * static_cast<int>(conv.tiling.oc_vecs);
+  const int blocks = (out_c + oc_per_group - 1) / oc_per_group * static_cast<int>(conv.tiling.oc_vecs);
+  // vec4 over output channels: packed[((block * in_c + ic) * kh + ky) * kw + kx][lane].
+  std::vector<float> packed(size_t(blocks) * in_c * kh * kw * 4, 0.f);
+  for (int oc = 0; oc < out_c; ++oc)
+    for (int ic = 0; ic < in_c; ++ic)
+      for (int ky = 0; ky < kh; ++ky)
+        for (int kx = 0; kx < kw; ++kx) {
+          const size_t src = ((size_t(oc) * in_c + ic) * kh + ky) * kw + kx;
+          const size_t dst = (((size_t(oc / 4) * in_c + ic) * kh + ky) * kw + kx) * 4 + oc % 4;
+          packed[dst] = weight[src];
+        }
+  std::vector<float> packed_bias(size_t(blocks) * 4, 0.f);
+  for (int oc = 0; oc < out_c && !bias.empty(); ++oc) packed_bias[oc] = bias[oc];
+  conv.weights = rt::upload_floats(ctx, packed, name + ".weight");
+  conv.bias = rt::upload_floats(ctx, packed_bias, name + ".bias");
+  return conv;
+}
+
+void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
+            std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {
+  check(inputs.size() >= 1 && inputs.size() <= 3, "conv2d takes 1 to 3 input slices");
+  const DeviceTensor& first = *inputs.begin()->tensor;
+  int in_c = 0;
+  for (const auto& s : inputs) {
+    check(s.tensor->n == first.n && s.tensor->h == first.h && s.tensor->w == first.w,
+          "conv2d inputs differ in n, h or w");
+    check(s.offset >= 0 && s.offset + s.channels() <= s.tensor->c, "conv2d input slice out of range");
+    in_c += s.channels();
+  }
+  check(in_c == conv.in_c, "conv2d: inputs have " + std::to_string(in_c) +
+                               " channels, the conv expects " + std::to_string(conv.in_c));
+  const int oh = conv_out_size(first.h, conv.kh, conv.stride, conv.pad_y);
+  const int ow = conv_out_size(first.w, conv.kw, conv.stride, conv.pad_x);
+  const DeviceTensor& out = *output.tensor;
+  check(out.n == first.n && out.h == oh && out.w == ow,
+        "conv2d output is " + std::to_string(out.h) + "x" + std::to_string(out.w) +
+            ", expected " + std::to_string(oh) + "x" + std::to_string(ow));
+  check(output.offset >= 0 && output.offset + conv.out_c <= out.c, "conv2d output slice out of range");
+
+  struct {
+    uint32_t in_h, in_w, out_h, out_w;
+    int32_t pad_y, pad_x;
+    uint32_t out_c, out_c_offset, out_c_total;
+    uint32_t c[3], off[3], tot[3];
+    uint32_t oc_groups;
+  } push{};
+  push.in_h = u32(first.h);
+  push.in_w = u32(first.w);
+  push.out_h = u32(oh);
+  push.out_w = u32(ow);
+  push.pad_y = conv.pad_y;
+  push.pad_x = conv.pad_x;
+  push.out_c = u32(conv.out_c);
+  push.out_c_offset = u32(output.offset);
+  push.out_c_total = u32(out.c);
+  std::array<rt::BufferArg, 6> args;
+  size_t i = 0;
+  for (const auto& s : inputs) {
+    push.c[i] = u32(s.channels());
+    push.off[i] = u32(s.offset);
+    push.tot[i] = u32(s.tensor->c);
+    args[i] = rt::in(s.tensor->buffer);
+    ++i;
+  }
+  for (; i < 3; ++i) args[i] = rt::in(first.buffer);  // unused bindings (count 0)
+  const uint32_t oc_per_group = 4 * conv.tiling.oc_vecs;
+  push.oc_groups = groups_for(conv.out_c, oc_per_group);
+  args[3] = rt::in(conv.weights);
+  args[4] = rt::in(conv.bias);
+  args[5] = rt::out(out.buffer);
+
+  const auto& p = pipeline(ctx, "conv2d", shaders::spirv_conv2d(), 6, sizeof push,
+                           conv.tiling.workgroup,
+                           {u32(conv.kh), u32(conv.kw), u32(conv.stride),
+                            static_cast<uint32_t>(conv.activation), conv.tiling.pixels,
+                            conv.tiling.oc_vecs});
+  const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
+  seq.dispatch(p, args, rt::Sequence::bytes_of(push),
+               {groups_for(tiles, conv.tiling.workgroup), push.oc_groups, u32(first.n)});
+}
+
+void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool relu, float eps) {
+  struct {
+    uint32_t plane_size;
+    float eps;
+  } push{u32(x.plane()), eps};
+  constexpr uint32_t kThreads = 256;  // power of two: the tree reduction relies on it
+  const auto& p = pipeline(ctx, "instance_norm", shaders::spirv_instance_norm(), 1, sizeof push,
+                           kThreads, {relu ? 1u : 0u});
+  seq.dispatch(p, {rt::inout(x.buffer)}, rt::Sequence::bytes_of(push), {u32(x.n * x.c), 1, 1});
+}
+
+namespace {
+
+struct PointwisePush {
+  uint32_t count, a_offset, b_offset, out_offset, aux_offset, width, plane_size;
+};
+
+void pointwise(rt::Context& ctx, rt::Sequence& seq, Pointwise op, std::array<rt::BufferArg, 4> args,
+               const PointwisePush& push) {
+  const auto& p = pipeline(ctx, "pointwise", shaders::spirv_pointwise(), 4, sizeof push,
+                           kWorkgroup, {static_cast<uint32_t>(op)});
+  seq.dispatch(p, args, rt::Sequence::bytes_of(push), {groups_for(push.count, kWorkgroup), 1, 1});
+}
+
+void check_span(Span1d s, size_t count, const char* what) {
+  check(s.offset + count <= s.tensor->elements(), std::string(what) + ": range out of bounds");
+}
+
+void binary(rt::Context& ctx, rt::Sequence& seq, Pointwise op, Span1d a, Span1d b, Span1d out,
+            size_t count, bool out_read) {
+  check_span(a, count, "pointwise a");
+  check_span(b, count, "pointwise b");
+  check_span(out, count, "pointwise out");
+  PointwisePush push{u32(count), u32(a.offset), u32(b.offset), u32(out.offset), 0, 0, 0};
+  const auto& ob = out.tensor->buffer;
+  pointwise(ctx, seq, op,
+            {rt::in(a.tensor->buffer), rt::in(b.tensor->buffer),
+             out_read ? rt::inout(ob) : rt::out(ob), rt::in(a.tensor->buffer)},
+            push);
+}
+
+}  // namespace
+
+void add_relu(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& a, const DeviceTensor& b,
+              DeviceTensor& out) {
+  check(a.elements() == b.elements() && a.elements() == out.elements(), "add_relu size mismatch");
+  binary(ctx, seq, Pointwise::kAddRelu, {&a, 0}, {&b, 0}, {&out, 0}, a.elements(), false);
+}
+
+void multiply(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d b, Span1d out, size_t count) {
+  binary(ctx, seq, Pointwise::kMul, a, b, out, count, false);
+}
+
+void gru_update(rt::Context& ctx, rt::Sequence& seq, Span1d z, Span1d q, Span1d h, size_t count) {
+  binary(ctx, seq, Pointwise::kGruUpdate, z, q, h, count, true);
+}
+
+void tanh_of(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d out, size_t count) {
+  binary(ctx, seq, Pointwise::kTanh, a, a, out, count, false);
+}
+
+void relu_of(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d out, size_t count) {
+  binary(ctx, seq, Pointwise::kRelu, a, a, out, count, false);
+}
+
+void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delta,
+                   DeviceTensor& coords1, const ChannelSlice& flow_out) {
+  check(delta.c == 2 && coords1.c == 2 && delta.elements() == coords1.elements(),
+        "update_coords: delta and coords must both be 1x2xHxW");
+  const DeviceTensor& f = *flow_out.tensor;
+  check(f.h == coords1.h && f.w == coords1.w && flow_out.offset + 2 <= f.c,
+        "update_coords: flow output slice mismatch");
+  PointwisePush push{u32(coords1.elements()), 0, 0, 0, u32(size_t(flow_out.offset) * f.plane()),
+                     u32(coords1.w), u32(coords1.plane())};
+  pointwise(ctx, seq, Pointwise::kUpdateCoords,
+            {rt::in(delta.buffer), rt::in(delta.buffer), rt::inout(coords1.buffer), rt::out(f.buffer)},
+            push);
+}
+
+void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
+                        const DeviceTensor& f2, DeviceTensor& corr) {
+  check(f1.n == 1 && f2.n == 1 && f1.c == f2.c && f1.h == f2.h && f1.w == f2.w,
+        "correlation: feature maps must both be 1xCxHxW");
+  const size_t pixels = f1.plane();
+  check(corr.elements() == pixels * pixels, "correlation: volume has the wrong size");
+  struct {
+    uint32_t channels, pixels;
+  } push{u32(f1.c), u32(pixels)};
+  constexpr uint32_t kTileP = 4, kTileQ = 8;
+  const auto& p = pipeline(ctx, "correlation", shaders::spirv_correlation(), 3, sizeof push,
+                           kWorkgroup, {kTileP, kTileQ});
+  seq.dispatch(p, {rt::in(f1.buffer), rt::in(f2.buffer), rt::out(corr.buffer)},
+               rt::Sequence::bytes_of(push),
+               {groups_for(groups_for(pixels, kTileQ), kWorkgroup), groups_for(pixels, kTileP), 1});
+}
+
+void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, DeviceTensor& out) {
+  check(out.n * out.c == in.n * in.c && out.h == in.h / 2 && out.w == in.w / 2,
+        "avg_pool2x2: output shape must be floor(input / 2)");
+  struct {
+    uint32_t planes, in_h, in_w, out_h, out_w;
+  } push{u32(size_t(in.n) * in.c), u32(in.h), u32(in.w), u32(out.h), u32(out.w)};
+  const auto& p = pipeline(ctx, "avg_pool", shaders::spirv_avg_pool(), 2, sizeof push, kWorkgroup, {});
+  seq.dispatch(p, {rt::in(in.buffer), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
+               {groups_for(out.elements(), kWorkgroup), 1, 1});
+}
+
+namespace {
+
+struct LookupPush {
+  uint32_t h, w;
+  uint32_t lh[4], lw[4];
+  uint32_t channels;
+  uint32_t out_c_offset, out_c_total;
+};
+
+void lookup(rt::Context& ctx, rt::Sequence& seq, bool on_the_fly, std::array<rt::BufferArg, 7> args,
+            const LookupPush& push, int radius, size_t pixels) {
+  const auto& p = pipeline(ctx, "corr_lookup", shaders::spirv_corr_lookup(), 7, sizeof push,
+                           kWorkgroup, {u32(radius), on_the_fly ? 1u : 0u});
+  seq.dispatch(p, args, rt::Sequence::bytes_of(push), {groups_for(pixels, kWorkgroup), 4, 1});
+}
+
+void check_lookup_output(const DeviceTensor& coords, int radius, const ChannelSlice& out) {
+  const int side = 2 * radius + 1;
+  check(coords.n == 1 && coords.c == 2, "corr_lookup: coords must be 1x2xHxW");
+  check(out.tensor->h == coords.h && out.tensor->w == coords.w &&
+            out.offset + 4 * side * side <= out.tensor->c,
+        "corr_lookup: output slice mismatch");
+}
+
+}  // namespace
+
+void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
+                        const std::array<const DeviceTensor*, 4>& pyramid,
+                        const DeviceTensor& coords, int radius, const ChannelSlice& out) {
+  check_lookup_output(coords, radius, out);
+  LookupPush push{};
+  push.h = u32(coords.h);
+  push.w = u32(coords.w);
+  for (int l = 0; l < 4; ++l) {
+    check(pyramid[l]->n * pyramid[l]->c == coords.h * coords.w,
+          "corr_lookup: a volume level does not have one plane per pixel");
+    push.lh[l] = u32(pyramid[l]->h);
+    push.lw[l] = u32(pyramid[l]->w);
+  }
+  push.out_c_offset = u32(out.offset);
+  push.out_c_total = u32(out.tensor->c);
+  lookup(ctx, seq, false,
+         {rt::in(pyramid[0]->buffer), rt::in(pyramid[1]->buffer), rt::in(pyramid[2]->buffer),
+          rt::in(pyramid[3]->buffer), rt::in(pyramid[3]->buffer), rt::in(coords.buffer),
+          rt::out(out.tensor->buffer)},
+         push, radius, coords.plane());
+}
+
+void corr_lookup_on_the_fly(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& fmap1,
+                            const std::array<const DeviceTensor*, 4>& fmap2_pyramid,
+                            const DeviceTensor& coords, int radius, const ChannelSlice& out) {
+  check_lookup_output(coords, radius, out);
+  check(fmap1.n == 1 && fmap1.h == coords.h && fmap1.w == coords.w, "corr_lookup: fmap1 shape");
+  LookupPush push{};
+  push.h = u32(coords.h);
+  push.w = u32(coords.w);
+  for (int l = 0; l < 4; ++l) {
+    check(fmap2_pyramid[l]->n == 1 && fmap2_pyramid[l]->c == fmap1.c,
+          "corr_lookup: pooled fmap2 must be 1xCxHlxWl");
+    push.lh[l] = u32(fmap2_pyramid[l]->h);
+    push.lw[l] = u32(fmap2_pyramid[l]->w);
+  }
+  push.channels = u32(fmap1.c);
+  push.out_c_offset = u32(out.offset);
+  push.out_c_total = u32(out.tensor->c);
+  lookup(ctx, seq, true,
+         {rt::in(fmap1.buffer), rt::in(fmap2_pyramid[0]->buffer), rt::in(fmap2_pyramid[1]->buffer),
+          rt::in(fmap2_pyramid[2]->buffer), rt::in(fmap2_pyramid[3]->buffer),
+          rt::in(coords.buffer), rt::out(out.tensor->buffer)},
+         push, radius, coords.plane());
+}
+
+namespace {
+
+void upsample(rt::Context& ctx, rt::Sequence& seq, bool convex, const DeviceTensor& flow,
+              const DeviceTensor& mask, DeviceTensor& out) {
+  check(flow.n == 1 && flow.c == 2 && out.n == 1 && out.c == 2 && out.h == 8 * flow.h &&
+            out.w == 8 * flow.w,
+        "upsample: flow 1x2xHxW to 1x2x8Hx8W");
+  struct {
+    uint32_t h, w;
+  } push{u32(flow.h), u32(flow.w)};
+  const auto& p = pipeline(ctx, "upsample", shaders::spirv_upsample(), 3, sizeof push, kWorkgroup,
+                           {convex ? 1u : 0u});
+  seq.dispatch(p, {rt::in(flow.buffer), rt::in(mask.buffer), rt::out(out.buffer)},
+               rt::Sequence::bytes_of(push), {groups_for(out.plane(), kWorkgroup), 1, 1});
+}
+
+}  // namespace
+
+void convex_upsample(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& flow,
+                     const DeviceTensor& mask, DeviceTensor& out) {
+  check(mask.n == 1 && mask.c == 576 && mask.h == flow.h && mask.w == flow.w,
+        "convex_upsample: mask must be 1x576xHxW");
+  upsample(ctx, seq, true, flow, mask, out);
+}
+
+void bilinear_upsample8(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& flow,
+                        DeviceTensor& out) {
+  upsample(ctx, seq, false, flow, flow, out);
+}
+
+void prepare_image(rt::Context& ctx, rt::Sequence& seq, const ImageUpload& image, const Pad& pad,
+                   DeviceTensor& out, int batch_index) {
+  check(out.c == 3 && batch_index < out.n, "prepare_image: output must be Nx3xHxW");
+  check(out.h == int(image.height) + pad.top + pad.bottom &&
+            out.w == int(image.width) + pad.left + pad.right,
+        "prepare_image: output size must equal the padded image size");
+  check(size_t(image.byte_offset) + size_t(image.row_stride) * (image.height - 1) +
+                size_t(image.width) * 3 <=
+            image.bytes->size(),
+        "prepare_image: image bytes out of range");
+  struct {
+    uint32_t height, width, row_stride, byte_offset, pad_top, pad_left, out_h, out_w, bgr,
+        out_offset;
+  } push{image.height, image.width, image.row_stride, image.byte_offset, u32(pad.top),
+         u32(pad.left), u32(out.h), u32(out.w), image.bgr ? 1u : 0u,
+         u32(size_t(batch_index) * 3 * out.plane())};
+  const auto& p = pipeline(ctx, "prepare_input", shaders::spirv_prepare_input(), 2, sizeof push,
+                           kWorkgroup, {});
+  seq.dispatch(p, {rt::in(*image.bytes), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
+               {groups_for(out.plane(), kWorkgroup), 1, 1});
+}
+
+}  // namespace vkflow::raft

@@ -1,0 +1,132 @@
+// Device tensors and one recording function per kernel family. Each function checks shapes,
+// picks the pipeline variant and records one dispatch into a Sequence; nothing runs until the
+// sequence is submitted.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "runtime/context.hpp"
+#include "runtime/memory.hpp"
+#include "runtime/sequence.hpp"
+
+namespace vkflow::raft {
+
+// A float32 NCHW tensor in one device buffer.
+struct DeviceTensor {
+  rt::Buffer buffer;
+  int n = 0, c = 0, h = 0, w = 0;
+  size_t elements() const { return size_t(n) * c * h * w; }
+  size_t plane() const { return size_t(h) * w; }
+};
+
+DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name);
+
+// A channel range of a tensor, used as one part of a concatenated conv input or output.
+struct ChannelSlice {
+  const DeviceTensor* tensor = nullptr;
+  int offset = 0;
+  int count = -1;  // -1: every channel from offset on
+  int channels() const { return count < 0 ? tensor->c - offset : count; }
+};
+inline ChannelSlice all_of(const DeviceTensor& t) { return {&t, 0, t.c}; }
+inline ChannelSlice slice(const DeviceTensor& t, int offset, int count) { return {&t, offset, count}; }
+
+enum class Activation : uint32_t { kNone = 0, kRelu = 1, kSigmoid = 2, kTanh = 3 };
+
+// How one conv is tiled: output pixels per invocation, groups of 4 output channels per
+// invocation, workgroup width. Chosen per kernel shape and device, overridable for tuning.
+struct ConvTiling {
+  uint32_t pixels = 8;
+  uint32_t oc_vecs = 1;
+  uint32_t workgroup = 64;
+};
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride,
+                               int out_c);
+
+// Conv weights on the device, repacked as vec4 over output channels for the tiling.
+struct DeviceConv {
+  int out_c = 0, in_c = 0, kh = 0, kw = 0, stride = 1, pad_y = 0, pad_x = 0;
+  Activation activation = Activation::kNone;
+  ConvTiling tiling;
+  rt::Buffer weights, bias;
+};
+
+// weight: OIHW (out_c × in_c × kh × kw); bias: out_c values or empty.
+DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
+                     const std::vector<float>& bias, int out_c, int in_c, int kh, int kw,
+                     int stride, int pad_y, int pad_x, Activation activation,
+                     const std::string& name, const ConvTiling* tiling = nullptr);
+
+// Records out[slice] = act(conv(concat(inputs)) + bias). Inputs: 1 to 3 slices with the same
+// n, h, w; their channel counts must sum to conv.in_c.
+void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
+            std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output);
+// Output size of a conv along one axis.
+int conv_out_size(int in, int k, int stride, int pad);
+
+void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool relu,
+                   float eps = 1e-5f);
+
+enum class Pointwise : uint32_t {
+  kAddRelu = 0,
+  kMul = 1,
+  kGruUpdate = 2,
+  kTanh = 3,
+  kRelu = 4,
+  kUpdateCoords = 5,
+};
+
+// A flat element range of a tensor.
+struct Span1d {
+  const DeviceTensor* tensor;
+  size_t offset;
+};
+
+void add_relu(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& a, const DeviceTensor& b,
+              DeviceTensor& out);
+// out[o..o+count) = a[..] * b[..]
+void multiply(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d b, Span1d out, size_t count);
+// h = (1 - z) h + z q over `count` elements.
+void gru_update(rt::Context& ctx, rt::Sequence& seq, Span1d z, Span1d q, Span1d h, size_t count);
+void tanh_of(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d out, size_t count);
+void relu_of(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d out, size_t count);
+// coords1 += delta; flow_out[channel slice of 2] = coords1 - pixel grid. All 1×2×H×W.
+void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delta,
+                   DeviceTensor& coords1, const ChannelSlice& flow_out);
+
+// corr: (H*W) × 1 × H × W planes.
+void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
+                        const DeviceTensor& f2, DeviceTensor& corr);
+// 2×2 floor average pool over the last two axes of every plane (n*c planes).
+void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, DeviceTensor& out);
+
+// Lookup from a 4-level volume pyramid (each level: (H*W) planes of Hl×Wl).
+void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
+                        const std::array<const DeviceTensor*, 4>& pyramid,
+                        const DeviceTensor& coords, int radius, const ChannelSlice& out);
+// Lookup from fmap1 and fmap2 pooled 0..3 times (each 1×C×Hl×Wl), no volume.
+void corr_lookup_on_the_fly(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& fmap1,
+                            const std::array<const DeviceTensor*, 4>& fmap2_pyramid,
+                            const DeviceTensor& coords, int radius, const ChannelSlice& out);
+
+void convex_upsample(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& flow,
+                     const DeviceTensor& mask, DeviceTensor& out);
+void bilinear_upsample8(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& flow,
+                        DeviceTensor& out);
+
+struct ImageUpload {
+  const rt::Buffer* bytes;  // interleaved 8-bit pixels
+  uint32_t height, width, row_stride, byte_offset;
+  bool bgr;
+};
+struct Pad {
+  int top = 0, bottom = 0, left = 0, right = 0;
+};
+// Writes image `batch_index` of `out` (n×3×Hp×Wp).
+void prepare_image(rt::Context& ctx, rt::Sequence& seq, const ImageUpload& image, const Pad& pad,
+                   DeviceTensor& out, int batch_index);
+
+}  // namespace vkflow::raft

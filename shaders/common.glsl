@@ -1,0 +1,23 @@
+// Shared helpers for vkflow's kernels.
+
+// Activation codes used by specialisation constants.
+#define ACT_NONE 0
+#define ACT_RELU 1
+#define ACT_SIGMOID 2
+#define ACT_TANH 3
+
+// tanh through exp(-2|x|): finite for every input (a naive (e^x - e^-x)/(e^x + e^-x)
+// overflows to inf/inf = NaN for |x| > 44).
+float safe_tanh(float x) {
+  float t = exp(-2.0 * abs(x));
+  return sign(x) * (1.0 - t) / (1.0 + t);
+}
+
+float sigmoid(float x) { return 1.0 / (1.0 + exp(-x)); }
+
+vec4 activate(vec4 v, int act) {
+  if (act == ACT_RELU) return max(v, vec4(0.0));
+  if (act == ACT_SIGMOID) return vec4(sigmoid(v.x), sigmoid(v.y), sigmoid(v.z), sigmoid(v.w));
+  if (act == ACT_TANH) return vec4(safe_tanh(v.x), safe_tanh(v.y), safe_tanh(v.z), safe_tanh(v.w));
+  return v;
+}

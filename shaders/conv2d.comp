@@ -1,0 +1,102 @@
+#version 450
+// 2-D convolution, NCHW, zero padding, over the channel concatenation of up to three input
+// buffers (each a channel range of a larger tensor), writing into a channel range of the
+// output. Fused bias and activation.
+//
+// One invocation computes PIXELS consecutive output pixels of one row for 4*OC_VECS output
+// channels. Weights are repacked on the host as vec4 over four output channels:
+// weights[((oc_block * C_in + ic) * KH + ky) * KW + kx], oc_block = oc / 4, zero past C_out.
+// The weight index depends only on the workgroup and the loop counters, so every lane of a
+// workgroup reads the same address (a scalar load on CPU drivers, a broadcast on GPUs).
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
+layout(constant_id = 3) const int KH = 3;
+layout(constant_id = 4) const int KW = 3;
+layout(constant_id = 5) const int STRIDE = 1;
+layout(constant_id = 6) const int ACTIVATION = ACT_NONE;
+layout(constant_id = 7) const int PIXELS = 8;    // output pixels per invocation along x
+layout(constant_id = 8) const int OC_VECS = 1;   // groups of 4 output channels per invocation
+
+const int ROW = (PIXELS - 1) * STRIDE + KW;      // input samples one kernel row touches
+const int ACCS = PIXELS * OC_VECS;
+
+layout(std430, binding = 0) readonly buffer In0 { float in0[]; };
+layout(std430, binding = 1) readonly buffer In1 { float in1[]; };
+layout(std430, binding = 2) readonly buffer In2 { float in2[]; };
+layout(std430, binding = 3) readonly buffer Weights { vec4 weights[]; };
+layout(std430, binding = 4) readonly buffer Bias { vec4 bias[]; };
+layout(std430, binding = 5) writeonly buffer Out { float out_data[]; };
+
+layout(push_constant) uniform Push {
+  uint in_h, in_w, out_h, out_w;
+  int pad_y, pad_x;
+  uint out_c, out_c_offset, out_c_total;
+  uint c0, c1, c2;           // channels taken from each input (0 = unused)
+  uint off0, off1, off2;     // first channel taken from each input
+  uint tot0, tot1, tot2;     // channel count of each input tensor
+  uint oc_groups;            // ceil(out_c / (4 * OC_VECS))
+} pc;
+
+vec4 acc[ACCS];
+float row[ROW];
+
+// Accumulates `count` channels of one input. BUF is the buffer array, IC_BASE the index of its
+// first channel in the concatenated input.
+#define ACCUMULATE(BUF, COUNT, OFFSET, TOTAL, IC_BASE)                                   \
+  for (uint ic = 0u; ic < COUNT; ++ic) {                                                 \
+    uint plane = ((n * TOTAL + OFFSET + ic) * pc.in_h) * pc.in_w;                        \
+    uint gic = IC_BASE + ic;                                                             \
+    for (int ky = 0; ky < KH; ++ky) {                                                    \
+      int iy = int(oy) * STRIDE - pc.pad_y + ky;                                         \
+      if (iy < 0 || iy >= int(pc.in_h)) continue;                                        \
+      uint line = plane + uint(iy) * pc.in_w;                                            \
+      for (int j = 0; j < ROW; ++j) {                                                    \
+        int ix = ix0 + j;                                                                \
+        row[j] = (ix >= 0 && ix < int(pc.in_w)) ? BUF[line + uint(ix)] : 0.0;            \
+      }                                                                                  \
+      for (int kx = 0; kx < KW; ++kx) {                                                  \
+        for (int v = 0; v < OC_VECS; ++v) {                                              \
+          vec4 w = weights[(((ocb0 + uint(v)) * c_in + gic) * uint(KH) + uint(ky)) * uint(KW) + uint(kx)]; \
+          for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] += w * row[p * STRIDE + kx]; \
+        }                                                                                \
+      }                                                                                  \
+    }                                                                                    \
+  }
+
+void main() {
+  uint tiles_per_row = (pc.out_w + uint(PIXELS) - 1u) / uint(PIXELS);
+  uint tile = gl_GlobalInvocationID.x;
+  if (tile >= tiles_per_row * pc.out_h) return;
+  uint oy = tile / tiles_per_row;
+  uint ox0 = (tile % tiles_per_row) * uint(PIXELS);
+  uint n = gl_WorkGroupID.z;
+  uint ocb0 = gl_WorkGroupID.y * uint(OC_VECS);   // first vec4 block of output channels
+  uint c_in = pc.c0 + pc.c1 + pc.c2;
+  int ix0 = int(ox0) * STRIDE - pc.pad_x;
+
+  for (int v = 0; v < OC_VECS; ++v) {
+    vec4 b = bias[ocb0 + uint(v)];
+    for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] = b;
+  }
+
+  ACCUMULATE(in0, pc.c0, pc.off0, pc.tot0, 0u)
+  ACCUMULATE(in1, pc.c1, pc.off1, pc.tot1, pc.c0)
+  ACCUMULATE(in2, pc.c2, pc.off2, pc.tot2, pc.c0 + pc.c1)
+
+  uint plane_size = pc.out_h * pc.out_w;
+  for (int v = 0; v < OC_VECS; ++v) {
+    for (int p = 0; p < PIXELS; ++p) {
+      uint ox = ox0 + uint(p);
+      if (ox >= pc.out_w) continue;
+      vec4 r = activate(acc[v * PIXELS + p], ACTIVATION);
+      for (int k = 0; k < 4; ++k) {
+        uint oc = (ocb0 + uint(v)) * 4u + uint(k);
+        if (oc >= pc.out_c) continue;
+        uint index = (n * pc.out_c_total + pc.out_c_offset + oc) * plane_size + oy * pc.out_w + ox;
+        out_data[index] = r[k];
+      }
+    }
+  }
+}

@@ -1,0 +1,50 @@
+#version 450
+// Instance norm in place: one workgroup per (image, channel) plane; biased variance over H×W,
+// eps from push constants, no affine, optional ReLU. Two passes (mean, then squared
+// deviations) keep the variance accurate where a sum of squares would cancel.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
+layout(constant_id = 3) const bool RELU = false;
+const uint THREADS = gl_WorkGroupSize.x;
+
+layout(std430, binding = 0) buffer Data { float data[]; };
+layout(push_constant) uniform Push { uint plane_size; float eps; } pc;
+
+shared float partial[THREADS];
+
+float workgroup_sum(float v) {
+  uint t = gl_LocalInvocationID.x;
+  partial[t] = v;
+  barrier();
+  for (uint s = THREADS / 2u; s > 0u; s >>= 1u) {
+    if (t < s) partial[t] += partial[t + s];
+    barrier();
+  }
+  float total = partial[0];
+  barrier();
+  return total;
+}
+
+void main() {
+  uint base = gl_WorkGroupID.x * pc.plane_size;
+  uint t = gl_LocalInvocationID.x;
+  float n = float(pc.plane_size);
+
+  float s = 0.0;
+  for (uint i = t; i < pc.plane_size; i += THREADS) s += data[base + i];
+  float mean = workgroup_sum(s) / n;
+
+  float q = 0.0;
+  for (uint i = t; i < pc.plane_size; i += THREADS) {
+    float d = data[base + i] - mean;
+    q += d * d;
+  }
+  float inv_std = 1.0 / sqrt(workgroup_sum(q) / n + pc.eps);
+
+  for (uint i = t; i < pc.plane_size; i += THREADS) {
+    float v = (data[base + i] - mean) * inv_std;
+    data[base + i] = RELU ? max(v, 0.0) : v;
+  }
+}

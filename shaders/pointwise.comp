@@ -1,0 +1,51 @@
+#version 450
+// Elementwise operations on flat ranges of tensors. Offsets are in elements, so a channel
+// range of a tensor (z and r of the GRU, the hidden and context halves) is addressed without
+// copies.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+#define OP_ADD_RELU 0       // out = relu(a + b)
+#define OP_MUL 1            // out = a * b
+#define OP_GRU_UPDATE 2     // out = (1 - a) * out + a * b      (a = z, b = q, out = h)
+#define OP_TANH 3           // out = tanh(a)
+#define OP_RELU 4           // out = relu(a)
+#define OP_UPDATE_COORDS 5  // out += a (coords1 += delta); aux = out - pixel grid (the flow)
+
+layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
+layout(constant_id = 3) const int OP = OP_ADD_RELU;
+
+layout(std430, binding = 0) readonly buffer A { float a[]; };
+layout(std430, binding = 1) readonly buffer B { float b[]; };
+layout(std430, binding = 2) buffer Out { float out_data[]; };
+layout(std430, binding = 3) writeonly buffer Aux { float aux[]; };
+
+layout(push_constant) uniform Push {
+  uint count, a_offset, b_offset, out_offset, aux_offset;
+  uint width, plane_size;  // OP_UPDATE_COORDS: the grid's width and H*W
+} pc;
+
+void main() {
+  uint i = gl_GlobalInvocationID.x;
+  if (i >= pc.count) return;
+  uint o = pc.out_offset + i;
+  if (OP == OP_ADD_RELU) {
+    out_data[o] = max(a[pc.a_offset + i] + b[pc.b_offset + i], 0.0);
+  } else if (OP == OP_MUL) {
+    out_data[o] = a[pc.a_offset + i] * b[pc.b_offset + i];
+  } else if (OP == OP_GRU_UPDATE) {
+    float z = a[pc.a_offset + i];
+    out_data[o] = (1.0 - z) * out_data[o] + z * b[pc.b_offset + i];
+  } else if (OP == OP_TANH) {
+    out_data[o] = safe_tanh(a[pc.a_offset + i]);
+  } else if (OP == OP_RELU) {
+    out_data[o] = max(a[pc.a_offset + i], 0.0);
+  } else if (OP == OP_UPDATE_COORDS) {
+    // i runs over the two planes (x then y) of a 1×2×H×W tensor.
+    float c = out_data[o] + a[pc.a_offset + i];
+    out_data[o] = c;
+    uint p = i % pc.plane_size;
+    float grid = (i < pc.plane_size) ? float(p % pc.width) : float(p / pc.width);
+    aux[pc.aux_offset + i] = c - grid;
+  }
+}

@@ -1,0 +1,408 @@
+// Every RAFT operator's shader against the scalar reference, on random data at odd shapes and
+// at RAFT's real shapes for a small image. Tolerances are per op, in the form
+// |gpu - ref| <= atol + rtol * |ref|, and each says why.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "raft/ops.hpp"
+#include "raft/reference/reference.hpp"
+#include "runtime/transfer.hpp"
+#include "support/test_support.hpp"
+#include "support/vulkan_fixture.hpp"
+
+namespace vkflow::raft {
+namespace {
+
+namespace ref = vkflow::reference;
+using testing::random_floats;
+
+ref::Tensor random_tensor(int n, int c, int h, int w, uint32_t seed, float lo = -1.f,
+                          float hi = 1.f) {
+  ref::Tensor t(n, c, h, w);
+  t.data = random_floats(t.size(), seed, lo, hi);
+  return t;
+}
+
+struct Tolerance {
+  double atol, rtol;
+};
+
+void expect_close(const std::vector<float>& got, const std::vector<float>& want, Tolerance tol,
+                  const std::string& what) {
+  ASSERT_EQ(got.size(), want.size()) << what;
+  double worst = 0;
+  size_t worst_i = 0, bad = 0;
+  for (size_t i = 0; i < got.size(); ++i) {
+    const double err = std::abs(double(got[i]) - double(want[i]));
+    const double excess = err - (tol.atol + tol.rtol * std::abs(double(want[i])));
+    if (!(excess <= 0)) ++bad;  // also catches NaN
+    if (!(err <= worst)) {
+      worst = err;
+      worst_i = i;
+    }
+  }
+  EXPECT_EQ(bad, 0u) << what << ": " << bad << " of " << got.size()
+                     << " values out of tolerance; worst |diff| " << worst << " at " << worst_i
+                     << " (got " << got[worst_i] << ", want " << want[worst_i] << ")";
+}
+
+class OpsTest : public testing::VulkanTest {
+ protected:
+  DeviceTensor upload(const ref::Tensor& t, const std::string& name) {
+    DeviceTensor d = make_tensor(ctx(), t.n, t.c, t.h, t.w, name);
+    rt::upload(ctx(), d.buffer, t.data.data(), t.size() * sizeof(float));
+    return d;
+  }
+  std::vector<float> download(const DeviceTensor& d) {
+    return rt::download_floats(ctx(), d.buffer, d.elements());
+  }
+  template <class Record>
+  void run(Record&& record) {
+    rt::Sequence seq(ctx());
+    seq.begin();
+    record(seq);
+    seq.end();
+    seq.submit_and_wait();
+  }
+};
+
+// ---- conv2d -------------------------------------------------------------------------------
+
+struct ConvCase {
+  std::string name;
+  int n, h, w;
+  std::vector<int> in_channels;  // one entry per concatenated input
+  int out_c, kh, kw, stride, pad_y, pad_x;
+  ref::Activation act;
+};
+
+Activation to_gpu(ref::Activation a) { return static_cast<Activation>(a); }
+
+class ConvTest : public OpsTest, public ::testing::WithParamInterface<ConvCase> {};
+
+TEST_P(ConvTest, MatchesReference) {
+  const ConvCase& c = GetParam();
+  int in_c = 0;
+  for (int ch : c.in_channels) in_c += ch;
+  std::vector<ref::Tensor> inputs;
+  for (size_t i = 0; i < c.in_channels.size(); ++i)
+    inputs.push_back(random_tensor(c.n, c.in_channels[i], c.h, c.w, 100 + uint32_t(i)));
+  // Weights scaled like a trained layer (uniform with variance 1/fan_in).
+  const float bound = std::sqrt(3.f / float(in_c * c.kh * c.kw));
+  auto weight = random_floats(size_t(c.out_c) * in_c * c.kh * c.kw, 7, -bound, bound);
+  auto bias = random_floats(c.out_c, 8, -0.5f, 0.5f);
+
+  std::vector<const ref::Tensor*> ptrs;
+  for (auto& t : inputs) ptrs.push_back(&t);
+  ref::Conv2dParams params{c.stride, c.pad_y, c.pad_x, c.act};
+  ref::Tensor want = ref::conv2d(ptrs, weight, bias, c.out_c, c.kh, c.kw, params);
+
+  std::vector<DeviceTensor> dev;
+  for (size_t i = 0; i < inputs.size(); ++i) dev.push_back(upload(inputs[i], "in" + std::to_string(i)));
+  DeviceConv conv = make_conv(ctx(), weight, bias, c.out_c, in_c, c.kh, c.kw, c.stride, c.pad_y,
+                              c.pad_x, to_gpu(c.act), c.name);
+  DeviceTensor out = make_tensor(ctx(), want.n, want.c, want.h, want.w, "out");
+  run([&](rt::Sequence& seq) {
+    if (dev.size() == 1) conv2d(ctx(), seq, conv, {all_of(dev[0])}, all_of(out));
+    if (dev.size() == 2) conv2d(ctx(), seq, conv, {all_of(dev[0]), all_of(dev[1])}, all_of(out));
+    if (dev.size() == 3)
+      conv2d(ctx(), seq, conv, {all_of(dev[0]), all_of(dev[1]), all_of(dev[2])}, all_of(out));
+  });
+  // fp32 sums of up to ~3000 products of O(1/sqrt(fan_in)) terms against a double reference:
+  // rounding grows like sqrt(K)·eps·|partial sums|, ~1e-5 here; 1e-4 leaves margin without
+  // hiding an indexing error (which moves values by O(0.1)).
+  expect_close(download(out), want.data, {1e-4, 1e-4}, c.name);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Shapes, ConvTest,
+    ::testing::Values(
+        ConvCase{"k3_odd", 1, 13, 29, {3}, 5, 3, 3, 1, 1, 1, ref::Activation::kNone},
+        ConvCase{"k1_relu", 1, 13, 29, {7}, 19, 1, 1, 1, 0, 0, ref::Activation::kRelu},
+        ConvCase{"k7_s2_stem", 2, 37, 41, {3}, 16, 7, 7, 2, 3, 3, ref::Activation::kNone},
+        ConvCase{"k1x5", 1, 11, 23, {9}, 6, 1, 5, 1, 0, 2, ref::Activation::kSigmoid},
+        ConvCase{"k5x1", 1, 11, 23, {9}, 6, 5, 1, 1, 2, 0, ref::Activation::kTanh},
+        ConvCase{"k3_s2", 2, 17, 31, {6}, 10, 3, 3, 2, 1, 1, ref::Activation::kRelu},
+        ConvCase{"k1_s2_skip", 2, 17, 31, {6}, 12, 1, 1, 2, 0, 0, ref::Activation::kNone},
+        ConvCase{"k3_no_pad", 1, 9, 12, {4}, 3, 3, 3, 1, 0, 0, ref::Activation::kNone},
+        ConvCase{"concat3_gru", 1, 10, 14, {5, 3, 6}, 9, 3, 3, 1, 1, 1, ref::Activation::kSigmoid},
+        ConvCase{"concat2", 1, 10, 14, {2, 7}, 4, 7, 7, 1, 3, 3, ref::Activation::kRelu},
+        // RAFT-small and RAFT-large layer shapes at a 128×160 input (1/8: 16×20).
+        ConvCase{"small_gru", 1, 16, 20, {96, 64, 82}, 96, 3, 3, 1, 1, 1, ref::Activation::kSigmoid},
+        ConvCase{"large_corr2", 1, 16, 20, {256}, 192, 3, 3, 1, 1, 1, ref::Activation::kRelu},
+        ConvCase{"large_gru_1x5", 1, 16, 20, {128, 128, 128}, 128, 1, 5, 1, 0, 2,
+                 ref::Activation::kTanh},
+        ConvCase{"large_corr1", 1, 16, 20, {324}, 256, 1, 1, 1, 0, 0, ref::Activation::kRelu},
+        ConvCase{"mask_1x1", 1, 16, 20, {256}, 576, 1, 1, 1, 0, 0, ref::Activation::kNone},
+        ConvCase{"flow_head2", 1, 16, 20, {128}, 2, 3, 3, 1, 1, 1, ref::Activation::kNone},
+        ConvCase{"stem_small", 2, 128, 160, {3}, 32, 7, 7, 2, 3, 3, ref::Activation::kNone}),
+    [](const auto& param_info) { return param_info.param.name; });
+
+TEST_F(OpsTest, ConvReadsAndWritesChannelSlices) {
+  // Inputs are channel ranges of larger tensors; the output lands in a channel range.
+  ref::Tensor big_a = random_tensor(1, 10, 9, 11, 1), big_b = random_tensor(1, 6, 9, 11, 2);
+  ref::Tensor part_a(1, 4, 9, 11), part_b(1, 2, 9, 11);
+  for (int c = 0; c < 4; ++c)
+    for (int y = 0; y < 9; ++y)
+      for (int x = 0; x < 11; ++x) part_a.at(0, c, y, x) = big_a.at(0, 3 + c, y, x);
+  for (int c = 0; c < 2; ++c)
+    for (int y = 0; y < 9; ++y)
+      for (int x = 0; x < 11; ++x) part_b.at(0, c, y, x) = big_b.at(0, 4 + c, y, x);
+  auto weight = random_floats(5 * 6 * 9, 3, -0.3f, 0.3f);
+  auto bias = random_floats(5, 4);
+  ref::Tensor want = ref::conv2d({&part_a, &part_b}, weight, bias, 5, 3, 3, {1, 1, 1});
+
+  DeviceTensor a = upload(big_a, "a"), b = upload(big_b, "b");
+  DeviceTensor out = make_tensor(ctx(), 1, 9, 9, 11, "out");
+  rt::upload(ctx(), out.buffer, std::vector<float>(out.elements(), -7.f).data(),
+             out.elements() * 4);
+  DeviceConv conv = make_conv(ctx(), weight, bias, 5, 6, 3, 3, 1, 1, 1, Activation::kNone, "slice");
+  run([&](rt::Sequence& seq) { conv2d(ctx(), seq, conv, {slice(a, 3, 4), slice(b, 4, 2)}, slice(out, 2, 5)); });
+  auto got = download(out);
+  const size_t plane = 9 * 11;
+  std::vector<float> got_slice(got.begin() + 2 * plane, got.begin() + 7 * plane);
+  expect_close(got_slice, want.data, {1e-5, 1e-5}, "slice");  // 54-term sums
+  for (size_t i = 0; i < 2 * plane; ++i) ASSERT_EQ(got[i], -7.f) << "channel before the slice";
+  for (size_t i = 7 * plane; i < got.size(); ++i) ASSERT_EQ(got[i], -7.f) << "channel after";
+}
+
+TEST_F(OpsTest, ConvRejectsMismatchedChannels) {
+  DeviceTensor a = make_tensor(ctx(), 1, 4, 8, 8, "a"), out = make_tensor(ctx(), 1, 2, 8, 8, "o");
+  DeviceConv conv = make_conv(ctx(), std::vector<float>(2 * 5 * 9, 0.f), {}, 2, 5, 3, 3, 1, 1, 1,
+                              Activation::kNone, "bad");
+  rt::Sequence seq(ctx());
+  seq.begin();
+  auto r = capture([&] { conv2d(ctx(), seq, conv, {all_of(a)}, all_of(out)); });
+  seq.end();
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(r.error().message.find("channels"), std::string::npos);
+}
+
+// ---- normalisation and pointwise ------------------------------------------------------------
+
+TEST_F(OpsTest, InstanceNormMatchesReference) {
+  for (bool relu : {false, true}) {
+    for (auto shape : {std::array<int, 4>{2, 7, 13, 29}, std::array<int, 4>{2, 64, 64, 80}}) {
+      ref::Tensor x = random_tensor(shape[0], shape[1], shape[2], shape[3], 11, -3.f, 5.f);
+      ref::Tensor want = ref::instance_norm(x, relu);
+      DeviceTensor d = upload(x, "x");
+      run([&](rt::Sequence& seq) { instance_norm(ctx(), seq, d, relu); });
+      // Outputs are O(1); float mean/variance over ≤ 5120 values with a tree reduction err
+      // by ~1e-6 relative.
+      expect_close(download(d), want.data, {2e-5, 2e-5}, relu ? "norm+relu" : "norm");
+    }
+  }
+}
+
+TEST_F(OpsTest, PointwiseOpsMatchReference) {
+  ref::Tensor a = random_tensor(1, 6, 9, 13, 21), b = random_tensor(1, 6, 9, 13, 22);
+  ref::Tensor z = random_tensor(1, 6, 9, 13, 23, 0.f, 1.f);
+  DeviceTensor da = upload(a, "a"), db = upload(b, "b"), dz = upload(z, "z");
+  DeviceTensor sum = make_tensor(ctx(), 1, 6, 9, 13, "sum"), prod = make_tensor(ctx(), 1, 6, 9, 13, "p");
+  DeviceTensor h = upload(a, "h");
+  run([&](rt::Sequence& seq) {
+    add_relu(ctx(), seq, da, db, sum);
+    multiply(ctx(), seq, {&da, 0}, {&db, 0}, {&prod, 0}, a.size());
+    gru_update(ctx(), seq, {&dz, 0}, {&db, 0}, {&h, 0}, a.size());
+  });
+  // Single roundings of O(1) values: a few ulp.
+  expect_close(download(sum), ref::add_relu(a, b).data, {1e-6, 1e-6}, "add_relu");
+  expect_close(download(prod), ref::multiply(a, b).data, {1e-6, 1e-6}, "multiply");
+  expect_close(download(h), ref::gru_update(a, z, b).data, {1e-6, 1e-6}, "gru_update");
+}
+
+TEST_F(OpsTest, ContextSplitMatchesReference) {
+  // RAFT-small: 160 context-encoder channels = 96 hidden (tanh) + 64 context (relu).
+  ref::Tensor x = random_tensor(1, 160, 16, 20, 31, -4.f, 4.f);
+  ref::Tensor hidden, context;
+  ref::split_context(x, 96, hidden, context);
+  DeviceTensor dx = upload(x, "x");
+  DeviceTensor dh = make_tensor(ctx(), 1, 96, 16, 20, "h"), dc = make_tensor(ctx(), 1, 64, 16, 20, "c");
+  const size_t plane = 16 * 20;
+  run([&](rt::Sequence& seq) {
+    tanh_of(ctx(), seq, {&dx, 0}, {&dh, 0}, 96 * plane);
+    relu_of(ctx(), seq, {&dx, 96 * plane}, {&dc, 0}, 64 * plane);
+  });
+  // tanh through exp: a few ulp of absolute error on [-1, 1].
+  expect_close(download(dh), hidden.data, {1e-6, 0}, "tanh");
+  expect_close(download(dc), context.data, {0, 0}, "relu");
+}
+
+TEST_F(OpsTest, TanhAndSigmoidStayFiniteForHugeInputs) {
+  ref::Tensor x(1, 1, 1, 8);
+  x.data = {-1e30f, -100.f, -45.f, -1e-8f, 0.f, 1e-8f, 45.f, 1e30f};
+  DeviceTensor dx = upload(x, "x"), dt = make_tensor(ctx(), 1, 1, 1, 8, "t");
+  run([&](rt::Sequence& seq) { tanh_of(ctx(), seq, {&dx, 0}, {&dt, 0}, 8); });
+  std::vector<float> want;
+  for (float v : x.data) want.push_back(std::tanh(v));
+  expect_close(download(dt), want, {1e-6, 0}, "tanh extremes");
+}
+
+TEST_F(OpsTest, UpdateCoordsMatchesReference) {
+  const int h = 7, w = 11;
+  ref::Tensor coords(1, 2, h, w);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      coords.at(0, 0, y, x) = float(x) + 0.25f;
+      coords.at(0, 1, y, x) = float(y) - 1.5f;
+    }
+  ref::Tensor delta = random_tensor(1, 2, h, w, 41, -3.f, 3.f);
+  DeviceTensor dcoords = upload(coords, "coords"), ddelta = upload(delta, "delta");
+  DeviceTensor motion = make_tensor(ctx(), 1, 5, h, w, "motion");  // flow goes to channels 3..4
+  ref::Tensor want_coords = coords;
+  ref::Tensor want_flow = ref::update_coords(want_coords, delta);
+  run([&](rt::Sequence& seq) { update_coords(ctx(), seq, ddelta, dcoords, slice(motion, 3, 2)); });
+  expect_close(download(dcoords), want_coords.data, {1e-6, 1e-7}, "coords");
+  auto m = download(motion);
+  std::vector<float> flow(m.begin() + 3 * h * w, m.end());
+  expect_close(flow, want_flow.data, {1e-5, 0}, "flow");  // differences of values ≤ 14
+}
+
+// ---- correlation ---------------------------------------------------------------------------
+
+struct Pyramid {
+  std::vector<ref::Tensor> ref_levels;
+  std::vector<DeviceTensor> dev_levels;
+};
+
+TEST_F(OpsTest, CorrelationVolumeAndPyramidMatchReference) {
+  const int c = 32, h = 13, w = 17;
+  ref::Tensor f1 = random_tensor(1, c, h, w, 51), f2 = random_tensor(1, c, h, w, 52);
+  std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2)};
+  for (int l = 1; l < 4; ++l) want.push_back(ref::avg_pool2x2(want.back()));
+
+  DeviceTensor d1 = upload(f1, "f1"), d2 = upload(f2, "f2");
+  std::vector<DeviceTensor> levels;
+  levels.push_back(make_tensor(ctx(), h * w, 1, h, w, "corr0"));
+  for (int l = 1; l < 4; ++l)
+    levels.push_back(make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2, "corr"));
+  run([&](rt::Sequence& seq) {
+    correlation_volume(ctx(), seq, d1, d2, levels[0]);
+    for (int l = 1; l < 4; ++l) avg_pool2x2(ctx(), seq, levels[l - 1], levels[l]);
+  });
+  // 32-term dot products of U(-1,1) values: ~1e-6 absolute.
+  for (int l = 0; l < 4; ++l)
+    expect_close(download(levels[l]), want[l].data, {1e-5, 1e-5}, "level " + std::to_string(l));
+}
+
+class LookupTest : public OpsTest, public ::testing::WithParamInterface<int> {};
+
+TEST_P(LookupTest, VolumeAndOnTheFlyMatchReference) {
+  const int radius = GetParam();
+  const int c = 24, h = 19, w = 23;  // levels 19×23, 9×11, 4×5, 2×2
+  ref::Tensor f1 = random_tensor(1, c, h, w, 61), f2 = random_tensor(1, c, h, w, 62);
+  std::vector<ref::Tensor> volume{ref::correlation_volume(f1, f2)};
+  std::vector<ref::Tensor> fmap2{f2};
+  for (int l = 1; l < 4; ++l) {
+    volume.push_back(ref::avg_pool2x2(volume.back()));
+    fmap2.push_back(ref::avg_pool2x2(fmap2.back()));
+  }
+  // coords1 = grid + flow: integer, fractional, and far outside the image.
+  ref::Tensor coords(1, 2, h, w);
+  std::mt19937 rng(63);
+  std::uniform_real_distribution<float> flow(-6.f, 6.f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const int kind = (y * w + x) % 4;
+      float u = kind == 0 ? std::round(flow(rng)) : flow(rng);
+      float v = kind == 0 ? std::round(flow(rng)) : flow(rng);
+      if (kind == 3) u += (x % 2 ? 40.f : -40.f);
+      coords.at(0, 0, y, x) = float(x) + u;
+      coords.at(0, 1, y, x) = float(y) + v;
+    }
+  ref::Tensor want = ref::corr_lookup(volume, coords, radius);
+
+  DeviceTensor dcoords = upload(coords, "coords"), d1 = upload(f1, "f1");
+  std::vector<DeviceTensor> dvol, dfm;
+  for (int l = 0; l < 4; ++l) {
+    dvol.push_back(upload(volume[l], "vol"));
+    dfm.push_back(upload(fmap2[l], "fm2"));
+  }
+  const int side = 2 * radius + 1;
+  DeviceTensor out_vol = make_tensor(ctx(), 1, 4 * side * side, h, w, "lookup_volume");
+  DeviceTensor out_otf = make_tensor(ctx(), 1, 4 * side * side + 3, h, w, "lookup_otf");
+  run([&](rt::Sequence& seq) {
+    corr_lookup_volume(ctx(), seq, {&dvol[0], &dvol[1], &dvol[2], &dvol[3]}, dcoords, radius,
+                       all_of(out_vol));
+    corr_lookup_on_the_fly(ctx(), seq, d1, {&dfm[0], &dfm[1], &dfm[2], &dfm[3]}, dcoords, radius,
+                           slice(out_otf, 0, 4 * side * side));
+  });
+  // Bilinear weights of O(1) correlation values: a few ulp from the volume; on the fly adds a
+  // 24-term dot product per tap (~1e-6).
+  auto vol = download(out_vol);
+  expect_close(vol, want.data, {2e-6, 2e-6}, "volume lookup");
+  auto otf = download(out_otf);
+  otf.resize(vol.size());
+  expect_close(otf, want.data, {1e-5, 1e-5}, "on-the-fly lookup vs reference");
+  expect_close(otf, vol, {1e-5, 1e-5}, "on-the-fly vs volume");
+}
+
+INSTANTIATE_TEST_SUITE_P(Radii, LookupTest, ::testing::Values(3, 4));
+
+// ---- upsampling and input ------------------------------------------------------------------
+
+TEST_F(OpsTest, ConvexUpsampleMatchesReference) {
+  const int h = 5, w = 7;
+  ref::Tensor flow = random_tensor(1, 2, h, w, 71, -4.f, 4.f);
+  ref::Tensor mask = random_tensor(1, 576, h, w, 72, -3.f, 3.f);
+  ref::Tensor want = ref::convex_upsample(flow, mask);
+  DeviceTensor df = upload(flow, "flow"), dm = upload(mask, "mask");
+  DeviceTensor out = make_tensor(ctx(), 1, 2, 8 * h, 8 * w, "up");
+  run([&](rt::Sequence& seq) { convex_upsample(ctx(), seq, df, dm, out); });
+  // Softmax-weighted sums of values ≤ 32: ~1e-5 absolute.
+  expect_close(download(out), want.data, {3e-5, 1e-5}, "convex");
+}
+
+TEST_F(OpsTest, BilinearUpsampleMatchesReference) {
+  for (auto [h, w] : {std::pair{5, 7}, std::pair{16, 20}}) {
+    ref::Tensor flow = random_tensor(1, 2, h, w, 81, -4.f, 4.f);
+    ref::Tensor want = ref::bilinear_upsample8(flow);
+    DeviceTensor df = upload(flow, "flow"), out = make_tensor(ctx(), 1, 2, 8 * h, 8 * w, "up");
+    run([&](rt::Sequence& seq) { bilinear_upsample8(ctx(), seq, df, out); });
+    // torch and the shader compute the source index in float, the reference in double: the
+    // index (≤ 20) differs by up to 2 ulp ≈ 4e-6, and neighbouring values of 8·flow differ by
+    // up to 64, so 2.6e-4 px can separate them.
+    expect_close(download(out), want.data, {2.6e-4, 0}, "bilinear");
+  }
+}
+
+TEST_F(OpsTest, PrepareImagePadsAndNormalises) {
+  const int h = 13, w = 19;
+  const size_t stride = w * 3 + 5;  // rows padded with junk bytes
+  std::vector<uint8_t> rgb(stride * h, 0xAB);
+  std::mt19937 rng(91);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w * 3; ++x) rgb[y * stride + x] = static_cast<uint8_t>(rng() & 0xff);
+  Pad pad{2, 1, 3, 0};
+  ref::Tensor want = ref::prepare_image(rgb.data(), h, w, stride, pad.top, pad.bottom, pad.left,
+                                        pad.right);
+  std::vector<uint8_t> padded(rgb);
+  padded.resize((padded.size() + 3) / 4 * 4);
+  rt::Buffer bytes = ctx().allocator().create(padded.size(), rt::MemoryKind::kDevice, "rgb");
+  rt::upload(ctx(), bytes, padded.data(), padded.size());
+  DeviceTensor out = make_tensor(ctx(), 2, 3, want.h, want.w, "prepared");
+  // BGR input: the same pixels with R and B swapped must give the same tensor.
+  std::vector<uint8_t> bgr(padded);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) std::swap(bgr[y * stride + x * 3], bgr[y * stride + x * 3 + 2]);
+  rt::Buffer bgr_bytes = ctx().allocator().create(bgr.size(), rt::MemoryKind::kDevice, "bgr");
+  rt::upload(ctx(), bgr_bytes, bgr.data(), bgr.size());
+  run([&](rt::Sequence& seq) {
+    prepare_image(ctx(), seq, {&bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, false}, pad,
+                  out, 0);
+    prepare_image(ctx(), seq, {&bgr_bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, true}, pad,
+                  out, 1);
+  });
+  auto got = download(out);
+  const size_t one = want.size();
+  // The same float expression as torch's 2*(x/255)-1; the driver may divide through a
+  // reciprocal, which costs up to 2 ulp of values ≤ 1 (2.4e-7).
+  expect_close(std::vector<float>(got.begin(), got.begin() + one), want.data, {2.4e-7, 0}, "rgb");
+  expect_close(std::vector<float>(got.begin() + one, got.end()), want.data, {2.4e-7, 0}, "bgr");
+}
+
+}  // namespace
+}  // namespace vkflow::raft
