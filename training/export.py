@@ -10,6 +10,7 @@ one converter); the written file is read back and checked against the checkpoint
 from __future__ import annotations
 
 import argparse
+import pickle
 import sys
 from pathlib import Path
 
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         arch = export(args.checkpoint, args.output, args.fp16)
-    except (OSError, ValueError, KeyError, ImportError) as err:
+    except (OSError, ValueError, KeyError, ImportError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
         print(f"export: error: {err}", file=sys.stderr)
         return 2
     print(f"wrote {args.output} (RAFT {arch})")
