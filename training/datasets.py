@@ -333,13 +333,14 @@ class GeneratedShifts(FlowDataset):
     """A tiny generated set for tests and smoke runs: smooth random textures (periodic) and
     the same texture translated by an integer (u, v), so the GT flow is exact everywhere."""
 
-    def __init__(self, root=None, count: int = 16, size: tuple[int, int] = (64, 64), max_shift: int = 3, blur_sigma: float = 2.0, seed: int = 0, transform=None):
+    def __init__(self, root=None, count: int = 16, size: tuple[int, int] = (64, 64), max_shift: int = 3, blur_sigma: float = 2.0, content_seed: int | None = None, seed: int = 0, transform=None):
         super().__init__(transform, seed)
         self.count, self.size, self.max_shift, self.blur_sigma = count, tuple(size), max_shift, blur_sigma
+        self.content_seed = seed if content_seed is None else content_seed
         self.entries = [(Path(f"generated/{i}"), Path(f"generated/{i}"), None) for i in range(count)]
 
     def load(self, index: int) -> FlowSample:
-        rng = np.random.default_rng([self.seed, 99, index])
+        rng = np.random.default_rng([self.content_seed, 99, index])
         height, width = self.size
         noise = rng.standard_normal((height, width, 3)).astype(np.float32)
         spectrum = np.fft.fft2(noise, axes=(0, 1))

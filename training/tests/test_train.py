@@ -43,14 +43,19 @@ def read_log(path):
 
 
 def test_a_few_hundred_steps_lower_the_training_loss(tmp_path):
-    cfg = tiny_config(tmp_path, "fit")
+    held_out = {"name": "gen", "dataset": "generated", "args": {"count": 4, "size": [48, 48], "max_shift": 2, "content_seed": 7}, "iters": 3}
+    cfg = tiny_config(tmp_path, "fit", "validation.every=150", f"validation.sets={json.dumps([held_out])}")
     train(cfg)
-    losses = [float(r["loss"]) for r in read_log(tmp_path / "fit" / "log.csv")]
+    rows = read_log(tmp_path / "fit" / "log.csv")
+    losses = [float(r["loss"]) for r in rows]
     assert len(losses) == 300
     first, last = np.mean(losses[:20]), np.mean(losses[-20:])
     # Measured 3.6× with this seed; 2.5× leaves room for platform differences while a
     # broken optimiser, loss or data path (≈1×) fails clearly.
     assert first / last > 2.5, (first, last)
+    val = {int(r["step"]): float(r["val_gen_epe"]) for r in rows if r["val_gen_epe"]}
+    assert sorted(val) == [150, 300]
+    assert val[300] < 2.0, "held-out EPE: shifts are up to 2√2 px, so a learnt net beats ~2"
 
 
 def test_resume_gives_the_parameters_of_an_uninterrupted_run(tmp_path):
