@@ -44,8 +44,14 @@ def load_safetensors(path: str | Path) -> dict[str, torch.Tensor]:
     return {name: torch.as_tensor(value) for name, value in tensors.items()}
 
 
+def load_trusted(path: str | Path, map_location="cpu"):
+    """torch.load of a checkpoint this package wrote. Newer PyTorch defaults to
+    weights_only=True, which rejects the scheduler state older versions pickled."""
+    return torch.load(str(path), map_location=map_location, weights_only=False)
+
+
 def load_training_checkpoint(path: str | Path) -> dict[str, torch.Tensor]:
-    state = torch.load(str(path), map_location="cpu")
+    state = load_trusted(path)
     if isinstance(state, dict) and "model" in state:
         state = state["model"]
     return {k[len("module.") :] if k.startswith("module.") else k: v for k, v in state.items()}

@@ -274,7 +274,7 @@ def train(cfg: dict, resume: bool = False) -> dict:
     start = 0
     checkpoint_path = out / "checkpoint.pt"
     if resume and checkpoint_path.exists():
-        state = torch.load(checkpoint_path, map_location=device)
+        state = models.load_trusted(checkpoint_path, map_location=device)
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])

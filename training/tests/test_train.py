@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from training.config import load_config
+from training.models import load_trusted
 from training.train import train
 
 from .conftest import REPO
@@ -65,11 +66,11 @@ def test_resume_gives_the_parameters_of_an_uninterrupted_run(tmp_path):
     parts = tiny_config(tmp_path, "parts", *overrides, "stop_after=6")
     train(parts)
     assert not (tmp_path / "parts" / "final.pt").exists()
-    assert torch.load(tmp_path / "parts" / "checkpoint.pt")["step"] == 6
+    assert load_trusted(tmp_path / "parts" / "checkpoint.pt")["step"] == 6
     resumed = tiny_config(tmp_path, "parts", *overrides)
     train(resumed, resume=True)
-    a = torch.load(tmp_path / "whole" / "final.pt")["model"]
-    b = torch.load(tmp_path / "parts" / "final.pt")["model"]
+    a = load_trusted(tmp_path / "whole" / "final.pt")["model"]
+    b = load_trusted(tmp_path / "parts" / "final.pt")["model"]
     assert a.keys() == b.keys()
     for name in a:
         # Same ops in the same order on one thread: bit-identical, not just close.
@@ -97,12 +98,12 @@ def test_two_cpu_processes_hold_identical_parameters(tmp_path):
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={free_port()}", "--redirects=2", "--tee=2", "-m", "training.train", "--config", str(cfg_path), "--set", "device=cpu"]
     result = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
-    rank0 = torch.load(tmp_path / "ddp" / "params_rank0.pt")
-    rank1 = torch.load(tmp_path / "ddp" / "params_rank1.pt")
-    initial = torch.load(tmp_path / "ddp" / "final.pt")["model"]
+    rank0 = load_trusted(tmp_path / "ddp" / "params_rank0.pt")
+    rank1 = load_trusted(tmp_path / "ddp" / "params_rank1.pt")
+    saved = load_trusted(tmp_path / "ddp" / "final.pt")["model"]
     for name in rank0:
         assert torch.equal(rank0[name], rank1[name]), name
-        assert torch.equal(rank0[name], initial[name])
+        assert torch.equal(rank0[name], saved[name])
     start = __import__("training.tests.tiny", fromlist=["x"]).tiny_flow_net().state_dict()
     assert any(not torch.equal(start[n], rank0[n]) for n in start), "the ranks must have trained"
 
