@@ -1,1 +1,2 @@
-# Benchmarks are added here as they are written.
+add_executable(vkflow_micro_bench micro_bench.cpp)
+target_link_libraries(vkflow_micro_bench PRIVATE vkflow_raft vkflow_warnings)

@@ -46,20 +46,15 @@ DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std
 
 int conv_out_size(int in, int k, int stride, int pad) { return (in + 2 * pad - k) / stride + 1; }
 
-ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride,
-                               int out_c) {
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride) {
   (void)device;  // one table for now; per-device tables go here once measured
+  (void)kh;
+  (void)kw;
+  // Measured on lavapipe (vkflow_micro_bench): 16 pixels x 4 channels beats 8x4 by 20-25 %.
+  // More output channels per invocation (oc_vecs > 1) made LLVM compile for 25 s a pipeline.
   ConvTiling t;
-  if (kh == 1 && kw == 1) {
-    t.pixels = 8;
-    t.oc_vecs = out_c >= 16 ? 4 : 1;
-  } else if (stride == 2) {
-    t.pixels = 4;
-    t.oc_vecs = 1;
-  } else {
-    t.pixels = 8;
-    t.oc_vecs = out_c >= 8 ? 2 : 1;
-  }
+  t.pixels = stride == 1 ? 16 : 8;
+  t.oc_vecs = 1;
   return t;
 }
 
@@ -81,7 +76,7 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
   conv.pad_y = pad_y;
   conv.pad_x = pad_x;
   conv.activation = activation;
-  conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride, out_c);
+  conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride);
 
   const int oc_per_group = 4 * static_cast<int>(conv.tiling.oc_vecs);
   const int blocks = (out_c + oc_per_group - 1) / oc_per_group * static_cast<int>(conv.tiling.oc_vecs);

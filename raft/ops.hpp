@@ -43,8 +43,7 @@ struct ConvTiling {
   uint32_t oc_vecs = 1;
   uint32_t workgroup = 64;
 };
-ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride,
-                               int out_c);
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride);
 
 // Conv weights on the device, repacked as vec4 over output channels for the tiling.
 struct DeviceConv {

@@ -1,0 +1,109 @@
+// Micro-benchmark: the device's FMA peak and conv2d throughput at RAFT shapes, in one run.
+// Prints GFLOP/s and the fraction of peak for each conv tiling, from GPU timestamps.
+//   vkflow_micro_bench [--repeats N]
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "raft/ops.hpp"
+#include "runtime/transfer.hpp"
+#include "vkflow_spirv.hpp"
+
+using namespace vkflow;
+
+namespace {
+
+// Median GPU milliseconds of `repeats` submissions of one recorded sequence.
+template <class Record>
+double time_ms(rt::Context& ctx, int repeats, Record&& record) {
+  rt::Sequence seq(ctx);
+  seq.begin();
+  seq.begin_label("work");
+  record(seq);
+  seq.end_label();
+  seq.end();
+  seq.submit_and_wait();  // warm-up: pipeline compilation happens at the first dispatch
+  std::vector<double> ms;
+  for (int i = 0; i < repeats; ++i) {
+    seq.submit_and_wait();
+    ms.push_back(seq.timings().at(0).milliseconds);
+  }
+  std::sort(ms.begin(), ms.end());
+  return ms[ms.size() / 2];
+}
+
+double fma_peak_gflops(rt::Context& ctx, int repeats) {
+  constexpr uint32_t kInvocations = 64 * 1024, kIterations = 2048;
+  rt::Buffer sink = ctx.allocator().create(kInvocations * 16, rt::MemoryKind::kDevice, "sink");
+  const auto& p = ctx.pipelines().get({"fma_peak", shaders::spirv_fma_peak(), 1, 8, {64, 1, 1}, {}});
+  struct {
+    uint32_t iterations;
+    float seed;
+  } push{kIterations, 0.5f};
+  const double ms = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
+    seq.dispatch(p, {rt::out(sink)}, rt::Sequence::bytes_of(push), {kInvocations / 64, 1, 1});
+  });
+  const double flops = 2.0 * 4 * 8 * double(kIterations) * kInvocations;  // 8 vec4 FMA chains
+  return flops / (ms * 1e6);
+}
+
+struct ConvShape {
+  const char* name;
+  int in_c, out_c, h, w, k;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int repeats = 5;
+  for (int i = 1; i < argc; ++i)
+    if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc) repeats = std::atoi(argv[++i]);
+
+  auto created = rt::Context::create();
+  if (!created.ok()) {
+    std::fprintf(stderr, "vkflow_micro_bench: %s\n", created.error().message.c_str());
+    return 1;
+  }
+  rt::Context& ctx = **created;
+  std::printf("device: %s\n", ctx.info().describe().c_str());
+
+  auto result = capture([&] {
+    const double peak = fma_peak_gflops(ctx, repeats);
+    std::printf("fma peak: %.1f GFLOP/s\n", peak);
+
+    // RAFT-large at 440x1024 (1/8 grid 55x128): the motion encoder's 3x3 and the 1x1 corr conv.
+    const ConvShape shapes[] = {{"conv3x3 256->192 @55x128", 256, 192, 55, 128, 3},
+                                {"conv1x1 324->256 @55x128", 324, 256, 55, 128, 1}};
+    const raft::ConvTiling tilings[] = {{4, 1, 64}, {8, 1, 64}, {16, 1, 64}, {8, 1, 32}, {16, 1, 128}};
+    for (const auto& s : shapes) {
+      auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
+      auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * s.k * s.k, 0.01f);
+      raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, s.h, s.w, "in");
+      rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
+      raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
+      const double flops = 2.0 * s.out_c * s.in_c * s.k * s.k * s.h * s.w;
+      const auto def = raft::default_conv_tiling(ctx.info(), s.k, s.k, 1);
+      for (const auto& t : tilings) {
+        raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, 1,
+                                                s.k / 2, s.k / 2, raft::Activation::kRelu, "bench", &t);
+        const double ms = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
+          raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
+        });
+        const double gflops = flops / (ms * 1e6);
+        const bool is_default = t.pixels == def.pixels && t.oc_vecs == def.oc_vecs &&
+                                t.workgroup == def.workgroup;
+        std::printf("%s  tiling %2ux%u wg %3u: %8.2f ms  %6.1f GFLOP/s  %5.1f%% of peak%s\n",
+                    s.name, t.pixels, 4 * t.oc_vecs, t.workgroup, ms, gflops,
+                    100.0 * gflops / peak, is_default ? "  (default)" : "");
+      }
+    }
+  });
+  if (!result.ok()) {
+    std::fprintf(stderr, "vkflow_micro_bench: %s\n", result.error().message.c_str());
+    return 1;
+  }
+  return 0;
+}

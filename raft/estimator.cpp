@@ -1,0 +1,440 @@
+#include "raft/estimator.hpp"
+
+#include <cstring>
+#include <functional>
+
+#include "runtime/transfer.hpp"
+
+namespace vkflow::raft {
+
+const char* to_string(CorrMode mode) {
+  switch (mode) {
+    case CorrMode::kAuto: return "auto";
+    case CorrMode::kVolume: return "volume";
+    case CorrMode::kOnTheFly: return "onthefly";
+  }
+  return "?";
+}
+
+Pad padding_for(int height, int width, PadMode mode) {
+  const int pad_h = (8 - height % 8) % 8, pad_w = (8 - width % 8) % 8;
+  Pad p;
+  p.left = pad_w / 2;
+  p.right = pad_w - p.left;
+  if (mode == PadMode::kKittiBottom) {
+    p.top = 0;
+    p.bottom = pad_h;
+  } else {
+    p.top = pad_h / 2;
+    p.bottom = pad_h - p.top;
+  }
+  return p;
+}
+
+namespace {
+
+// A device tensor the host fills or reads every frame. On unified memory the device buffer is
+// mapped; otherwise a staging buffer is copied inside the recorded sequence.
+struct HostLink {
+  DeviceTensor device;
+  rt::Buffer staging;
+  void* host() const { return device.buffer.mapped() ? device.buffer.mapped() : staging.mapped(); }
+};
+
+HostLink make_link(rt::Context& ctx, int n, int c, int h, int w, const std::string& name) {
+  HostLink link;
+  link.device = make_tensor(ctx, n, c, h, w, name);
+  if (!link.device.buffer.mapped())
+    link.staging = ctx.allocator().create(link.device.buffer.size(), rt::MemoryKind::kStaging,
+                                          name + ".staging");
+  return link;
+}
+
+uint64_t volume_bytes(int h8, int w8) {
+  const uint64_t pixels = uint64_t(h8) * w8;
+  return pixels * pixels * sizeof(float);
+}
+
+}  // namespace
+
+struct Estimator::Workspace {
+  int height = 0, width = 0;  // input size
+  Pad pad;
+  int padded_h = 0, padded_w = 0, h8 = 0, w8 = 0;
+  CorrMode mode = CorrMode::kVolume;
+  int recorded_iterations = -1;
+  bool recorded_full = false;
+
+  // Raw 8-bit images (rows tightly packed, padded to a whole number of 32-bit words).
+  HostLink image_bytes[2];
+  // Coords1 and flow at the start of the loop (zero or warm start), written by the host.
+  HostLink init_coords, init_flow;
+  HostLink flow_low_out, flow_up_out;
+
+  std::map<std::string, DeviceTensor> tensors;
+  rt::Sequence* seq = nullptr;
+  std::unique_ptr<rt::Sequence> sequence;
+
+  DeviceTensor& tensor(rt::Context& ctx, const std::string& name, int n, int c, int h, int w) {
+    auto it = tensors.find(name);
+    if (it != tensors.end()) {
+      const DeviceTensor& t = it->second;
+      if (t.n == n && t.c == c && t.h == h && t.w == w) return it->second;
+      tensors.erase(it);
+    }
+    return tensors.emplace(name, make_tensor(ctx, n, c, h, w, name)).first->second;
+  }
+};
+
+Estimator::Estimator(std::shared_ptr<const Model> model) : model_(std::move(model)) {}
+Estimator::~Estimator() = default;
+
+CorrMode Estimator::resolve_corr_mode(int height, int width, CorrMode requested) const {
+  if (requested != CorrMode::kAuto) return requested;
+  const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
+  const auto& info = model_->context().info();
+  const uint64_t bytes = volume_bytes(h8, w8);
+  // The volume must fit one storage binding, and all four levels (≈ 4/3 of level 0) should
+  // leave most of the device's memory to everything else.
+  const bool fits = bytes <= info.max_storage_buffer_range &&
+                    (info.device_local_heap_bytes == 0 ||
+                     bytes * 4 / 3 <= info.device_local_heap_bytes / 4);
+  return fits ? CorrMode::kVolume : CorrMode::kOnTheFly;
+}
+
+void Estimator::prepare(int height, int width, const EstimateOptions& options, CorrMode mode) {
+  rt::Context& ctx = model_->context();
+  if (ws_ && ws_->height == height && ws_->width == width && ws_->mode == mode &&
+      padding_for(height, width, options.pad).top == ws_->pad.top)
+    return;
+  if (mode == CorrMode::kVolume) {
+    const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
+    const uint64_t bytes = volume_bytes(h8, w8);
+    const uint64_t limit = ctx.info().max_storage_buffer_range;
+    if (bytes > limit)
+      fail(ErrorCode::kTooLarge,
+           "a " + std::to_string(width) + "x" + std::to_string(height) +
+               " input needs a correlation volume of " + std::to_string(bytes >> 20) +
+               " MiB but the device binds at most " + std::to_string(limit >> 20) +
+               " MiB per buffer; use on-the-fly correlation (--corr onthefly)");
+  }
+  auto ws = std::make_unique<Workspace>();
+  ws->height = height;
+  ws->width = width;
+  ws->mode = mode;
+  ws->pad = padding_for(height, width, options.pad);
+  ws->padded_h = height + ws->pad.top + ws->pad.bottom;
+  ws->padded_w = width + ws->pad.left + ws->pad.right;
+  ws->h8 = ws->padded_h / 8;
+  ws->w8 = ws->padded_w / 8;
+  const int words = (width * 3 * height + 3) / 4;
+  for (int i = 0; i < 2; ++i)
+    ws->image_bytes[i] = make_link(ctx, 1, 1, 1, words, "image" + std::to_string(i + 1) + ".bytes");
+  ws->init_coords = make_link(ctx, 1, 2, ws->h8, ws->w8, "coords1.init");
+  ws->init_flow = make_link(ctx, 1, 2, ws->h8, ws->w8, "flow.init");
+  ws->flow_low_out = make_link(ctx, 1, 2, ws->h8, ws->w8, "flow_low");
+  ws->flow_up_out = make_link(ctx, 1, 2, ws->padded_h, ws->padded_w, "flow_up");
+  ws->sequence = std::make_unique<rt::Sequence>(ctx);
+  ws_ = std::move(ws);
+}
+
+namespace {
+
+// Records one encoder: stem, three stages of two residual blocks, final 1×1.
+class EncoderRecorder {
+ public:
+  EncoderRecorder(rt::Context& ctx, rt::Sequence& seq,
+                  std::function<DeviceTensor&(const std::string&, int, int, int, int)> tensor)
+      : ctx_(ctx), seq_(seq), tensor_(std::move(tensor)) {}
+
+  // conv, then (instance norm + optional ReLU) when the encoder normalises that way.
+  DeviceTensor& conv_norm(const Encoder& e, const DeviceConv& conv, const DeviceTensor& x,
+                          const std::string& name, bool relu) {
+    const int oh = conv_out_size(x.h, conv.kh, conv.stride, conv.pad_y);
+    const int ow = conv_out_size(x.w, conv.kw, conv.stride, conv.pad_x);
+    DeviceTensor& y = tensor_(name, x.n, conv.out_c, oh, ow);
+    conv2d(ctx_, seq_, conv, {all_of(x)}, all_of(y));
+    if (e.norm == EncoderNorm::kInstance) instance_norm(ctx_, seq_, y, relu);
+    return y;
+  }
+
+  DeviceTensor& run(const Encoder& e, const DeviceTensor& image, const std::string& prefix) {
+    const DeviceTensor* x = &conv_norm(e, e.stem, image, prefix + ".stem", true);
+    for (size_t b = 0; b < e.blocks.size(); ++b) {
+      const ResidualBlock& block = e.blocks[b];
+      const std::string name = prefix + ".block" + std::to_string(b);
+      const DeviceTensor* y = x;
+      for (size_t c = 0; c < block.convs.size(); ++c)
+        y = &conv_norm(e, block.convs[c], *y, name + ".conv" + std::to_string(c), true);
+      const DeviceTensor* skip = x;
+      if (block.has_skip) skip = &conv_norm(e, block.skip, *x, name + ".skip", false);
+      DeviceTensor& out = tensor_(name + ".out", y->n, y->c, y->h, y->w);
+      add_relu(ctx_, seq_, *skip, *y, out);
+      x = &out;
+    }
+    DeviceTensor& out = tensor_(prefix + ".out", x->n, e.output.out_c, x->h, x->w);
+    conv2d(ctx_, seq_, e.output, {all_of(*x)}, all_of(out));
+    return out;
+  }
+
+ private:
+  rt::Context& ctx_;
+  rt::Sequence& seq_;
+  std::function<DeviceTensor&(const std::string&, int, int, int, int)> tensor_;
+};
+
+void copy_in(rt::Sequence& seq, const HostLink& link) {
+  if (link.staging.valid()) seq.copy(link.staging, link.device.buffer, link.device.buffer.size());
+}
+void copy_out(rt::Sequence& seq, const HostLink& link) {
+  if (link.staging.valid()) seq.copy(link.device.buffer, link.staging, link.device.buffer.size());
+}
+
+}  // namespace
+
+void Estimator::record(const EstimateOptions& options, CorrMode mode) {
+  rt::Context& ctx = model_->context();
+  Workspace& ws = *ws_;
+  const ModelConfig& cfg = model_->config();
+  rt::Sequence& seq = *ws.sequence;
+  auto tensor = [&](const std::string& name, int n, int c, int h, int w) -> DeviceTensor& {
+    return ws.tensor(ctx, name, n, c, h, w);
+  };
+  const int h8 = ws.h8, w8 = ws.w8;
+  const size_t plane8 = size_t(h8) * w8;
+
+  seq.begin();
+  for (const auto* link : {&ws.image_bytes[0], &ws.image_bytes[1], &ws.init_coords, &ws.init_flow})
+    copy_in(seq, *link);
+
+  // Feature encoder on both images as one batch; context encoder on image 1.
+  seq.begin_label("encoders");
+  DeviceTensor& images = tensor("images", 2, 3, ws.padded_h, ws.padded_w);
+  DeviceTensor& image1 = tensor("image1", 1, 3, ws.padded_h, ws.padded_w);
+  for (int i = 0; i < 2; ++i) {
+    ImageUpload up{&ws.image_bytes[i].device.buffer, uint32_t(ws.height), uint32_t(ws.width),
+                   uint32_t(ws.width * 3), 0, false};
+    prepare_image(ctx, seq, up, ws.pad, images, i);
+    if (i == 0) prepare_image(ctx, seq, up, ws.pad, image1, 0);
+  }
+  EncoderRecorder encoders(ctx, seq, tensor);
+  DeviceTensor& fmaps = encoders.run(model_->feature_encoder(), images, "fnet");
+  DeviceTensor& ctx_out = encoders.run(model_->context_encoder(), image1, "cnet");
+  seq.end_label();
+
+  // hidden = tanh(first hidden_dim channels), context = relu(the rest).
+  DeviceTensor& hidden = tensor("hidden", 1, cfg.hidden_dim, h8, w8);
+  DeviceTensor& context = tensor("context", 1, cfg.context_dim, h8, w8);
+  tanh_of(ctx, seq, {&ctx_out, 0}, {&hidden, 0}, cfg.hidden_dim * plane8);
+  relu_of(ctx, seq, {&ctx_out, cfg.hidden_dim * plane8}, {&context, 0}, cfg.context_dim * plane8);
+
+  // Correlation: split the feature batch, then the volume pyramid or the pooled fmap2.
+  seq.begin_label("correlation");
+  const int fdim = cfg.feature_dim;
+  DeviceTensor& fmap1 = tensor("fmap1", 1, fdim, h8, w8);
+  DeviceTensor& fmap2 = tensor("fmap2", 1, fdim, h8, w8);
+  const uint64_t fbytes = uint64_t(fdim) * plane8 * sizeof(float);
+  seq.copy(fmaps.buffer, fmap1.buffer, fbytes, 0, 0);
+  seq.copy(fmaps.buffer, fmap2.buffer, fbytes, fbytes, 0);
+  std::array<const DeviceTensor*, 4> pyramid{};
+  if (mode == CorrMode::kVolume) {
+    DeviceTensor* level = &tensor("corr0", int(plane8), 1, h8, w8);
+    correlation_volume(ctx, seq, fmap1, fmap2, *level);
+    pyramid[0] = level;
+    for (int l = 1; l < cfg.corr_levels; ++l) {
+      DeviceTensor& next = tensor("corr" + std::to_string(l), int(plane8), 1, level->h / 2, level->w / 2);
+      avg_pool2x2(ctx, seq, *level, next);
+      pyramid[l] = &next;
+      level = &next;
+    }
+  } else {
+    pyramid[0] = &fmap2;
+    const DeviceTensor* level = &fmap2;
+    for (int l = 1; l < cfg.corr_levels; ++l) {
+      DeviceTensor& next = tensor("fmap2_" + std::to_string(l), 1, fdim, level->h / 2, level->w / 2);
+      avg_pool2x2(ctx, seq, *level, next);
+      pyramid[l] = &next;
+      level = &next;
+    }
+  }
+  seq.end_label();
+
+  // The iteration state: coords1, and the motion features whose last two channels hold the
+  // current flow (coords1 - coords0), as the motion encoder's output concatenation wants.
+  const UpdateBlock& ub = model_->update_block();
+  const int motion_dim = cfg.motion_dim();
+  DeviceTensor& coords1 = tensor("coords1", 1, 2, h8, w8);
+  DeviceTensor& motion = tensor("motion", 1, motion_dim, h8, w8);
+  const ChannelSlice flow_slice = slice(motion, motion_dim - 2, 2);
+  seq.copy(ws.init_coords.device.buffer, coords1.buffer, coords1.buffer.size());
+  seq.copy(ws.init_flow.device.buffer, motion.buffer, 2 * plane8 * sizeof(float), 0,
+           (motion_dim - 2) * plane8 * sizeof(float));
+
+  DeviceTensor& corr = tensor("corr_features", 1, cfg.corr_channels(), h8, w8);
+  DeviceTensor& zr = tensor("gru.zr", 1, 2 * cfg.hidden_dim, h8, w8);
+  DeviceTensor& rh = tensor("gru.rh", 1, cfg.hidden_dim, h8, w8);
+  DeviceTensor& q = tensor("gru.q", 1, cfg.hidden_dim, h8, w8);
+  DeviceTensor& delta = tensor("delta", 1, 2, h8, w8);
+  std::vector<DeviceTensor*> corr_feats;
+  for (size_t i = 0; i < ub.corr_convs.size(); ++i)
+    corr_feats.push_back(&tensor("motion.corr" + std::to_string(i), 1, ub.corr_convs[i].out_c, h8, w8));
+  DeviceTensor& flo1 = tensor("motion.flow1", 1, ub.flow_conv1.out_c, h8, w8);
+  DeviceTensor& flo2 = tensor("motion.flow2", 1, ub.flow_conv2.out_c, h8, w8);
+  DeviceTensor& head = tensor("flow_head", 1, ub.flow_head1.out_c, h8, w8);
+  const size_t hd_elems = cfg.hidden_dim * plane8;
+
+  for (int it = 0; it < options.iterations; ++it) {
+    seq.begin_label("iteration " + std::to_string(it + 1));
+    if (mode == CorrMode::kVolume)
+      corr_lookup_volume(ctx, seq, pyramid, coords1, cfg.corr_radius, all_of(corr));
+    else
+      corr_lookup_on_the_fly(ctx, seq, fmap1, pyramid, coords1, cfg.corr_radius, all_of(corr));
+
+    // Motion encoder.
+    const DeviceTensor* c = &corr;
+    for (size_t i = 0; i < ub.corr_convs.size(); ++i) {
+      conv2d(ctx, seq, ub.corr_convs[i], {all_of(*c)}, all_of(*corr_feats[i]));
+      c = corr_feats[i];
+    }
+    conv2d(ctx, seq, ub.flow_conv1, {flow_slice}, all_of(flo1));
+    conv2d(ctx, seq, ub.flow_conv2, {all_of(flo1)}, all_of(flo2));
+    conv2d(ctx, seq, ub.motion_conv, {all_of(*c), all_of(flo2)}, slice(motion, 0, motion_dim - 2));
+
+    // GRU over x = [context, motion].
+    for (const auto& pass : ub.gru) {
+      conv2d(ctx, seq, pass.zr, {all_of(hidden), all_of(context), all_of(motion)}, all_of(zr));
+      multiply(ctx, seq, {&zr, hd_elems}, {&hidden, 0}, {&rh, 0}, hd_elems);
+      conv2d(ctx, seq, pass.q, {all_of(rh), all_of(context), all_of(motion)}, all_of(q));
+      gru_update(ctx, seq, {&zr, 0}, {&q, 0}, {&hidden, 0}, hd_elems);
+    }
+
+    // Flow head and coordinate update (which also refreshes the flow channels of `motion`).
+    conv2d(ctx, seq, ub.flow_head1, {all_of(hidden)}, all_of(head));
+    conv2d(ctx, seq, ub.flow_head2, {all_of(head)}, all_of(delta));
+    update_coords(ctx, seq, delta, coords1, flow_slice);
+    seq.end_label();
+  }
+
+  DeviceTensor& flow_low = ws.flow_low_out.device;
+  seq.copy(motion.buffer, flow_low.buffer, 2 * plane8 * sizeof(float),
+           (motion_dim - 2) * plane8 * sizeof(float), 0);
+  copy_out(seq, ws.flow_low_out);
+
+  if (options.full_resolution) {
+    // The mask never feeds back into the loop, so it is computed once, after the last iteration.
+    seq.begin_label("upsampling");
+    DeviceTensor& flow_up = ws.flow_up_out.device;
+    if (cfg.convex_upsampling) {
+      const MaskHead& mh = model_->mask_head();
+      DeviceTensor& m1 = tensor("mask.hidden", 1, mh.conv1.out_c, h8, w8);
+      DeviceTensor& mask = tensor("mask", 1, mh.conv2.out_c, h8, w8);
+      conv2d(ctx, seq, mh.conv1, {all_of(hidden)}, all_of(m1));
+      conv2d(ctx, seq, mh.conv2, {all_of(m1)}, all_of(mask));
+      convex_upsample(ctx, seq, flow_low, mask, flow_up);
+    } else {
+      bilinear_upsample8(ctx, seq, flow_low, flow_up);
+    }
+    seq.end_label();
+    copy_out(seq, ws.flow_up_out);
+  }
+  seq.end();
+  ws.recorded_iterations = options.iterations;
+  ws.recorded_full = options.full_resolution;
+}
+
+Result<FlowResult> Estimator::estimate(const HostImage& image1, const HostImage& image2,
+                                       const EstimateOptions& options) {
+  return capture([&] {
+    for (const HostImage* im : {&image1, &image2}) {
+      if (!im->data) fail(ErrorCode::kInvalidArgument, "image data is null");
+      if (im->width < kMinInputSide || im->height < kMinInputSide)
+        fail(ErrorCode::kInvalidArgument,
+             "image is " + std::to_string(im->width) + "x" + std::to_string(im->height) +
+                 "; RAFT needs at least " + std::to_string(kMinInputSide) + "x" +
+                 std::to_string(kMinInputSide) + " (smaller inputs make a 1-pixel pyramid level)");
+      if (im->row_stride != 0 && im->row_stride < size_t(im->width) * 3)
+        fail(ErrorCode::kInvalidArgument, "image row stride is smaller than width * 3");
+    }
+    if (image1.width != image2.width || image1.height != image2.height)
+      fail(ErrorCode::kInvalidArgument,
+           "the two images differ in size: " + std::to_string(image1.width) + "x" +
+               std::to_string(image1.height) + " and " + std::to_string(image2.width) + "x" +
+               std::to_string(image2.height));
+    if (options.iterations < 1 || options.iterations > 1000)
+      fail(ErrorCode::kInvalidArgument, "iterations must be between 1 and 1000");
+
+    const int h = image1.height, w = image1.width;
+    const CorrMode mode = resolve_corr_mode(h, w, options.corr);
+    prepare(h, w, options, mode);
+    Workspace& ws = *ws_;
+    const size_t plane8 = size_t(ws.h8) * ws.w8;
+    if (!options.flow_init.empty() && options.flow_init.size() != 2 * plane8)
+      fail(ErrorCode::kInvalidArgument,
+           "warm-start flow has " + std::to_string(options.flow_init.size()) +
+               " values; expected 2 x " + std::to_string(ws.w8) + " x " + std::to_string(ws.h8));
+    if (ws.recorded_iterations != options.iterations || ws.recorded_full != options.full_resolution)
+      record(options, mode);
+
+    // Host inputs: the raw pixels (BGR swapped to RGB here, tightly packed), the start state.
+    for (int i = 0; i < 2; ++i) {
+      const HostImage& im = i == 0 ? image1 : image2;
+      const size_t stride = im.row_stride ? im.row_stride : size_t(w) * 3;
+      auto* dst = static_cast<uint8_t*>(ws.image_bytes[i].host());
+      for (int y = 0; y < h; ++y) {
+        const uint8_t* src = im.data + y * stride;
+        uint8_t* row = dst + size_t(y) * w * 3;
+        if (!im.bgr) {
+          std::memcpy(row, src, size_t(w) * 3);
+        } else {
+          for (int x = 0; x < w; ++x) {
+            row[3 * x] = src[3 * x + 2];
+            row[3 * x + 1] = src[3 * x + 1];
+            row[3 * x + 2] = src[3 * x];
+          }
+        }
+      }
+    }
+    auto* coords = static_cast<float*>(ws.init_coords.host());
+    auto* flow0 = static_cast<float*>(ws.init_flow.host());
+    for (int y = 0; y < ws.h8; ++y)
+      for (int x = 0; x < ws.w8; ++x) {
+        const size_t p = size_t(y) * ws.w8 + x;
+        const float u = options.flow_init.empty() ? 0.f : options.flow_init[2 * p];
+        const float v = options.flow_init.empty() ? 0.f : options.flow_init[2 * p + 1];
+        coords[p] = float(x) + u;
+        coords[plane8 + p] = float(y) + v;
+        flow0[p] = u;
+        flow0[plane8 + p] = v;
+      }
+
+    ws.sequence->submit_and_wait();
+
+    FlowResult r;
+    r.width = w;
+    r.height = h;
+    r.corr_used = mode;
+    r.low_width = ws.w8;
+    r.low_height = ws.h8;
+    r.timings = ws.sequence->timings();
+    const auto* low = static_cast<const float*>(ws.flow_low_out.host());
+    r.flow_low.resize(2 * plane8);
+    for (size_t p = 0; p < plane8; ++p) {
+      r.flow_low[2 * p] = low[p];
+      r.flow_low[2 * p + 1] = low[plane8 + p];
+    }
+    if (options.full_resolution) {
+      const auto* up = static_cast<const float*>(ws.flow_up_out.host());
+      const size_t plane = size_t(ws.padded_h) * ws.padded_w;
+      r.flow.resize(size_t(2) * h * w);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const size_t src = size_t(y + ws.pad.top) * ws.padded_w + (x + ws.pad.left);
+          r.flow[2 * (size_t(y) * w + x)] = up[src];
+          r.flow[2 * (size_t(y) * w + x) + 1] = up[plane + src];
+        }
+    }
+    return r;
+  });
+}
+
+}  // namespace vkflow::raft

@@ -1,0 +1,81 @@
+// RAFT's modules on the device, built once from loaded weights and shared (read-only) by every
+// estimator that runs on the same context.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "raft/ops.hpp"
+#include "raft/weights.hpp"
+
+namespace vkflow::raft {
+
+struct ModelConfig {
+  Arch arch = Arch::kSmall;
+  int hidden_dim = 96, context_dim = 64;
+  int corr_levels = 4, corr_radius = 3;
+  int feature_dim = 128;
+  bool convex_upsampling = false;  // large: learned mask; small: bilinear ×8
+  static ModelConfig for_arch(Arch arch);
+  int corr_channels() const { return corr_levels * (2 * corr_radius + 1) * (2 * corr_radius + 1); }
+  int motion_dim() const { return arch == Arch::kLarge ? 128 : 82; }
+};
+
+// How an encoder normalises after each conv.
+enum class EncoderNorm { kInstance, kFoldedOrNone };
+
+// One residual block: large = two 3×3 convs; small = bottleneck 1×1, 3×3, 1×1.
+struct ResidualBlock {
+  std::vector<DeviceConv> convs;  // the main path, in order; the first strided conv carries the stride
+  bool has_skip = false;          // a 1×1 strided projection of the input
+  DeviceConv skip;
+  int out_c = 0, stride = 1;
+};
+
+struct Encoder {
+  EncoderNorm norm = EncoderNorm::kInstance;
+  DeviceConv stem;  // 7×7 stride 2
+  std::vector<ResidualBlock> blocks;
+  DeviceConv output;  // 1×1, no norm
+};
+
+struct UpdateBlock {
+  // Motion encoder.
+  std::vector<DeviceConv> corr_convs;  // small: 1×1; large: 1×1 then 3×3
+  DeviceConv flow_conv1, flow_conv2, motion_conv;
+  // GRU: one pass (small, 3×3) or two (large, 1×5 then 5×1). z and r share one conv.
+  struct GruPass {
+    DeviceConv zr, q;
+  };
+  std::vector<GruPass> gru;
+  DeviceConv flow_head1, flow_head2;
+};
+
+struct MaskHead {
+  DeviceConv conv1, conv2;  // conv2 weights carry RAFT's ×0.25 (exact: a power of two)
+};
+
+class Model {
+ public:
+  // Uploads every conv of `weights` to the context's device.
+  static Result<std::shared_ptr<const Model>> create(std::shared_ptr<rt::Context> context,
+                                                     const Weights& weights);
+
+  rt::Context& context() const { return *context_; }
+  const std::shared_ptr<rt::Context>& context_ptr() const { return context_; }
+  const ModelConfig& config() const { return config_; }
+  const Encoder& feature_encoder() const { return feature_; }
+  const Encoder& context_encoder() const { return context_enc_; }
+  const UpdateBlock& update_block() const { return update_; }
+  const MaskHead& mask_head() const { return mask_; }
+
+ private:
+  Model() = default;
+  std::shared_ptr<rt::Context> context_;
+  ModelConfig config_;
+  Encoder feature_, context_enc_;
+  UpdateBlock update_;
+  MaskHead mask_;
+};
+
+}  // namespace vkflow::raft
