@@ -1,4 +1,4 @@
-#include "runtime/error.hpp"
+#include "vkflow/error.hpp"
 
 namespace vkflow {
 

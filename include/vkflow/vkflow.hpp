@@ -1,0 +1,195 @@
+// vkflow's C++ API: dense optical flow (RAFT) on any Vulkan device.
+//
+// An Engine holds one model's weights on one device and is shared by any number of Sessions,
+// one per camera stream. A Session owns its buffers and warm-start state; after the first frame
+// of a given size it allocates nothing. Sessions of one engine may run on different threads at
+// the same time; one session is used by one thread at a time.
+//
+// Errors: every function returns a Result / Status carrying an ErrorCode and a message. No
+// exception leaves the library and nothing in it aborts or exits.
+#pragma once
+
+#include <vulkan/vulkan.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "vkflow/error.hpp"
+
+namespace vkflow {
+
+// The library's semantic version (one place: the top-level CMakeLists.txt).
+struct Version {
+  int major, minor, patch;
+};
+Version version();
+const char* version_string();
+
+struct DeviceDescription {
+  uint32_t index = 0;
+  std::string name;
+  std::string uuid;  // 32 hex digits
+  bool is_cpu = false;
+  uint64_t max_storage_buffer_bytes = 0;
+  uint64_t device_memory_bytes = 0;
+  std::string summary;  // one line for logs
+};
+
+// Lists the Vulkan devices the loader reports.
+Result<std::vector<DeviceDescription>> list_devices();
+
+enum class Architecture { kLarge, kSmall };
+enum class CorrelationMode { kAuto, kVolume, kOnTheFly };
+enum class PaddingMode { kCentered, kKittiBottom };
+enum class PixelFormat { kRgb8, kBgr8 };
+
+struct EngineOptions {
+  // "" = automatic (discrete GPU first); a device index; or a UUID. VKFLOW_DEVICE overrides.
+  std::string device;
+  // Enable VK_LAYER_KHRONOS_validation (also VKFLOW_VALIDATION=1).
+  bool validation = false;
+  // Refuse device allocations past this many bytes (0 = no limit beyond the device's).
+  uint64_t device_memory_budget = 0;
+  // Fail unless the weights are of this architecture.
+  std::optional<Architecture> expected_architecture;
+};
+
+// A device the host application owns. vkflow never destroys these handles; they must outlive
+// the engine. vkflow submits to `queue` only while holding lock_queue()/unlock_queue() if they
+// are given; otherwise the caller must not submit to that queue concurrently with vkflow.
+struct ExternalDevice {
+  VkInstance instance = VK_NULL_HANDLE;
+  VkPhysicalDevice physical_device = VK_NULL_HANDLE;
+  VkDevice device = VK_NULL_HANDLE;
+  uint32_t queue_family = 0;
+  VkQueue queue = VK_NULL_HANDLE;
+  std::function<void()> lock_queue, unlock_queue;
+};
+
+// An interleaved 8-bit image in host memory.
+struct ImageView {
+  const uint8_t* data = nullptr;
+  int width = 0, height = 0;
+  size_t row_stride = 0;  // bytes between rows; 0 = width * 3
+  PixelFormat format = PixelFormat::kRgb8;
+};
+
+// An interleaved 8-bit RGB/BGR image already on the engine's device, in a caller-owned buffer
+// with VK_BUFFER_USAGE_TRANSFER_SRC_BIT (copied on the device, never through the host).
+struct DeviceImage {
+  VkBuffer buffer = VK_NULL_HANDLE;
+  VkDeviceSize offset = 0;
+  int width = 0, height = 0;
+  size_t row_stride = 0;
+  PixelFormat format = PixelFormat::kRgb8;
+};
+
+enum class OutputResolution { kFull, kLow };
+
+struct EstimateOptions {
+  int iterations = 12;
+  CorrelationMode correlation = CorrelationMode::kAuto;
+  PaddingMode padding = PaddingMode::kCentered;
+  OutputResolution resolution = OutputResolution::kFull;
+  // Initialise from the previous frame's low-resolution flow, forward-splatted (RAFT's video
+  // warm start). The first frame of a session, or one after reset_warm_start(), starts cold.
+  bool warm_start = false;
+};
+
+struct StageTime {
+  std::string label;
+  double milliseconds;
+};
+
+// Interleaved (u, v) per pixel, u to the right, v down, from image 1 to image 2.
+struct Flow {
+  int width = 0, height = 0;
+  std::vector<float> uv;
+  CorrelationMode correlation_used = CorrelationMode::kVolume;
+  std::vector<StageTime> timings;  // GPU timestamps per stage of this call
+};
+
+// Caller-owned memory for a result: width * height * 2 floats, rows `row_stride_floats` apart
+// (0 = width * 2).
+struct FlowView {
+  float* data = nullptr;
+  int width = 0, height = 0;
+  size_t row_stride_floats = 0;
+};
+
+struct SessionStats {
+  uint64_t frames = 0;
+  uint64_t device_allocations = 0;  // vkAllocateMemory calls made for this session
+  uint64_t buffers_created = 0;
+  uint64_t recordings = 0;          // command sequences recorded
+};
+
+class Session;
+
+class Engine {
+ public:
+  // Weights: a vkflow safetensors file (weights/convert.py writes them) or its bytes.
+  static Result<std::shared_ptr<Engine>> create(const std::filesystem::path& weights,
+                                                const EngineOptions& options = {});
+  static Result<std::shared_ptr<Engine>> create(std::span<const uint8_t> weights,
+                                                const EngineOptions& options = {});
+  static Result<std::shared_ptr<Engine>> create(const std::filesystem::path& weights,
+                                                const ExternalDevice& device,
+                                                const EngineOptions& options = {});
+  static Result<std::shared_ptr<Engine>> create(std::span<const uint8_t> weights,
+                                                const ExternalDevice& device,
+                                                const EngineOptions& options = {});
+  ~Engine();
+
+  Architecture architecture() const;
+  const DeviceDescription& device() const;
+  // Metadata of the weights file (e.g. "source").
+  std::string weights_metadata(const std::string& key) const;
+  // Which correlation mode kAuto picks for this input size on this device.
+  CorrelationMode resolve_correlation(int width, int height) const;
+  // Validation-layer messages seen so far (debug mode).
+  uint64_t validation_message_count() const;
+
+  Result<std::unique_ptr<Session>> create_session();
+
+  struct Impl;
+
+ private:
+  explicit Engine(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+  friend class Session;
+};
+
+class Session {
+ public:
+  ~Session();
+  Result<Flow> estimate(const ImageView& image1, const ImageView& image2,
+                        const EstimateOptions& options = {});
+  // Writes into caller memory (no allocation in steady state); `out` must be the input size
+  // (full resolution) or the padded size / 8 (low resolution).
+  Status estimate_into(const ImageView& image1, const ImageView& image2,
+                       const EstimateOptions& options, const FlowView& out);
+  // Images already on the device; the result into caller memory.
+  Status estimate_into(const DeviceImage& image1, const DeviceImage& image2,
+                       const EstimateOptions& options, const FlowView& out);
+  // Forgets the previous frame (the next warm-started call starts cold).
+  void reset_warm_start();
+  // Timings of the most recent call.
+  std::vector<StageTime> last_timings() const;
+  SessionStats stats() const;
+
+  struct Impl;
+
+ private:
+  friend class Engine;
+  explicit Session(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace vkflow
