@@ -12,6 +12,12 @@ target_compile_definitions(vkflow_test_support INTERFACE
   VKFLOW_BINARY_DIR="${PROJECT_BINARY_DIR}"
   VKFLOW_PYTHON="${VKFLOW_PYTHON}")
 
+# Golden fixtures: torchvision with seeded random weights, made once per build tree.
+add_test(NAME golden_fixtures
+         COMMAND ${VKFLOW_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/golden/make_golden.py
+                 ${PROJECT_BINARY_DIR}/golden)
+set_tests_properties(golden_fixtures PROPERTIES FIXTURES_SETUP golden ENVIRONMENT "OMP_NUM_THREADS=1")
+
 # One GoogleTest executable per area: tests/<area>/*_test.cpp.
 foreach(area runtime ops raft host)
   file(GLOB area_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp)
@@ -21,10 +27,22 @@ foreach(area runtime ops raft host)
                           vkflow_reference vkflow_host vkflow_runtime GTest::gtest_main
                           vkflow_warnings)
     gtest_discover_tests(vkflow_${area}_tests DISCOVERY_TIMEOUT 60
-                         PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=1")
+                         PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=1;OMP_NUM_THREADS=1"
+                                    FIXTURES_REQUIRED golden)
   endif()
 endforeach()
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.extra.cmake)
-  include(${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.extra.cmake)
-endif()
+# Python: the converter, the fixture script and the trainer (pytest; `slow` tests excluded).
+add_test(NAME python_tests
+         COMMAND ${VKFLOW_PYTHON} -m pytest -q -m "not slow" -p no:cacheprovider
+                 tests/python tests/golden training/tests
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(python_tests PROPERTIES ENVIRONMENT
+                     "OMP_NUM_THREADS=1;VKFLOW_BIN=${PROJECT_BINARY_DIR}/host/vkflow"
+                     TIMEOUT 900)
+
+foreach(area cli api)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt)
+    add_subdirectory(${area})
+  endif()
+endforeach()
