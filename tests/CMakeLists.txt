@@ -18,6 +18,12 @@ add_test(NAME golden_fixtures
                  ${PROJECT_BINARY_DIR}/golden)
 set_tests_properties(golden_fixtures PROPERTIES FIXTURES_SETUP golden ENVIRONMENT "OMP_NUM_THREADS=1")
 
+# The official RAFT-small checkpoint from ../shared, converted, and torchvision's flow with it.
+add_test(NAME official_weights
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/prepare_official.sh ${VKFLOW_PYTHON}
+                 ${PROJECT_BINARY_DIR}/official)
+set_tests_properties(official_weights PROPERTIES FIXTURES_SETUP official)
+
 # One GoogleTest executable per area: tests/<area>/*_test.cpp.
 foreach(area runtime ops raft host)
   file(GLOB area_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp)
@@ -28,7 +34,7 @@ foreach(area runtime ops raft host)
                           vkflow_warnings)
     gtest_discover_tests(vkflow_${area}_tests DISCOVERY_TIMEOUT 60
                          PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=1;OMP_NUM_THREADS=1"
-                                    FIXTURES_REQUIRED golden)
+                                    FIXTURES_REQUIRED "golden;official")
   endif()
 endforeach()
 

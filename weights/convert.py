@@ -277,12 +277,17 @@ def compare_flows(state_dict: Mapping[str, "torch.Tensor"], converted: str, heig
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("input", help="RAFT checkpoint (.pth): authors' or torchvision")
-    parser.add_argument("output", help="the vkflow .safetensors file to write")
+    parser.add_argument("output", nargs="?", help="the vkflow .safetensors file to write")
+    parser.add_argument("-o", "--output", dest="output_option", metavar="OUTPUT",
+                        help="the same as the positional OUTPUT")
     parser.add_argument("--fp16", action="store_true", help="store tensors as float16")
     parser.add_argument("--verify", action="store_true",
                         help="run the original and the converted weights on a random pair and "
                              "compare the flows")
     args = parser.parse_args(argv)
+    args.output = args.output or args.output_option
+    if not args.output:
+        parser.error("an output file is required (OUTPUT or -o OUTPUT)")
 
     import torch
     torch.set_num_threads(1)

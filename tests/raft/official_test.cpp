@@ -1,0 +1,165 @@
+// The official RAFT-small checkpoint on the real pairs of ../shared: the Vulkan engine must
+// reproduce torchvision's reference accuracy table (shared/README.md) to within 0.01 EPE.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "host/flow_io.hpp"
+#include "host/image_io.hpp"
+#include "host/metrics.hpp"
+#include "raft/estimator.hpp"
+#include "support/test_support.hpp"
+#include "support/vulkan_fixture.hpp"
+
+namespace vkflow::raft {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path official_dir() { return testing::binary_dir() / "official"; }
+
+struct Pair {
+  std::string name, image1, image2, gt;  // paths relative to shared/data
+  int iterations;
+  bool kitti;
+  double reference_epe;  // torchvision 0.14, fp32, CPU (shared/README.md)
+};
+
+std::string pair_name(const ::testing::TestParamInfo<Pair>& info) { return info.param.name; }
+
+class OfficialTest : public testing::VulkanTest {
+ protected:
+  static void SetUpTestSuite() {
+    VulkanTest::SetUpTestSuite();
+    const fs::path w = official_dir() / "raft-small.safetensors";
+    if (!fs::exists(w)) return;
+    auto weights = load_weights(w, Arch::kSmall);
+    ASSERT_TRUE(weights.ok()) << weights.error().message;
+    auto model = Model::create(context_, *weights);
+    ASSERT_TRUE(model.ok()) << model.error().message;
+    estimator_ = std::make_unique<Estimator>(*model);
+  }
+  static void TearDownTestSuite() {
+    estimator_.reset();
+    VulkanTest::TearDownTestSuite();
+  }
+
+  // Runs the pair and returns the flow as a field, or an empty field after a failure.
+  host::FlowField run(const Pair& p) {
+    auto a = host::read_image(testing::shared_dir() / "data" / p.image1);
+    auto b = host::read_image(testing::shared_dir() / "data" / p.image2);
+    EXPECT_TRUE(a.ok() && b.ok());
+    if (!a.ok() || !b.ok()) return {};
+    EstimateOptions opts;
+    opts.iterations = p.iterations;
+    opts.pad = p.kitti ? PadMode::kKittiBottom : PadMode::kCentered;
+    auto r = estimator_->estimate({a->rgb.data(), a->width, a->height, 0, false},
+                                  {b->rgb.data(), b->width, b->height, 0, false}, opts);
+    EXPECT_TRUE(r.ok()) << r.error().message;
+    if (!r.ok()) return {};
+    host::FlowField f = host::make_flow_field(r->width, r->height);
+    f.uv = r->flow;
+    return f;
+  }
+
+  static inline std::unique_ptr<Estimator> estimator_;
+};
+
+#define VKFLOW_REQUIRE_OFFICIAL()                                                      \
+  VKFLOW_REQUIRE_SHARED("weights/raft-small.pth");                                     \
+  if (!estimator_) FAIL() << "official weights were not converted (fixture official_weights)"
+
+class ReferenceTable : public OfficialTest, public ::testing::WithParamInterface<Pair> {};
+
+TEST_P(ReferenceTable, EpeMatchesTorchvision) {
+  VKFLOW_REQUIRE_OFFICIAL();
+  const Pair& p = GetParam();
+  VKFLOW_REQUIRE_SHARED("data/" + p.gt);
+  host::FlowField flow = run(p);
+  ASSERT_GT(flow.width, 0);
+  auto gt = host::read_flow(testing::shared_dir() / "data" / p.gt);
+  ASSERT_TRUE(gt.ok()) << gt.error().message;
+  auto m = host::evaluate_flow(flow, *gt);
+  ASSERT_TRUE(m.ok()) << m.error().message;
+  std::printf("%-36s EPE %.4f (reference %.3f)  Fl-all %.2f %%\n", p.name.c_str(), m->epe,
+              p.reference_epe, 100 * m->fl_all);
+  // The table is given to 3 decimals; the bound is 0.01.
+  EXPECT_NEAR(m->epe, p.reference_epe, 0.01) << p.name;
+}
+
+std::vector<Pair> reference_pairs() {
+  std::vector<Pair> v;
+  struct S {
+    const char* pass;
+    const char* scene;
+    int a, b;
+    double epe;
+  };
+  const S s[] = {{"clean", "alley_1", 1, 2, 0.239}, {"final", "alley_1", 1, 2, 0.242},
+                 {"clean", "alley_1", 2, 3, 0.274}, {"final", "alley_1", 2, 3, 0.274},
+                 {"clean", "alley_1", 3, 4, 0.280}, {"final", "alley_1", 3, 4, 0.287},
+                 {"clean", "cave_2", 2, 3, 1.189},  {"final", "cave_2", 2, 3, 1.344}};
+  for (const auto& e : s) {
+    char f1[64], f2[64], gt[96], name[96];
+    std::snprintf(f1, sizeof f1, "frame_%04d.png", e.a);
+    std::snprintf(f2, sizeof f2, "frame_%04d.png", e.b);
+    std::snprintf(gt, sizeof gt, "sintel/flow/%s/frame_%04d.flo", e.scene, e.a);
+    std::snprintf(name, sizeof name, "sintel_%s_%s_%d_%d", e.pass, e.scene, e.a, e.b);
+    const std::string dir = std::string("sintel/") + e.pass + "/" + e.scene + "/";
+    v.push_back({name, dir + f1, dir + f2, gt, 32, false, e.epe});
+  }
+  const std::pair<const char*, double> mb[] = {
+      {"Dimetrodon", 0.250}, {"Grove2", 0.352}, {"RubberWhale", 0.329}, {"Venus", 0.372}};
+  for (const auto& [scene, epe] : mb) {
+    const std::string dir = std::string("middlebury/") + scene + "/";
+    v.push_back({std::string("middlebury_") + scene, dir + "frame10.png", dir + "frame11.png",
+                 dir + "flow10.flo", 32, false, epe});
+  }
+  const double chairs[] = {2.731, 0.967, 1.172, 0.762, 1.810};
+  for (int i = 0; i < 5; ++i) {
+    char id[16];
+    std::snprintf(id, sizeof id, "%07d", i);
+    const std::string base = std::string("chairs/") + id;
+    v.push_back({std::string("chairs_") + id, base + "-img0.ppm", base + "-img1.ppm",
+                 base + "-gt.flo", 24, false, chairs[i]});
+  }
+  v.push_back({"kitti15_000000", "kitti15/training/image_2/000000_10.png",
+               "kitti15/training/image_2/000000_11.png", "kitti15/training/flow_occ/000000_10.png",
+               24, true, 7.559});
+  return v;
+}
+
+INSTANTIATE_TEST_SUITE_P(Official, ReferenceTable, ::testing::ValuesIn(reference_pairs()),
+                         pair_name);
+
+TEST_F(OfficialTest, SintelAlleyMatchesTorchvisionFlow) {
+  VKFLOW_REQUIRE_OFFICIAL();
+  const Pair p{"sintel_clean_alley_1_2_3", "sintel/clean/alley_1/frame_0002.png",
+               "sintel/clean/alley_1/frame_0003.png", "sintel/flow/alley_1/frame_0002.flo", 32,
+               false, 0.274};
+  host::FlowField flow = run(p);
+  ASSERT_GT(flow.width, 0);
+  auto gt = host::read_flow(testing::shared_dir() / "data" / p.gt);
+  ASSERT_TRUE(gt.ok()) << gt.error().message;
+  auto m = host::evaluate_flow(flow, *gt);
+  ASSERT_TRUE(m.ok());
+  EXPECT_NEAR(m->epe, 0.274, 0.01);
+
+  auto tv = host::read_flow(official_dir() / "torchvision_sintel_clean_alley_1_2-3.flo");
+  ASSERT_TRUE(tv.ok()) << tv.error().message;
+  ASSERT_EQ(tv->uv.size(), flow.uv.size());
+  double sum = 0, worst = 0;
+  for (size_t i = 0; i < flow.uv.size(); ++i) {
+    const double d = std::abs(double(flow.uv[i]) - tv->uv[i]);
+    sum += d;
+    worst = std::max(worst, d);
+  }
+  const double mean = sum / double(flow.uv.size());
+  std::printf("Vulkan vs torchvision on Sintel clean alley_1 2->3: mean |diff| %.2e px, max %.2e px; "
+              "EPE %.4f\n", mean, worst, m->epe);
+  EXPECT_LE(mean, 0.01);  // the bound
+}
+
+}  // namespace
+}  // namespace vkflow::raft
