@@ -1,0 +1,120 @@
+#include "host/cli_common.hpp"
+
+#include <cstdlib>
+#include <system_error>
+
+#ifndef VKFLOW_SOURCE_DIR
+#define VKFLOW_SOURCE_DIR ""
+#endif
+
+namespace vkflow::cli {
+
+namespace fs = std::filesystem;
+
+fs::path executable_dir() {
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? fs::path() : exe.parent_path();
+}
+
+fs::path resolve_weights(const std::optional<std::string>& explicit_path) {
+  if (explicit_path) return *explicit_path;
+  if (const char* env = std::getenv("VKFLOW_WEIGHTS"); env && *env) return env;
+
+  std::vector<fs::path> candidates;
+  if (const fs::path dir = executable_dir(); !dir.empty())
+    candidates.push_back(dir.parent_path() / "share" / "vkflow" / "default.safetensors");
+  if (const std::string source = VKFLOW_SOURCE_DIR; !source.empty())
+    candidates.push_back(fs::path(source) / "weights" / "default.safetensors");
+  std::string looked;
+  for (const auto& candidate : candidates) {
+    std::error_code ec;
+    if (fs::is_regular_file(candidate, ec)) return candidate;
+    looked += "\n  " + candidate.string();
+  }
+  fail(ErrorCode::kIo,
+       "no weights given and no default model found (--weights unset, VKFLOW_WEIGHTS unset; "
+       "looked at:" +
+           looked +
+           ")\nconvert an official RAFT checkpoint (from the vkflow source tree, with a Python "
+           "that has PyTorch) and pass it with --weights:\n"
+           "  python3 -m weights.convert raft-small.pth -o raft-small.safetensors\n"
+           "  vkflow flow IMG1 IMG2 -o OUT.flo --weights raft-small.safetensors");
+}
+
+std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
+  EngineOptions options;
+  options.device = request.device;
+  options.validation = request.validation;
+  options.expected_architecture = request.architecture;
+  std::string context = "cannot use weights " + request.weights.string();
+  if (request.architecture)
+    context += std::string(" for --model ") + architecture_name(*request.architecture);
+  return unwrap_with(Engine::create(request.weights, options), context);
+}
+
+host::Image read_input_image(const fs::path& path) {
+  host::Image image = unwrap_with(host::read_image(path), "cannot read image");
+  if (image.width < kMinInputSide || image.height < kMinInputSide)
+    fail(ErrorCode::kInvalidArgument,
+         path.string() + " is " + std::to_string(image.width) + "x" + std::to_string(image.height) +
+             "; RAFT needs at least " + std::to_string(kMinInputSide) + "x" +
+             std::to_string(kMinInputSide) +
+             " (smaller inputs make a 1-pixel correlation pyramid level)");
+  return image;
+}
+
+void check_same_size(const host::Image& first, const std::string& first_name,
+                     const host::Image& second, const std::string& second_name) {
+  if (first.width != second.width || first.height != second.height)
+    fail(ErrorCode::kInvalidArgument,
+         "the images differ in size: " + first_name + " is " + std::to_string(first.width) + "x" +
+             std::to_string(first.height) + ", " + second_name + " is " +
+             std::to_string(second.width) + "x" + std::to_string(second.height));
+}
+
+ImageView view_of(const host::Image& image) {
+  ImageView view;
+  view.data = image.rgb.data();
+  view.width = image.width;
+  view.height = image.height;
+  view.format = PixelFormat::kRgb8;
+  return view;
+}
+
+host::FlowField to_flow_field(const Flow& flow) {
+  host::FlowField field = host::make_flow_field(flow.width, flow.height);
+  field.uv = flow.uv;
+  return field;
+}
+
+const char* architecture_name(Architecture architecture) {
+  return architecture == Architecture::kLarge ? "large" : "small";
+}
+
+std::optional<Architecture> parse_architecture(const std::string& name) {
+  if (name == "large") return Architecture::kLarge;
+  if (name == "small") return Architecture::kSmall;
+  return std::nullopt;
+}
+
+const char* correlation_name(CorrelationMode mode) {
+  switch (mode) {
+    case CorrelationMode::kAuto:
+      return "auto";
+    case CorrelationMode::kVolume:
+      return "volume";
+    case CorrelationMode::kOnTheFly:
+      return "onthefly";
+  }
+  return "?";
+}
+
+std::optional<CorrelationMode> parse_correlation(const std::string& name) {
+  for (const auto mode :
+       {CorrelationMode::kAuto, CorrelationMode::kVolume, CorrelationMode::kOnTheFly})
+    if (name == correlation_name(mode)) return mode;
+  return std::nullopt;
+}
+
+}  // namespace vkflow::cli

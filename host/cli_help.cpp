@@ -1,0 +1,84 @@
+#include <string_view>
+
+#include "host/cli_commands.hpp"
+
+namespace vkflow::cli {
+
+namespace {
+
+constexpr const char* kOverview = R"(vkflow: dense optical flow (RAFT) on Vulkan
+
+usage: vkflow COMMAND [ARGS]
+  flow            estimate the flow between two images
+  devices         list the Vulkan devices
+  golden record   record the outputs of a model on given inputs (a regression baseline)
+  golden check    re-run a recording on this device and compare
+  help [COMMAND]  this text, or a command's options (also COMMAND --help)
+  --version       print the version
+
+Exit status: 0 success, 1 error (files, weights, device), 2 wrong command line,
+3 golden check over the tolerance.
+)";
+
+constexpr const char* kFlow = R"(usage: vkflow flow IMG1 IMG2 -o OUT.flo [options]
+
+Estimates the flow from IMG1 to IMG2 (u right, v down, in pixels). Both images must have
+the same size, at least 128x128.
+
+outputs (at least one):
+  -o, --output OUT      flow file by extension: .flo (Middlebury), .pfm, .png (KITTI 16-bit)
+  --kitti-png OUT.png   the flow as a KITTI 16-bit PNG (1/64 px steps, +-512 px)
+  --viz OUT.png         Middlebury colour coding of the flow
+  --figure OUT.png      2x2 figure: IMG1 | IMG2 over colour coding (with legend) | arrows
+options:
+  --weights W           vkflow .safetensors weights (default: $VKFLOW_WEIGHTS, then
+                        <exe dir>/../share/vkflow/default.safetensors, then the source
+                        tree's weights/default.safetensors). Official RAFT checkpoints
+                        convert with: python3 -m weights.convert raft-small.pth -o W
+  --model large|small   fail unless the weights are of this architecture
+  --iters N             refinement iterations (default 12; RAFT uses 24 for KITTI, 32 Sintel)
+  --corr MODE           correlation: auto (default; the full volume when it fits the
+                        device), volume, onthefly (less memory, for large images)
+  --kitti               pad at the bottom only (KITTI evaluation) instead of centred
+  --device N|UUID       Vulkan device by index or UUID (see `vkflow devices`;
+                        $VKFLOW_DEVICE overrides)
+  --timing              print per-stage GPU milliseconds and the total
+  --warmup              run once before the timed run (pipeline compilation excluded)
+  --validation          enable the Vulkan validation layer
+)";
+
+constexpr const char* kDevices = R"(usage: vkflow devices
+
+Lists the Vulkan devices: index, name, UUID, type, largest storage buffer and memory.
+)";
+
+constexpr const char* kGolden =
+    R"(usage: vkflow golden record DIR [--weights W] [--inputs IMG1 IMG2 [IMG1 IMG2 ...]]
+                            [--iters N] [--corr MODE] [--kitti] [--device D]
+       vkflow golden check DIR [--tolerance T] [--device D] [--validation]
+
+A regression harness for porting vkflow to a new device.
+
+record: runs the model on the given image pairs (default: a deterministic synthetic pair
+  generated in code at 128x160 and 130x197) and writes into DIR
+    manifest.json              format, options, weights checksum, the recording's device
+    weights.safetensors        a copy of the weights (DIR is self-contained)
+    caseN_image1.png, _image2  the inputs, lossless
+    caseN_flow_low.flo         the 1/8-resolution flow (padded grid)
+    caseN_flow_full.flo        the full-resolution flow
+check: re-runs every case with the recorded options on this device and prints the max and
+  mean end-point difference |f - f_recorded| per output in pixels; exits with status 3
+  when any max is over the tolerance (default 1e-3 px).
+)";
+
+}  // namespace
+
+const char* help_text(std::string_view command) {
+  if (command.empty() || command == "help") return kOverview;
+  if (command == "flow") return kFlow;
+  if (command == "devices") return kDevices;
+  if (command == "golden") return kGolden;
+  return nullptr;
+}
+
+}  // namespace vkflow::cli
