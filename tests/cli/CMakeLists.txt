@@ -1,0 +1,13 @@
+# Tests of the `vkflow` tool: they run the built binary and check exit statuses, messages and
+# the files it writes. Only built when the tool is (host/CMakeLists.txt, once api/ exists).
+if(TARGET vkflow_cli)
+  file(GLOB cli_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+  add_executable(vkflow_cli_tests ${cli_test_sources})
+  target_link_libraries(vkflow_cli_tests PRIVATE vkflow_test_support vkflow_raft vkflow_host
+                        vkflow_runtime GTest::gtest_main vkflow_warnings)
+  target_compile_definitions(vkflow_cli_tests PRIVATE VKFLOW_CLI="$<TARGET_FILE:vkflow_cli>")
+  add_dependencies(vkflow_cli_tests vkflow_cli)
+  gtest_discover_tests(vkflow_cli_tests DISCOVERY_TIMEOUT 60
+                       PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=1;OMP_NUM_THREADS=1"
+                                  FIXTURES_REQUIRED golden)
+endif()

@@ -1,0 +1,318 @@
+// The vkflow tool end to end: every error path gives a message and a non-zero status, the
+// flow it writes equals torchvision's, and golden record/check catch a tampered recording.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+
+#include "host/flow_io.hpp"
+#include "host/image_io.hpp"
+#include "raft/safetensors.hpp"
+#include "support/test_support.hpp"
+
+namespace vkflow {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CliRun {
+  int status = -1;  // exit status; -1 when killed by a signal (a crash)
+  std::string out, err;
+};
+
+std::string quoted(const std::string& s) {
+  std::string q = "'";
+  for (const char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+std::string slurp(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+fs::path golden_dir() {
+  return testing::binary_dir() / "golden";
+}
+fs::path small_weights() {
+  return golden_dir() / "raft_small_weights.safetensors";
+}
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = testing::binary_dir() / "test_outputs" / "cli" / info->name();
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+
+  fs::path path(const std::string& name) const { return dir_ / name; }
+
+  // Runs the tool with `args` (each quoted); `env` is prepended verbatim (e.g. "env -u X").
+  CliRun run(const std::vector<std::string>& args, const std::string& env = "") const {
+    std::string cmd = env + " " + quoted(VKFLOW_CLI);
+    for (const auto& a : args) cmd += " " + quoted(a);
+    cmd += " >" + quoted(path("stdout.txt").string()) + " 2>" + quoted(path("stderr.txt").string());
+    const int raw = std::system(cmd.c_str());
+    CliRun r;
+    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+    r.out = slurp(path("stdout.txt"));
+    r.err = slurp(path("stderr.txt"));
+    return r;
+  }
+
+  // A noise image (every pixel different, so RAFT has something to match).
+  fs::path noise_png(const std::string& name, int width, int height, uint32_t seed = 1) const {
+    host::Image image = host::make_image(width, height);
+    std::mt19937 rng(seed);
+    for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
+    EXPECT_TRUE(host::write_png(path(name), image).ok());
+    return path(name);
+  }
+
+  fs::path dir_;
+};
+
+// Expects a failure with `status`, a message on stderr containing every piece, and no crash.
+void expect_failure(const CliRun& r, int status, const std::vector<std::string>& pieces) {
+  EXPECT_EQ(r.status, status) << "stderr: " << r.err;
+  for (const auto& piece : pieces)
+    EXPECT_NE(r.err.find(piece), std::string::npos) << "'" << piece << "' not in: " << r.err;
+}
+
+TEST_F(CliTest, VersionAndHelp) {
+  const CliRun version = run({"--version"});
+  EXPECT_EQ(version.status, 0);
+  EXPECT_EQ(version.out.rfind("vkflow ", 0), 0u) << version.out;
+  EXPECT_NE(version.out.find('.'), std::string::npos) << version.out;
+
+  for (const auto& args : std::vector<std::vector<std::string>>{
+           {"help"}, {"--help"}, {"help", "flow"}, {"flow", "--help"}, {"golden", "-h"}}) {
+    const CliRun help = run(args);
+    EXPECT_EQ(help.status, 0) << args.front();
+    EXPECT_NE(help.out.find("usage: vkflow"), std::string::npos) << help.out;
+  }
+  EXPECT_NE(run({"flow", "--help"}).out.find("--corr"), std::string::npos);
+  EXPECT_NE(run({"help", "golden"}).out.find("golden check DIR"), std::string::npos);
+  expect_failure(run({"help", "nonsense"}), 2, {"unknown command 'nonsense'"});
+  expect_failure(run({}), 2, {"usage: vkflow"});
+}
+
+TEST_F(CliTest, CommandLineMistakesAreUsageErrors) {
+  const std::string a = noise_png("a.png", 128, 128).string();
+  const std::string b = noise_png("b.png", 128, 128, 2).string();
+  const std::string w = small_weights().string();
+  expect_failure(run({"frobnicate"}), 2, {"unknown command 'frobnicate'"});
+  expect_failure(run({"flow", a, b, "-o", "x.flo", "--bogus"}), 2, {"unknown option '--bogus'"});
+  expect_failure(run({"flow", a}), 2, {"missing argument IMG2", "vkflow help flow"});
+  expect_failure(run({"flow"}), 2, {"missing arguments IMG1, IMG2"});
+  expect_failure(run({"flow", a, b, "c.png", "-o", "x.flo"}), 2, {"unexpected argument"});
+  expect_failure(run({"flow", a, b}), 2, {"nothing to write"});
+  expect_failure(run({"flow", a, b, "-o"}), 2, {"--output needs a value"});
+  expect_failure(run({"flow", a, b, "-o", "x.flo", "--iters", "ten"}), 2,
+                 {"--iters expects an integer"});
+  expect_failure(run({"flow", a, b, "-o", "x.flo", "--iters=0"}), 2, {"--iters must be between"});
+  expect_failure(run({"flow", a, b, "-o", "x.flo", "--corr", "fast"}), 2,
+                 {"--corr must be one of auto|volume|onthefly"});
+  expect_failure(run({"flow", a, b, "-o", "x.flo", "--model", "medium"}), 2,
+                 {"--model must be one of large|small"});
+  expect_failure(run({"flow", a, b, "-o", "x.flo", "--timing", "--timing"}), 2, {"given twice"});
+  expect_failure(run({"devices", "extra"}), 2, {"unexpected argument 'extra'"});
+  expect_failure(run({"golden"}), 2, {"record or check"});
+  expect_failure(run({"golden", "replay", "d"}), 2, {"unknown golden subcommand"});
+  expect_failure(run({"golden", "check"}), 2, {"missing argument DIR"});
+  expect_failure(run({"golden", "record", path("g").string(), "--weights", w, "--inputs", a}), 2,
+                 {"--inputs takes image pairs"});
+}
+
+TEST_F(CliTest, BadImagesAreReportedBeforeTheDeviceIsUsed) {
+  const std::string w = small_weights().string();
+  const std::string a = noise_png("a.png", 160, 128).string();
+  const std::string other_size = noise_png("b.png", 168, 128).string();
+  expect_failure(run({"flow", a, other_size, "-o", "x.flo", "--weights", w}), 1,
+                 {"differ in size", "160x128", "168x128"});
+
+  const std::string tiny = noise_png("tiny.png", 200, 100).string();
+  expect_failure(run({"flow", tiny, tiny, "-o", "x.flo", "--weights", w}), 1,
+                 {"200x100", "at least 128x128"});
+
+  expect_failure(run({"flow", path("absent.png").string(), a, "-o", "x.flo", "--weights", w}), 1,
+                 {"cannot read image", "absent.png", "no such file"});
+
+  std::ofstream(path("text.png")) << "this is not a PNG\n";
+  expect_failure(run({"flow", a, path("text.png").string(), "-o", "x.flo", "--weights", w}), 1,
+                 {"cannot read image", "text.png"});
+}
+
+TEST_F(CliTest, BadWeightsAreReported) {
+  const std::string a = noise_png("a.png", 128, 128).string();
+  const std::string b = noise_png("b.png", 128, 128, 2).string();
+  expect_failure(
+      run({"flow", a, b, "-o", "x.flo", "--weights", path("absent.safetensors").string()}), 1,
+      {"absent.safetensors"});
+
+  std::ofstream(path("garbage.safetensors"), std::ios::binary) << "\x10\x00\x00\x00garbage";
+  expect_failure(
+      run({"flow", a, b, "-o", "x.flo", "--weights", path("garbage.safetensors").string()}), 1,
+      {"cannot use weights", "garbage.safetensors"});
+
+  // Small weights asked to be large: the message names both architectures (under a neutral
+  // file name, so that "small" can only come from the message itself).
+  fs::copy_file(small_weights(), path("w.safetensors"));
+  const CliRun wrong = run({"flow", a, b, "-o", "x.flo", "--weights",
+                            path("w.safetensors").string(), "--model", "large"});
+  expect_failure(wrong, 1, {"--model large", "small"});
+}
+
+TEST_F(CliTest, MissingDefaultWeightsExplainTheConversion) {
+  if (fs::exists(testing::source_dir() / "weights/default.safetensors") ||
+      fs::exists(fs::path(VKFLOW_CLI).parent_path().parent_path() /
+                 "share/vkflow/default.safetensors"))
+    GTEST_SKIP() << "a default model exists";
+  const std::string a = noise_png("a.png", 128, 128).string();
+  expect_failure(run({"flow", a, a, "-o", "x.flo"}, "env -u VKFLOW_WEIGHTS"), 1,
+                 {"no default model", "python3 -m weights.convert", "--weights"});
+  // $VKFLOW_WEIGHTS is used when set, and named when it is wrong.
+  expect_failure(run({"flow", a, a, "-o", "x.flo"},
+                     "env VKFLOW_WEIGHTS=" + quoted(path("nope.safetensors").string())),
+                 1, {"nope.safetensors"});
+}
+
+TEST_F(CliTest, VolumeTooLargeForTheDeviceSuggestsOnTheFly) {
+  // 1024×1024 needs a 1 GiB level-0 volume; lavapipe binds at most 128 MiB per buffer.
+  const std::string a = noise_png("big.png", 1024, 1024).string();
+  const CliRun r = run({"flow", a, a, "-o", path("x.flo").string(), "--weights",
+                        small_weights().string(), "--corr", "volume", "--iters", "1"});
+  if (r.status == 0) GTEST_SKIP() << "this device binds a 1 GiB buffer";
+  expect_failure(r, 1, {"--corr onthefly"});
+}
+
+TEST_F(CliTest, DevicesAreListed) {
+  const CliRun r = run({"devices"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("0: "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("uuid "), std::string::npos) << r.out;
+}
+
+// The torchvision case of tests/golden: RAFT-small, seeded weights, 128×160, 12 iterations.
+TEST_F(CliTest, FlowEqualsTorchvisionAndEveryOutputIsWritten) {
+  const auto fixture = st::read_safetensors(golden_dir() / "raft_small_128x160.safetensors");
+  ASSERT_TRUE(fixture.ok()) << fixture.error().message;
+  const int height = 128, width = 160;
+  for (const char* name : {"image1", "image2"}) {
+    const st::Tensor* t = fixture->find(name);
+    ASSERT_TRUE(t && t->bytes.size() == size_t{height} * width * 3) << name;
+    host::Image image = host::make_image(width, height);
+    image.rgb = t->bytes;
+    ASSERT_TRUE(host::write_png(path(std::string(name) + ".png"), image).ok());
+  }
+  const CliRun r =
+      run({"flow", path("image1.png").string(), path("image2.png").string(), "-o",
+           path("out.flo").string(), "--kitti-png", path("out_kitti.png").string(), "--viz",
+           path("viz.png").string(), "--figure", path("figure.png").string(), "--weights",
+           small_weights().string(), "--model", "small", "--iters", "12", "--timing"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("RAFT-small"), std::string::npos) << r.out;
+  for (const char* stage :
+       {"encoders", "correlation", "iteration 1 ", "iteration 12", "upsampling", "total"})
+    EXPECT_NE(r.out.find(stage), std::string::npos) << stage << " not in: " << r.out;
+
+  const auto expected = st::to_float32(*fixture->find("flow_up"), "flow_up");  // 1×2×H×W
+  ASSERT_TRUE(expected.ok());
+  const auto flo = host::read_flo(path("out.flo"));
+  ASSERT_TRUE(flo.ok()) << flo.error().message;
+  ASSERT_EQ(flo->width, width);
+  ASSERT_EQ(flo->height, height);
+  const size_t plane = size_t{height} * width;
+  double max_diff = 0, max_kitti_diff = 0;
+  const auto kitti = host::read_kitti_png(path("out_kitti.png"));
+  ASSERT_TRUE(kitti.ok()) << kitti.error().message;
+  for (size_t p = 0; p < plane; ++p)
+    for (size_t c = 0; c < 2; ++c) {
+      const double torch_value = (*expected)[c * plane + p];
+      max_diff = std::max(max_diff, std::abs(flo->uv[2 * p + c] - torch_value));
+      max_kitti_diff =
+          std::max(max_kitti_diff, double{std::abs(kitti->uv[2 * p + c] - flo->uv[2 * p + c])});
+    }
+  // The engine matches torchvision to ~1e-5 px (float summation order); 1e-4 leaves margin.
+  EXPECT_LE(max_diff, 1e-4);
+  // KITTI PNGs store 1/64 px steps: rounding costs at most 1/128 px (+ float slack).
+  EXPECT_LE(max_kitti_diff, 1.0 / 128 + 1e-6);
+
+  const auto viz = host::read_image(path("viz.png"));
+  ASSERT_TRUE(viz.ok());
+  EXPECT_EQ(viz->width, width);
+  EXPECT_EQ(viz->height, height);
+  const auto figure = host::read_image(path("figure.png"));
+  ASSERT_TRUE(figure.ok());
+  EXPECT_EQ(figure->width, 2 * width);
+  EXPECT_EQ(figure->height, 2 * height);
+}
+
+// Record on this device, check on it (passes), then tamper with an output and the weights.
+TEST_F(CliTest, GoldenRecordThenCheckAndTamperedRecordingsFail) {
+  const std::string dir = path("recording").string();
+  const CliRun record =
+      run({"golden", "record", dir, "--weights", small_weights().string(), "--iters", "3"});
+  ASSERT_EQ(record.status, 0) << record.err;
+  for (const char* file : {"manifest.json", "weights.safetensors", "case0_image1.png",
+                           "case1_flow_low.flo", "case1_flow_full.flo"})
+    EXPECT_TRUE(fs::exists(fs::path(dir) / file)) << file;
+
+  const CliRun check = run({"golden", "check", dir});
+  ASSERT_EQ(check.status, 0) << check.out << check.err;
+  EXPECT_NE(check.out.find("synthetic_160x128"), std::string::npos) << check.out;
+  EXPECT_NE(check.out.find("max |diff|"), std::string::npos) << check.out;
+  EXPECT_NE(check.out.find("passed: 4 outputs"), std::string::npos) << check.out;
+
+  // Shift one pixel of a recorded full-resolution flow by 0.01 px: over 1e-3, under 0.1.
+  const fs::path flo = fs::path(dir) / "case0_flow_full.flo";
+  auto recorded = host::read_flo(flo);
+  ASSERT_TRUE(recorded.ok());
+  recorded->uv[2 * 77] += 0.01f;
+  ASSERT_TRUE(host::write_flo(flo, *recorded).ok());
+  const CliRun tampered = run({"golden", "check", dir});
+  EXPECT_EQ(tampered.status, 3) << tampered.out << tampered.err;
+  EXPECT_NE(tampered.out.find("FAIL"), std::string::npos) << tampered.out;
+  EXPECT_NE(tampered.err.find("1 of 4 outputs over the tolerance"), std::string::npos)
+      << tampered.err;
+  EXPECT_EQ(run({"golden", "check", dir, "--tolerance", "0.1"}).status, 0);
+
+  // A different weights file is refused before anything runs.
+  const fs::path weights = fs::path(dir) / "weights.safetensors";
+  std::string bytes = slurp(weights);
+  bytes[bytes.size() - 5] ^= 0x40;
+  std::ofstream(weights, std::ios::binary | std::ios::trunc) << bytes;
+  expect_failure(run({"golden", "check", dir}), 1, {"checksum"});
+
+  expect_failure(run({"golden", "check", path("nothing-here").string()}), 1,
+                 {"not a golden recording"});
+}
+
+// Given inputs instead of the synthetic pair, and both correlation modes agree.
+TEST_F(CliTest, GoldenRecordOfGivenInputsChecksWithOnTheFlyCorrelation) {
+  const std::string a = noise_png("a.png", 136, 128).string();
+  const std::string b = noise_png("b.png", 136, 128, 2).string();
+  const std::string dir = path("recording").string();
+  const CliRun record = run({"golden", "record", dir, "--weights", small_weights().string(),
+                             "--inputs", a, b, "--iters", "2", "--corr", "onthefly"});
+  ASSERT_EQ(record.status, 0) << record.err;
+  const std::string manifest = slurp(fs::path(dir) / "manifest.json");
+  EXPECT_NE(manifest.find("\"onthefly\""), std::string::npos) << manifest;
+  EXPECT_NE(manifest.find("\"a.png\""), std::string::npos) << manifest;
+  const CliRun check = run({"golden", "check", dir});
+  EXPECT_EQ(check.status, 0) << check.out << check.err;
+  EXPECT_NE(check.out.find("passed: 2 outputs"), std::string::npos) << check.out;
+}
+
+}  // namespace
+}  // namespace vkflow
