@@ -54,7 +54,8 @@ std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
 }
 
 host::Image read_input_image(const fs::path& path) {
-  host::Image image = unwrap_with(host::read_image(path), "cannot read image");
+  // The host reader's messages already name the file ("cannot read X: no such file").
+  host::Image image = unwrap(host::read_image(path));
   if (image.width < kMinInputSide || image.height < kMinInputSide)
     fail(ErrorCode::kInvalidArgument,
          path.string() + " is " + std::to_string(image.width) + "x" + std::to_string(image.height) +

@@ -146,11 +146,11 @@ TEST_F(CliTest, BadImagesAreReportedBeforeTheDeviceIsUsed) {
                  {"200x100", "at least 128x128"});
 
   expect_failure(run({"flow", path("absent.png").string(), a, "-o", "x.flo", "--weights", w}), 1,
-                 {"cannot read image", "absent.png", "no such file"});
+                 {"cannot read", "absent.png", "no such file"});
 
   std::ofstream(path("text.png")) << "this is not a PNG\n";
   expect_failure(run({"flow", a, path("text.png").string(), "-o", "x.flo", "--weights", w}), 1,
-                 {"cannot read image", "text.png"});
+                 {"text.png", "not a decodable image"});
 }
 
 TEST_F(CliTest, BadWeightsAreReported) {
@@ -160,10 +160,20 @@ TEST_F(CliTest, BadWeightsAreReported) {
       run({"flow", a, b, "-o", "x.flo", "--weights", path("absent.safetensors").string()}), 1,
       {"absent.safetensors"});
 
-  std::ofstream(path("garbage.safetensors"), std::ios::binary) << "\x10\x00\x00\x00garbage";
+  // A header length of 16 followed by 16 bytes that are not JSON.
+  std::ofstream(path("garbage.safetensors"), std::ios::binary)
+      << std::string("\x10\0\0\0\0\0\0\0", 8) << "not json at all!";
   expect_failure(
       run({"flow", a, b, "-o", "x.flo", "--weights", path("garbage.safetensors").string()}), 1,
       {"cannot use weights", "garbage.safetensors"});
+
+  // The first half of a valid file: the data section is cut short.
+  const std::string whole = slurp(small_weights());
+  std::ofstream(path("truncated.safetensors"), std::ios::binary)
+      << whole.substr(0, whole.size() / 2);
+  expect_failure(
+      run({"flow", a, b, "-o", "x.flo", "--weights", path("truncated.safetensors").string()}), 1,
+      {"cannot use weights", "truncated.safetensors"});
 
   // Small weights asked to be large: the message names both architectures (under a neutral
   // file name, so that "small" can only come from the message itself).
