@@ -29,6 +29,7 @@ add_subdirectory(shaders)
 add_subdirectory(runtime)
 add_subdirectory(raft)
 add_subdirectory(host)
+add_subdirectory(api)  # the vkflow library (C++ and C API) and its install rules
 
 if(VKFLOW_BUILD_TESTS)
   enable_testing()

@@ -2,6 +2,8 @@
 
 #include <cstring>
 #include <functional>
+#include <tuple>
+#include <type_traits>
 
 #include "runtime/transfer.hpp"
 
@@ -9,9 +11,12 @@ namespace vkflow::raft {
 
 const char* to_string(CorrMode mode) {
   switch (mode) {
-    case CorrMode::kAuto: return "auto";
-    case CorrMode::kVolume: return "volume";
-    case CorrMode::kOnTheFly: return "onthefly";
+    case CorrMode::kAuto:
+      return "auto";
+    case CorrMode::kVolume:
+      return "volume";
+    case CorrMode::kOnTheFly:
+      return "onthefly";
   }
   return "?";
 }
@@ -62,8 +67,7 @@ struct Estimator::Workspace {
   Pad pad;
   int padded_h = 0, padded_w = 0, h8 = 0, w8 = 0;
   CorrMode mode = CorrMode::kVolume;
-  int recorded_iterations = -1;
-  bool recorded_full = false;
+  std::optional<RecordKey> recorded;
 
   // Raw 8-bit images (rows tightly packed, padded to a whole number of 32-bit words).
   HostLink image_bytes[2];
@@ -96,9 +100,9 @@ CorrMode Estimator::resolve_corr_mode(int height, int width, CorrMode requested)
   const uint64_t bytes = volume_bytes(h8, w8);
   // The volume must fit one storage binding, and all four levels (≈ 4/3 of level 0) should
   // leave most of the device's memory to everything else.
-  const bool fits = bytes <= info.max_storage_buffer_range &&
-                    (info.device_local_heap_bytes == 0 ||
-                     bytes * 4 / 3 <= info.device_local_heap_bytes / 4);
+  const bool fits =
+      bytes <= info.max_storage_buffer_range &&
+      (info.device_local_heap_bytes == 0 || bytes * 4 / 3 <= info.device_local_heap_bytes / 4);
   return fits ? CorrMode::kVolume : CorrMode::kOnTheFly;
 }
 
@@ -192,7 +196,7 @@ void copy_out(rt::Sequence& seq, const HostLink& link) {
 
 }  // namespace
 
-void Estimator::record(const EstimateOptions& options, CorrMode mode) {
+void Estimator::record(const RecordKey& key, CorrMode mode) {
   rt::Context& ctx = model_->context();
   Workspace& ws = *ws_;
   const ModelConfig& cfg = model_->config();
@@ -204,16 +208,22 @@ void Estimator::record(const EstimateOptions& options, CorrMode mode) {
   const size_t plane8 = size_t(h8) * w8;
 
   seq.begin();
-  for (const auto* link : {&ws.image_bytes[0], &ws.image_bytes[1], &ws.init_coords, &ws.init_flow})
-    copy_in(seq, *link);
+  // Device sources are copied straight into the image buffers before this sequence runs.
+  if (!key.device_source)
+    for (const auto* link : {&ws.image_bytes[0], &ws.image_bytes[1]}) copy_in(seq, *link);
+  for (const auto* link : {&ws.init_coords, &ws.init_flow}) copy_in(seq, *link);
 
   // Feature encoder on both images as one batch; context encoder on image 1.
   seq.begin_label("encoders");
   DeviceTensor& images = tensor("images", 2, 3, ws.padded_h, ws.padded_w);
   DeviceTensor& image1 = tensor("image1", 1, 3, ws.padded_h, ws.padded_w);
   for (int i = 0; i < 2; ++i) {
-    ImageUpload up{&ws.image_bytes[i].device.buffer, uint32_t(ws.height), uint32_t(ws.width),
-                   uint32_t(ws.width * 3), 0, false};
+    ImageUpload up{&ws.image_bytes[i].device.buffer,
+                   uint32_t(ws.height),
+                   uint32_t(ws.width),
+                   uint32_t(ws.width * 3),
+                   0,
+                   key.device_source && key.bgr[i]};
     prepare_image(ctx, seq, up, ws.pad, images, i);
     if (i == 0) prepare_image(ctx, seq, up, ws.pad, image1, 0);
   }
@@ -242,7 +252,8 @@ void Estimator::record(const EstimateOptions& options, CorrMode mode) {
     correlation_volume(ctx, seq, fmap1, fmap2, *level);
     pyramid[0] = level;
     for (int l = 1; l < cfg.corr_levels; ++l) {
-      DeviceTensor& next = tensor("corr" + std::to_string(l), int(plane8), 1, level->h / 2, level->w / 2);
+      DeviceTensor& next =
+          tensor("corr" + std::to_string(l), int(plane8), 1, level->h / 2, level->w / 2);
       avg_pool2x2(ctx, seq, *level, next);
       pyramid[l] = &next;
       level = &next;
@@ -251,7 +262,8 @@ void Estimator::record(const EstimateOptions& options, CorrMode mode) {
     pyramid[0] = &fmap2;
     const DeviceTensor* level = &fmap2;
     for (int l = 1; l < cfg.corr_levels; ++l) {
-      DeviceTensor& next = tensor("fmap2_" + std::to_string(l), 1, fdim, level->h / 2, level->w / 2);
+      DeviceTensor& next =
+          tensor("fmap2_" + std::to_string(l), 1, fdim, level->h / 2, level->w / 2);
       avg_pool2x2(ctx, seq, *level, next);
       pyramid[l] = &next;
       level = &next;
@@ -277,13 +289,14 @@ void Estimator::record(const EstimateOptions& options, CorrMode mode) {
   DeviceTensor& delta = tensor("delta", 1, 2, h8, w8);
   std::vector<DeviceTensor*> corr_feats;
   for (size_t i = 0; i < ub.corr_convs.size(); ++i)
-    corr_feats.push_back(&tensor("motion.corr" + std::to_string(i), 1, ub.corr_convs[i].out_c, h8, w8));
+    corr_feats.push_back(
+        &tensor("motion.corr" + std::to_string(i), 1, ub.corr_convs[i].out_c, h8, w8));
   DeviceTensor& flo1 = tensor("motion.flow1", 1, ub.flow_conv1.out_c, h8, w8);
   DeviceTensor& flo2 = tensor("motion.flow2", 1, ub.flow_conv2.out_c, h8, w8);
   DeviceTensor& head = tensor("flow_head", 1, ub.flow_head1.out_c, h8, w8);
   const size_t hd_elems = cfg.hidden_dim * plane8;
 
-  for (int it = 0; it < options.iterations; ++it) {
+  for (int it = 0; it < key.iterations; ++it) {
     seq.begin_label("iteration " + std::to_string(it + 1));
     if (mode == CorrMode::kVolume)
       corr_lookup_volume(ctx, seq, pyramid, coords1, cfg.corr_radius, all_of(corr));
@@ -320,7 +333,7 @@ void Estimator::record(const EstimateOptions& options, CorrMode mode) {
            (motion_dim - 2) * plane8 * sizeof(float), 0);
   copy_out(seq, ws.flow_low_out);
 
-  if (options.full_resolution) {
+  if (key.full_resolution) {
     // The mask never feeds back into the loop, so it is computed once, after the last iteration.
     seq.begin_label("upsampling");
     DeviceTensor& flow_up = ws.flow_up_out.device;
@@ -338,103 +351,277 @@ void Estimator::record(const EstimateOptions& options, CorrMode mode) {
     copy_out(seq, ws.flow_up_out);
   }
   seq.end();
-  ws.recorded_iterations = options.iterations;
-  ws.recorded_full = options.full_resolution;
+  ws.recorded = key;
+  ++recordings_;
+}
+
+// A one-shot command buffer that copies caller-owned device images into the image buffers,
+// re-recorded every frame (the caller's buffers may change from frame to frame) without
+// allocating once its region list has grown to the image height.
+struct Estimator::DeviceIngest {
+  rt::OwnedCommandPool pool;
+  VkCommandBuffer cmd = VK_NULL_HANDLE;
+  rt::OwnedFence fence;
+  std::vector<VkBufferCopy> regions;
+
+  explicit DeviceIngest(rt::Context& ctx) {
+    VkDevice device = ctx.device();
+    VkCommandPoolCreateInfo pci{VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO};
+    pci.flags = VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT;
+    pci.queueFamilyIndex = ctx.queue_family();
+    VkCommandPool raw_pool = VK_NULL_HANDLE;
+    rt::vk_check(vkCreateCommandPool(device, &pci, nullptr, &raw_pool), "vkCreateCommandPool");
+    pool = rt::own<VkCommandPool, vkDestroyCommandPool>(device, raw_pool);
+    VkCommandBufferAllocateInfo ai{VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO};
+    ai.commandPool = raw_pool;
+    ai.level = VK_COMMAND_BUFFER_LEVEL_PRIMARY;
+    ai.commandBufferCount = 1;
+    rt::vk_check(vkAllocateCommandBuffers(device, &ai, &cmd), "vkAllocateCommandBuffers");
+    VkFenceCreateInfo fci{VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
+    VkFence raw_fence = VK_NULL_HANDLE;
+    rt::vk_check(vkCreateFence(device, &fci, nullptr, &raw_fence), "vkCreateFence");
+    fence = rt::own<VkFence, vkDestroyFence>(device, raw_fence);
+  }
+};
+
+template <class Image>
+void Estimator::validate(const Image& image1, const Image& image2,
+                         const EstimateOptions& options) const {
+  for (const Image* im : {&image1, &image2}) {
+    if constexpr (std::is_same_v<Image, HostImage>) {
+      if (!im->data) fail(ErrorCode::kInvalidArgument, "image data is null");
+    } else {
+      if (im->buffer == VK_NULL_HANDLE) fail(ErrorCode::kInvalidArgument, "image buffer is null");
+    }
+    if (im->width < kMinInputSide || im->height < kMinInputSide)
+      fail(ErrorCode::kInvalidArgument,
+           "image is " + std::to_string(im->width) + "x" + std::to_string(im->height) +
+               "; RAFT needs at least " + std::to_string(kMinInputSide) + "x" +
+               std::to_string(kMinInputSide) + " (smaller inputs make a 1-pixel pyramid level)");
+    if (im->row_stride != 0 && im->row_stride < size_t(im->width) * 3)
+      fail(ErrorCode::kInvalidArgument, "image row stride is smaller than width * 3");
+  }
+  if (image1.width != image2.width || image1.height != image2.height)
+    fail(ErrorCode::kInvalidArgument,
+         "the two images differ in size: " + std::to_string(image1.width) + "x" +
+             std::to_string(image1.height) + " and " + std::to_string(image2.width) + "x" +
+             std::to_string(image2.height));
+  if (options.iterations < 1 || options.iterations > 1000)
+    fail(ErrorCode::kInvalidArgument, "iterations must be between 1 and 1000");
+}
+
+void Estimator::check_target(const EstimateOptions& options, int height, int width,
+                             const FlowTarget& out) const {
+  const auto [low_w, low_h] = low_size(width, height);
+  const int want_w = options.full_resolution ? width : low_w;
+  const int want_h = options.full_resolution ? height : low_h;
+  if (!out.data) fail(ErrorCode::kInvalidArgument, "output flow memory is null");
+  if (out.width != want_w || out.height != want_h)
+    fail(ErrorCode::kInvalidArgument,
+         "output flow is " + std::to_string(out.width) + "x" + std::to_string(out.height) +
+             " but this call produces " + std::to_string(want_w) + "x" + std::to_string(want_h) +
+             (options.full_resolution ? " (the input size)" : " (the padded size / 8)"));
+  if (out.row_stride_floats != 0 && out.row_stride_floats < size_t(want_w) * 2)
+    fail(ErrorCode::kInvalidArgument, "output row stride is smaller than width * 2 floats");
+}
+
+void Estimator::begin_frame(int height, int width, const EstimateOptions& options,
+                            const RecordKey& key) {
+  const CorrMode mode = resolve_corr_mode(height, width, options.corr);
+  prepare(height, width, options, mode);
+  Workspace& ws = *ws_;
+  const size_t plane8 = size_t(ws.h8) * ws.w8;
+  if (!options.flow_init.empty() && options.flow_init.size() != 2 * plane8)
+    fail(ErrorCode::kInvalidArgument,
+         "warm-start flow has " + std::to_string(options.flow_init.size()) +
+             " values; expected 2 x " + std::to_string(ws.w8) + " x " + std::to_string(ws.h8));
+  if (!ws.recorded || !(*ws.recorded == key)) record(key, mode);
+  last_mode_ = mode;
+  has_result_ = false;
+
+  // The start state: coords1 = coords0 + flow_init, and the flow channels of the motion input.
+  auto* coords = static_cast<float*>(ws.init_coords.host());
+  auto* flow0 = static_cast<float*>(ws.init_flow.host());
+  for (int y = 0; y < ws.h8; ++y)
+    for (int x = 0; x < ws.w8; ++x) {
+      const size_t p = size_t(y) * ws.w8 + x;
+      const float u = options.flow_init.empty() ? 0.f : options.flow_init[2 * p];
+      const float v = options.flow_init.empty() ? 0.f : options.flow_init[2 * p + 1];
+      coords[p] = float(x) + u;
+      coords[plane8 + p] = float(y) + v;
+      flow0[p] = u;
+      flow0[plane8 + p] = v;
+    }
+}
+
+// The raw pixels into the image buffers: BGR swapped to RGB here, rows tightly packed.
+void Estimator::write_host_images(const HostImage& image1, const HostImage& image2) {
+  Workspace& ws = *ws_;
+  const int h = ws.height, w = ws.width;
+  for (int i = 0; i < 2; ++i) {
+    const HostImage& im = i == 0 ? image1 : image2;
+    const size_t stride = im.row_stride ? im.row_stride : size_t(w) * 3;
+    auto* dst = static_cast<uint8_t*>(ws.image_bytes[i].host());
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* src = im.data + y * stride;
+      uint8_t* row = dst + size_t(y) * w * 3;
+      if (!im.bgr) {
+        std::memcpy(row, src, size_t(w) * 3);
+      } else {
+        for (int x = 0; x < w; ++x) {
+          row[3 * x] = src[3 * x + 2];
+          row[3 * x + 1] = src[3 * x + 1];
+          row[3 * x + 2] = src[3 * x];
+        }
+      }
+    }
+  }
+}
+
+// Device to device: one copy region for packed rows, one per row otherwise.
+void Estimator::copy_device_images(const DeviceImageSource& image1,
+                                   const DeviceImageSource& image2) {
+  rt::Context& ctx = model_->context();
+  Workspace& ws = *ws_;
+  if (!ingest_) ingest_ = std::make_unique<DeviceIngest>(ctx);
+  DeviceIngest& in = *ingest_;
+  const VkDeviceSize row_bytes = VkDeviceSize(ws.width) * 3;
+  rt::vk_check(vkResetCommandBuffer(in.cmd, 0), "vkResetCommandBuffer");
+  VkCommandBufferBeginInfo bi{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
+  bi.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
+  rt::vk_check(vkBeginCommandBuffer(in.cmd, &bi), "vkBeginCommandBuffer");
+  for (int i = 0; i < 2; ++i) {
+    const DeviceImageSource& im = i == 0 ? image1 : image2;
+    const VkDeviceSize stride = im.row_stride ? im.row_stride : row_bytes;
+    const bool packed = stride == row_bytes;
+    in.regions.resize(packed ? 1 : size_t(ws.height));
+    if (packed) {
+      in.regions[0] = {im.offset, 0, row_bytes * VkDeviceSize(ws.height)};
+    } else {
+      for (int y = 0; y < ws.height; ++y)
+        in.regions[size_t(y)] = {im.offset + VkDeviceSize(y) * stride, VkDeviceSize(y) * row_bytes,
+                                 row_bytes};
+    }
+    vkCmdCopyBuffer(in.cmd, im.buffer, ws.image_bytes[i].device.buffer.handle(),
+                    uint32_t(in.regions.size()), in.regions.data());
+  }
+  // The sequence submitted next reads these bytes in its first kernels; a barrier orders
+  // every later command on the queue, across submissions.
+  VkMemoryBarrier mb{VK_STRUCTURE_TYPE_MEMORY_BARRIER};
+  mb.srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT;
+  mb.dstAccessMask = VK_ACCESS_SHADER_READ_BIT | VK_ACCESS_TRANSFER_READ_BIT;
+  vkCmdPipelineBarrier(in.cmd, VK_PIPELINE_STAGE_TRANSFER_BIT,
+                       VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT | VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 1,
+                       &mb, 0, nullptr, 0, nullptr);
+  rt::vk_check(vkEndCommandBuffer(in.cmd), "vkEndCommandBuffer");
+  ctx.submit_and_wait(in.cmd, in.fence.get());
+}
+
+void Estimator::write_result(const EstimateOptions& options, const FlowTarget& out) const {
+  const Workspace& ws = *ws_;
+  const size_t stride = out.row_stride_floats ? out.row_stride_floats : size_t(out.width) * 2;
+  if (options.full_resolution) {
+    const auto* up = static_cast<const float*>(ws.flow_up_out.host());
+    const size_t plane = size_t(ws.padded_h) * ws.padded_w;
+    for (int y = 0; y < ws.height; ++y) {
+      float* row = out.data + size_t(y) * stride;
+      const size_t src = size_t(y + ws.pad.top) * ws.padded_w + ws.pad.left;
+      for (int x = 0; x < ws.width; ++x) {
+        row[2 * x] = up[src + x];
+        row[2 * x + 1] = up[plane + src + x];
+      }
+    }
+  } else {
+    const auto* low = static_cast<const float*>(ws.flow_low_out.host());
+    const size_t plane8 = size_t(ws.h8) * ws.w8;
+    for (int y = 0; y < ws.h8; ++y) {
+      float* row = out.data + size_t(y) * stride;
+      for (int x = 0; x < ws.w8; ++x) {
+        const size_t p = size_t(y) * ws.w8 + x;
+        row[2 * x] = low[p];
+        row[2 * x + 1] = low[plane8 + p];
+      }
+    }
+  }
+}
+
+Status Estimator::estimate_into(const HostImage& image1, const HostImage& image2,
+                                const EstimateOptions& options, const FlowTarget& out) {
+  rt::AllocationScope scope(counts_);
+  return capture([&] {
+    validate(image1, image2, options);
+    check_target(options, image1.height, image1.width, out);
+    RecordKey key;
+    key.iterations = options.iterations;
+    key.full_resolution = options.full_resolution;
+    begin_frame(image1.height, image1.width, options, key);
+    write_host_images(image1, image2);
+    ws_->sequence->submit_and_wait();
+    has_result_ = true;
+    write_result(options, out);
+  });
+}
+
+Status Estimator::estimate_into(const DeviceImageSource& image1, const DeviceImageSource& image2,
+                                const EstimateOptions& options, const FlowTarget& out) {
+  rt::AllocationScope scope(counts_);
+  return capture([&] {
+    validate(image1, image2, options);
+    check_target(options, image1.height, image1.width, out);
+    RecordKey key;
+    key.iterations = options.iterations;
+    key.full_resolution = options.full_resolution;
+    key.device_source = true;
+    key.bgr[0] = image1.bgr;
+    key.bgr[1] = image2.bgr;
+    begin_frame(image1.height, image1.width, options, key);
+    copy_device_images(image1, image2);
+    ws_->sequence->submit_and_wait();
+    has_result_ = true;
+    write_result(options, out);
+  });
+}
+
+Status Estimator::copy_flow_low(std::span<float> out) const {
+  if (!ws_ || !has_result_)
+    return Error{ErrorCode::kInvalidArgument, "no flow has been estimated yet"};
+  const size_t plane8 = size_t(ws_->h8) * ws_->w8;
+  if (out.size() != 2 * plane8)
+    return Error{ErrorCode::kInvalidArgument, "low-resolution flow needs 2 x " +
+                                                  std::to_string(ws_->w8) + " x " +
+                                                  std::to_string(ws_->h8) + " floats"};
+  const auto* low = static_cast<const float*>(ws_->flow_low_out.host());
+  for (size_t p = 0; p < plane8; ++p) {
+    out[2 * p] = low[p];
+    out[2 * p + 1] = low[plane8 + p];
+  }
+  return {};
+}
+
+std::vector<rt::StageTiming> Estimator::timings() const {
+  return ws_ ? ws_->sequence->timings() : std::vector<rt::StageTiming>{};
 }
 
 Result<FlowResult> Estimator::estimate(const HostImage& image1, const HostImage& image2,
                                        const EstimateOptions& options) {
-  return capture([&] {
-    for (const HostImage* im : {&image1, &image2}) {
-      if (!im->data) fail(ErrorCode::kInvalidArgument, "image data is null");
-      if (im->width < kMinInputSide || im->height < kMinInputSide)
-        fail(ErrorCode::kInvalidArgument,
-             "image is " + std::to_string(im->width) + "x" + std::to_string(im->height) +
-                 "; RAFT needs at least " + std::to_string(kMinInputSide) + "x" +
-                 std::to_string(kMinInputSide) + " (smaller inputs make a 1-pixel pyramid level)");
-      if (im->row_stride != 0 && im->row_stride < size_t(im->width) * 3)
-        fail(ErrorCode::kInvalidArgument, "image row stride is smaller than width * 3");
-    }
-    if (image1.width != image2.width || image1.height != image2.height)
-      fail(ErrorCode::kInvalidArgument,
-           "the two images differ in size: " + std::to_string(image1.width) + "x" +
-               std::to_string(image1.height) + " and " + std::to_string(image2.width) + "x" +
-               std::to_string(image2.height));
-    if (options.iterations < 1 || options.iterations > 1000)
-      fail(ErrorCode::kInvalidArgument, "iterations must be between 1 and 1000");
-
-    const int h = image1.height, w = image1.width;
-    const CorrMode mode = resolve_corr_mode(h, w, options.corr);
-    prepare(h, w, options, mode);
-    Workspace& ws = *ws_;
-    const size_t plane8 = size_t(ws.h8) * ws.w8;
-    if (!options.flow_init.empty() && options.flow_init.size() != 2 * plane8)
-      fail(ErrorCode::kInvalidArgument,
-           "warm-start flow has " + std::to_string(options.flow_init.size()) +
-               " values; expected 2 x " + std::to_string(ws.w8) + " x " + std::to_string(ws.h8));
-    if (ws.recorded_iterations != options.iterations || ws.recorded_full != options.full_resolution)
-      record(options, mode);
-
-    // Host inputs: the raw pixels (BGR swapped to RGB here, tightly packed), the start state.
-    for (int i = 0; i < 2; ++i) {
-      const HostImage& im = i == 0 ? image1 : image2;
-      const size_t stride = im.row_stride ? im.row_stride : size_t(w) * 3;
-      auto* dst = static_cast<uint8_t*>(ws.image_bytes[i].host());
-      for (int y = 0; y < h; ++y) {
-        const uint8_t* src = im.data + y * stride;
-        uint8_t* row = dst + size_t(y) * w * 3;
-        if (!im.bgr) {
-          std::memcpy(row, src, size_t(w) * 3);
-        } else {
-          for (int x = 0; x < w; ++x) {
-            row[3 * x] = src[3 * x + 2];
-            row[3 * x + 1] = src[3 * x + 1];
-            row[3 * x + 2] = src[3 * x];
-          }
-        }
-      }
-    }
-    auto* coords = static_cast<float*>(ws.init_coords.host());
-    auto* flow0 = static_cast<float*>(ws.init_flow.host());
-    for (int y = 0; y < ws.h8; ++y)
-      for (int x = 0; x < ws.w8; ++x) {
-        const size_t p = size_t(y) * ws.w8 + x;
-        const float u = options.flow_init.empty() ? 0.f : options.flow_init[2 * p];
-        const float v = options.flow_init.empty() ? 0.f : options.flow_init[2 * p + 1];
-        coords[p] = float(x) + u;
-        coords[plane8 + p] = float(y) + v;
-        flow0[p] = u;
-        flow0[plane8 + p] = v;
-      }
-
-    ws.sequence->submit_and_wait();
-
+  auto result = capture([&] {
+    validate(image1, image2, options);
     FlowResult r;
-    r.width = w;
-    r.height = h;
-    r.corr_used = mode;
-    r.low_width = ws.w8;
-    r.low_height = ws.h8;
-    r.timings = ws.sequence->timings();
-    const auto* low = static_cast<const float*>(ws.flow_low_out.host());
-    r.flow_low.resize(2 * plane8);
-    for (size_t p = 0; p < plane8; ++p) {
-      r.flow_low[2 * p] = low[p];
-      r.flow_low[2 * p + 1] = low[plane8 + p];
-    }
-    if (options.full_resolution) {
-      const auto* up = static_cast<const float*>(ws.flow_up_out.host());
-      const size_t plane = size_t(ws.padded_h) * ws.padded_w;
-      r.flow.resize(size_t(2) * h * w);
-      for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) {
-          const size_t src = size_t(y + ws.pad.top) * ws.padded_w + (x + ws.pad.left);
-          r.flow[2 * (size_t(y) * w + x)] = up[src];
-          r.flow[2 * (size_t(y) * w + x) + 1] = up[plane + src];
-        }
-    }
+    r.width = image1.width;
+    r.height = image1.height;
+    std::tie(r.low_width, r.low_height) = low_size(r.width, r.height);
+    r.flow_low.resize(size_t(2) * r.low_width * r.low_height);
+    if (options.full_resolution) r.flow.resize(size_t(2) * r.width * r.height);
+    FlowTarget target{options.full_resolution ? r.flow.data() : r.flow_low.data(),
+                      options.full_resolution ? r.width : r.low_width,
+                      options.full_resolution ? r.height : r.low_height, 0};
+    unwrap(estimate_into(image1, image2, options, target));
+    unwrap(copy_flow_low(r.flow_low));
+    r.corr_used = last_mode_;
+    r.timings = timings();
     return r;
   });
+  return result;
 }
 
 }  // namespace vkflow::raft

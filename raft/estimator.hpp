@@ -7,6 +7,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "raft/model.hpp"
@@ -35,11 +36,29 @@ struct HostImage {
   bool bgr = false;
 };
 
+// An interleaved 8-bit RGB or BGR image in a caller-owned device buffer created with
+// VK_BUFFER_USAGE_TRANSFER_SRC_BIT on the estimator's device. It is copied on the device.
+struct DeviceImageSource {
+  VkBuffer buffer = VK_NULL_HANDLE;
+  VkDeviceSize offset = 0;
+  int width = 0, height = 0;
+  size_t row_stride = 0;  // bytes; 0 = width * 3
+  bool bgr = false;
+};
+
+// Caller memory for one result: interleaved (u, v) floats, rows `row_stride_floats` apart
+// (0 = width * 2). Full resolution: the input size; low resolution: low_size() of it.
+struct FlowTarget {
+  float* data = nullptr;
+  int width = 0, height = 0;
+  size_t row_stride_floats = 0;
+};
+
 struct FlowResult {
-  int width = 0, height = 0;      // the input size
-  std::vector<float> flow;        // interleaved u, v, height × width (empty if !full_resolution)
+  int width = 0, height = 0;  // the input size
+  std::vector<float> flow;    // interleaved u, v, height × width (empty if !full_resolution)
   int low_width = 0, low_height = 0;
-  std::vector<float> flow_low;    // interleaved u, v on the padded 1/8 grid
+  std::vector<float> flow_low;  // interleaved u, v on the padded 1/8 grid
   CorrMode corr_used = CorrMode::kVolume;
   std::vector<rt::StageTiming> timings;  // GPU milliseconds per stage
 };
@@ -61,17 +80,61 @@ class Estimator {
   Result<FlowResult> estimate(const HostImage& image1, const HostImage& image2,
                               const EstimateOptions& options = {});
 
+  // The same, written into caller memory. Once a size and options have been seen, these
+  // allocate nothing on the host or the device.
+  Status estimate_into(const HostImage& image1, const HostImage& image2,
+                       const EstimateOptions& options, const FlowTarget& out);
+  Status estimate_into(const DeviceImageSource& image1, const DeviceImageSource& image2,
+                       const EstimateOptions& options, const FlowTarget& out);
+
+  // The padded 1/8 grid RAFT iterates on, for an input size: {width, height}.
+  static std::pair<int, int> low_size(int width, int height) {
+    return {(width + 7) / 8, (height + 7) / 8};
+  }
+  // The low-resolution flow of the last successful call, interleaved (u, v), into `out`
+  // (2 × low width × low height floats). kInvalidArgument if the size differs or no call ran.
+  Status copy_flow_low(std::span<float> out) const;
+  // GPU milliseconds per stage of the last call.
+  std::vector<rt::StageTiming> timings() const;
+  // Allocations made by this estimator (buffers and device memory blocks), and recordings.
+  const rt::AllocationCounts& allocation_counts() const { return counts_; }
+  uint64_t recordings() const { return recordings_; }
+  CorrMode last_corr_mode() const { return last_mode_; }
+
   // Which correlation mode `auto` picks for an input size on this device.
   CorrMode resolve_corr_mode(int height, int width, CorrMode requested) const;
   const Model& model() const { return *model_; }
 
  private:
   struct Workspace;
+  struct DeviceIngest;
+  // What a recorded sequence depends on besides the size: a change re-records.
+  struct RecordKey {
+    int iterations = -1;
+    bool full_resolution = true;
+    bool device_source = false;    // images copied on the device, not written by the host
+    bool bgr[2] = {false, false};  // device sources only; host images are swapped on the host
+    bool operator==(const RecordKey&) const = default;
+  };
+  template <class Image>
+  void validate(const Image& image1, const Image& image2, const EstimateOptions& options) const;
+  // Sizes the workspace and records the sequence when needed; fills the warm-start state.
+  void begin_frame(int height, int width, const EstimateOptions& options, const RecordKey& key);
   void prepare(int height, int width, const EstimateOptions& options, CorrMode mode);
-  void record(const EstimateOptions& options, CorrMode mode);
+  void record(const RecordKey& key, CorrMode mode);
+  void write_host_images(const HostImage& image1, const HostImage& image2);
+  void copy_device_images(const DeviceImageSource& image1, const DeviceImageSource& image2);
+  void write_result(const EstimateOptions& options, const FlowTarget& out) const;
+  void check_target(const EstimateOptions& options, int height, int width,
+                    const FlowTarget& out) const;
 
   std::shared_ptr<const Model> model_;
   std::unique_ptr<Workspace> ws_;
+  std::unique_ptr<DeviceIngest> ingest_;
+  rt::AllocationCounts counts_;
+  uint64_t recordings_ = 0;
+  CorrMode last_mode_ = CorrMode::kVolume;
+  bool has_result_ = false;
 };
 
 }  // namespace vkflow::raft

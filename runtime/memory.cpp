@@ -19,7 +19,22 @@ std::string mib(uint64_t bytes) {
 
 uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 
+// The innermost open AllocationScope of this thread, if any.
+thread_local AllocationCounts* current_scope = nullptr;
+
+void count_buffer() {
+  if (current_scope) current_scope->buffers_created++;
+}
+void count_device_allocation() {
+  if (current_scope) current_scope->device_memory_allocations++;
+}
+
 }  // namespace
+
+AllocationScope::AllocationScope(AllocationCounts& counts) : previous_(current_scope) {
+  current_scope = &counts;
+}
+AllocationScope::~AllocationScope() { current_scope = previous_; }
 
 Buffer::Buffer(Buffer&& o) noexcept { *this = std::move(o); }
 
@@ -129,6 +144,7 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
       buffer.mapped_ = host_visible && block.mapped ? static_cast<char*>(block.mapped) + start
                                                     : nullptr;
       stats_.buffers_created++;
+      count_buffer();
       stats_.live_bytes += need;
       stats_.peak_live_bytes = std::max(stats_.peak_live_bytes, stats_.live_bytes);
       return buffer;
@@ -164,6 +180,7 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
     vk_check(vkMapMemory(device, memory, 0, VK_WHOLE_SIZE, 0, &block.mapped), "vkMapMemory");
   if (block_size > need) block.free.push_back({need, block_size - need});
   stats_.device_memory_allocations++;
+  count_device_allocation();
   stats_.reserved_bytes += block_size;
   vk_check(vkBindBufferMemory(device, raw, memory, 0), "vkBindBufferMemory");
   buffer.allocator_ = this;
@@ -173,6 +190,7 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
   buffer.mapped_ = block.mapped;
   blocks_.push_back(std::move(block));
   stats_.buffers_created++;
+  count_buffer();
   stats_.live_bytes += need;
   stats_.peak_live_bytes = std::max(stats_.peak_live_bytes, stats_.live_bytes);
   return buffer;

@@ -54,6 +54,24 @@ struct AllocatorStats {
   uint64_t peak_live_bytes = 0;
 };
 
+// Counts the buffers and memory blocks created on one thread while a scope is open, so that
+// one stream's allocations can be told apart from another's on a shared allocator.
+struct AllocationCounts {
+  uint64_t device_memory_allocations = 0;
+  uint64_t buffers_created = 0;
+};
+
+class AllocationScope {
+ public:
+  explicit AllocationScope(AllocationCounts& counts);
+  ~AllocationScope();
+  AllocationScope(const AllocationScope&) = delete;
+  AllocationScope& operator=(const AllocationScope&) = delete;
+
+ private:
+  AllocationCounts* previous_;
+};
+
 class Allocator {
  public:
   explicit Allocator(Context& context);

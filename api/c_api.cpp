@@ -1,0 +1,325 @@
+// The C API (include/vkflow/vkflow.h) over the C++ API: handles own the C++ objects, errors
+// become status codes plus a thread-local message.
+#include "vkflow/vkflow.h"
+
+#include <algorithm>
+#include <cstring>
+#include <string>
+
+#include "vkflow/vkflow.hpp"
+
+struct vkflow_engine_t {
+  std::shared_ptr<vkflow::Engine> engine;
+};
+struct vkflow_session_t {
+  std::unique_ptr<vkflow::Session> session;
+};
+
+namespace {
+
+using vkflow::ErrorCode;
+
+static_assert(int(ErrorCode::kInvalidArgument) + 1 == VKFLOW_ERROR_INVALID_ARGUMENT);
+static_assert(int(ErrorCode::kNoVulkan) + 1 == VKFLOW_ERROR_NO_VULKAN);
+static_assert(int(ErrorCode::kNoDevice) + 1 == VKFLOW_ERROR_NO_DEVICE);
+static_assert(int(ErrorCode::kNoComputeQueue) + 1 == VKFLOW_ERROR_NO_COMPUTE_QUEUE);
+static_assert(int(ErrorCode::kOutOfDeviceMemory) + 1 == VKFLOW_ERROR_OUT_OF_DEVICE_MEMORY);
+static_assert(int(ErrorCode::kOutOfHostMemory) + 1 == VKFLOW_ERROR_OUT_OF_HOST_MEMORY);
+static_assert(int(ErrorCode::kDeviceLost) + 1 == VKFLOW_ERROR_DEVICE_LOST);
+static_assert(int(ErrorCode::kTooLarge) + 1 == VKFLOW_ERROR_TOO_LARGE);
+static_assert(int(ErrorCode::kIo) + 1 == VKFLOW_ERROR_IO);
+static_assert(int(ErrorCode::kFormat) + 1 == VKFLOW_ERROR_FORMAT);
+static_assert(int(ErrorCode::kUnsupported) + 1 == VKFLOW_ERROR_UNSUPPORTED);
+static_assert(int(ErrorCode::kValidation) + 1 == VKFLOW_ERROR_VALIDATION);
+static_assert(int(ErrorCode::kInternal) + 1 == VKFLOW_ERROR_INTERNAL);
+
+thread_local std::string last_error;
+
+vkflow_status report(const vkflow::Error& error) {
+  try {
+    last_error = error.message;
+  } catch (...) {
+    last_error.clear();  // out of memory for the message itself: the code still tells
+  }
+  return static_cast<vkflow_status>(int(error.code) + 1);
+}
+
+vkflow_status report(const vkflow::Status& status) {
+  return status.ok() ? VKFLOW_OK : report(status.error());
+}
+
+// Reads a caller's options struct of any version: the fields it has, defaults for the rest.
+template <class T>
+T read_struct(const T* given, T defaults) {
+  if (!given) return defaults;
+  if (given->struct_size < sizeof(uint32_t))
+    vkflow::fail(ErrorCode::kInvalidArgument,
+                 "struct_size is not set (use the *_init function or sizeof)");
+  std::memcpy(&defaults, given, std::min<size_t>(given->struct_size, sizeof(T)));
+  defaults.struct_size = sizeof(T);
+  return defaults;
+}
+
+vkflow_engine_options default_engine_options() {
+  vkflow_engine_options o{};
+  vkflow_engine_options_init(&o);
+  return o;
+}
+vkflow_estimate_options default_estimate_options() {
+  vkflow_estimate_options o{};
+  vkflow_estimate_options_init(&o);
+  return o;
+}
+vkflow_external_device default_external_device() {
+  vkflow_external_device d{};
+  vkflow_external_device_init(&d);
+  return d;
+}
+
+vkflow::EngineOptions to_cpp(const vkflow_engine_options& o) {
+  vkflow::EngineOptions out;
+  out.device = o.device ? o.device : "";
+  out.validation = o.validation != 0;
+  out.device_memory_budget = o.device_memory_budget;
+  if (o.expected_architecture == VKFLOW_ARCHITECTURE_LARGE)
+    out.expected_architecture = vkflow::Architecture::kLarge;
+  else if (o.expected_architecture == VKFLOW_ARCHITECTURE_SMALL)
+    out.expected_architecture = vkflow::Architecture::kSmall;
+  else if (o.expected_architecture != VKFLOW_ARCHITECTURE_ANY)
+    vkflow::fail(ErrorCode::kInvalidArgument, "unknown expected_architecture");
+  return out;
+}
+
+vkflow::ExternalDevice to_cpp(const vkflow_external_device& d) {
+  vkflow::ExternalDevice out;
+  out.instance = d.instance;
+  out.physical_device = d.physical_device;
+  out.device = d.device;
+  out.queue_family = d.queue_family;
+  out.queue = d.queue;
+  if (d.lock_queue) out.lock_queue = [fn = d.lock_queue, user = d.user_data] { fn(user); };
+  if (d.unlock_queue) out.unlock_queue = [fn = d.unlock_queue, user = d.user_data] { fn(user); };
+  return out;
+}
+
+vkflow::EstimateOptions to_cpp(const vkflow_estimate_options& o) {
+  vkflow::EstimateOptions out;
+  out.iterations = o.iterations;
+  switch (o.correlation) {
+    case VKFLOW_CORRELATION_AUTO:
+      out.correlation = vkflow::CorrelationMode::kAuto;
+      break;
+    case VKFLOW_CORRELATION_VOLUME:
+      out.correlation = vkflow::CorrelationMode::kVolume;
+      break;
+    case VKFLOW_CORRELATION_ON_THE_FLY:
+      out.correlation = vkflow::CorrelationMode::kOnTheFly;
+      break;
+    default:
+      vkflow::fail(ErrorCode::kInvalidArgument, "unknown correlation mode");
+  }
+  switch (o.padding) {
+    case VKFLOW_PADDING_CENTERED:
+      out.padding = vkflow::PaddingMode::kCentered;
+      break;
+    case VKFLOW_PADDING_KITTI_BOTTOM:
+      out.padding = vkflow::PaddingMode::kKittiBottom;
+      break;
+    default:
+      vkflow::fail(ErrorCode::kInvalidArgument, "unknown padding mode");
+  }
+  switch (o.resolution) {
+    case VKFLOW_RESOLUTION_FULL:
+      out.resolution = vkflow::OutputResolution::kFull;
+      break;
+    case VKFLOW_RESOLUTION_LOW:
+      out.resolution = vkflow::OutputResolution::kLow;
+      break;
+    default:
+      vkflow::fail(ErrorCode::kInvalidArgument, "unknown output resolution");
+  }
+  out.warm_start = o.warm_start != 0;
+  return out;
+}
+
+vkflow::PixelFormat to_format(int32_t format) {
+  if (format == VKFLOW_PIXEL_RGB8) return vkflow::PixelFormat::kRgb8;
+  if (format == VKFLOW_PIXEL_BGR8) return vkflow::PixelFormat::kBgr8;
+  vkflow::fail(ErrorCode::kInvalidArgument, "unknown pixel format");
+}
+
+vkflow::ImageView to_cpp(const vkflow_image& im) {
+  return {im.data, im.width, im.height, im.row_stride, to_format(im.format)};
+}
+vkflow::DeviceImage to_cpp(const vkflow_device_image& im) {
+  return {im.buffer, im.offset, im.width, im.height, im.row_stride, to_format(im.format)};
+}
+
+void require(const void* pointer, const char* what) {
+  if (!pointer) vkflow::fail(ErrorCode::kInvalidArgument, std::string(what) + " is NULL");
+}
+
+template <class Fn>
+vkflow_status guarded(Fn&& fn) {
+  return report(vkflow::capture(std::forward<Fn>(fn)));
+}
+
+vkflow_status create_engine(const void* bytes, size_t size, const char* path,
+                            const vkflow_engine_options* options, vkflow_engine* engine) {
+  return guarded([&] {
+    require(engine, "engine");
+    *engine = nullptr;
+    const vkflow_engine_options o = read_struct(options, default_engine_options());
+    const vkflow::EngineOptions cpp = to_cpp(o);
+    vkflow::Result<std::shared_ptr<vkflow::Engine>> created =
+        vkflow::Error{ErrorCode::kInternal, ""};
+    if (o.external_device) {
+      const vkflow::ExternalDevice device =
+          to_cpp(read_struct(o.external_device, default_external_device()));
+      created = path ? vkflow::Engine::create(std::filesystem::path(path), device, cpp)
+                     : vkflow::Engine::create(std::span(static_cast<const uint8_t*>(bytes), size),
+                                              device, cpp);
+    } else {
+      created =
+          path ? vkflow::Engine::create(std::filesystem::path(path), cpp)
+               : vkflow::Engine::create(std::span(static_cast<const uint8_t*>(bytes), size), cpp);
+    }
+    *engine = new vkflow_engine_t{vkflow::unwrap(std::move(created))};
+  });
+}
+
+template <class Image>
+vkflow_status estimate(vkflow_session session, const Image* image1, const Image* image2,
+                       const vkflow_estimate_options* options, const vkflow_flow_buffer* out) {
+  return guarded([&] {
+    require(session, "session");
+    require(image1, "image1");
+    require(image2, "image2");
+    require(out, "out");
+    const vkflow::EstimateOptions o = to_cpp(read_struct(options, default_estimate_options()));
+    const vkflow::FlowView view{out->data, out->width, out->height, out->row_stride_floats};
+    vkflow::unwrap(session->session->estimate_into(to_cpp(*image1), to_cpp(*image2), o, view));
+  });
+}
+
+}  // namespace
+
+extern "C" {
+
+void vkflow_version(int* major, int* minor, int* patch) {
+  const vkflow::Version v = vkflow::version();
+  if (major) *major = v.major;
+  if (minor) *minor = v.minor;
+  if (patch) *patch = v.patch;
+}
+
+const char* vkflow_version_string(void) {
+  return vkflow::version_string();
+}
+
+const char* vkflow_last_error_message(void) {
+  return last_error.c_str();
+}
+
+const char* vkflow_status_string(vkflow_status status) {
+  if (status == VKFLOW_OK) return "ok";
+  if (status < VKFLOW_ERROR_INVALID_ARGUMENT || status > VKFLOW_ERROR_INTERNAL)
+    return "unknown status";
+  return vkflow::to_string(static_cast<ErrorCode>(int(status) - 1));
+}
+
+void vkflow_engine_options_init(vkflow_engine_options* options) {
+  if (!options) return;
+  *options = vkflow_engine_options{};
+  options->struct_size = sizeof(vkflow_engine_options);
+}
+
+void vkflow_estimate_options_init(vkflow_estimate_options* options) {
+  if (!options) return;
+  *options = vkflow_estimate_options{};
+  options->struct_size = sizeof(vkflow_estimate_options);
+  options->iterations = vkflow::EstimateOptions{}.iterations;
+}
+
+void vkflow_external_device_init(vkflow_external_device* device) {
+  if (!device) return;
+  *device = vkflow_external_device{};
+  device->struct_size = sizeof(vkflow_external_device);
+}
+
+vkflow_status vkflow_engine_create_from_file(const char* path, const vkflow_engine_options* options,
+                                             vkflow_engine* engine) {
+  if (!path) return report(vkflow::Error{ErrorCode::kInvalidArgument, "path is NULL"});
+  return create_engine(nullptr, 0, path, options, engine);
+}
+
+vkflow_status vkflow_engine_create_from_memory(const void* bytes, size_t size,
+                                               const vkflow_engine_options* options,
+                                               vkflow_engine* engine) {
+  if (!bytes && size) return report(vkflow::Error{ErrorCode::kInvalidArgument, "bytes is NULL"});
+  return create_engine(bytes, size, nullptr, options, engine);
+}
+
+void vkflow_engine_destroy(vkflow_engine engine) {
+  delete engine;
+}
+
+int32_t vkflow_engine_architecture(vkflow_engine engine) {
+  if (!engine) return VKFLOW_ARCHITECTURE_ANY;
+  return engine->engine->architecture() == vkflow::Architecture::kLarge ? VKFLOW_ARCHITECTURE_LARGE
+                                                                        : VKFLOW_ARCHITECTURE_SMALL;
+}
+
+const char* vkflow_engine_device_name(vkflow_engine engine) {
+  return engine ? engine->engine->device().name.c_str() : "";
+}
+
+vkflow_status vkflow_session_create(vkflow_engine engine, vkflow_session* session) {
+  return guarded([&] {
+    require(engine, "engine");
+    require(session, "session");
+    *session = nullptr;
+    auto created = vkflow::unwrap(engine->engine->create_session());
+    *session = new vkflow_session_t{std::move(created)};
+  });
+}
+
+void vkflow_session_destroy(vkflow_session session) {
+  delete session;
+}
+
+vkflow_status vkflow_session_estimate(vkflow_session session, const vkflow_image* image1,
+                                      const vkflow_image* image2,
+                                      const vkflow_estimate_options* options,
+                                      const vkflow_flow_buffer* out) {
+  return estimate(session, image1, image2, options, out);
+}
+
+vkflow_status vkflow_session_estimate_device(vkflow_session session,
+                                             const vkflow_device_image* image1,
+                                             const vkflow_device_image* image2,
+                                             const vkflow_estimate_options* options,
+                                             const vkflow_flow_buffer* out) {
+  return estimate(session, image1, image2, options, out);
+}
+
+void vkflow_session_reset_warm_start(vkflow_session session) {
+  if (session) session->session->reset_warm_start();
+}
+
+vkflow_status vkflow_session_get_stats(vkflow_session session, vkflow_session_stats* stats) {
+  return guarded([&] {
+    require(session, "session");
+    require(stats, "stats");
+    if (stats->struct_size < sizeof(uint32_t))
+      vkflow::fail(ErrorCode::kInvalidArgument, "stats->struct_size is not set");
+    const vkflow::SessionStats s = session->session->stats();
+    vkflow_session_stats full{sizeof(vkflow_session_stats), s.frames, s.device_allocations,
+                              s.buffers_created, s.recordings};
+    const uint32_t size = std::min<uint32_t>(stats->struct_size, sizeof full);
+    std::memcpy(stats, &full, size);
+    stats->struct_size = size;
+  });
+}
+
+}  // extern "C"

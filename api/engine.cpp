@@ -1,0 +1,293 @@
+// The C++ API over the RAFT estimator: Engine holds the context and the device model, Session
+// one estimator with its warm-start state. Every entry point converts exceptions to values.
+#include <algorithm>
+#include <map>
+
+#include "raft/estimator.hpp"
+#include "raft/model.hpp"
+#include "raft/warm_start.hpp"
+#include "raft/weights.hpp"
+#include "runtime/context.hpp"
+#include "vkflow/version.h"
+#include "vkflow/vkflow.hpp"
+
+namespace vkflow {
+
+Version version() {
+  return {VKFLOW_VERSION_MAJOR, VKFLOW_VERSION_MINOR, VKFLOW_VERSION_PATCH};
+}
+const char* version_string() {
+  return VKFLOW_VERSION_STRING;
+}
+
+namespace {
+
+DeviceDescription describe(const rt::DeviceInfo& info) {
+  DeviceDescription d;
+  d.index = info.index;
+  d.name = info.name;
+  d.uuid = info.uuid;
+  d.is_cpu = info.is_cpu;
+  d.max_storage_buffer_bytes = info.max_storage_buffer_range;
+  d.device_memory_bytes = info.device_local_heap_bytes;
+  d.summary = info.describe();
+  return d;
+}
+
+raft::CorrMode to_raft(CorrelationMode mode) {
+  switch (mode) {
+    case CorrelationMode::kVolume:
+      return raft::CorrMode::kVolume;
+    case CorrelationMode::kOnTheFly:
+      return raft::CorrMode::kOnTheFly;
+    case CorrelationMode::kAuto:
+      break;
+  }
+  return raft::CorrMode::kAuto;
+}
+
+CorrelationMode from_raft(raft::CorrMode mode) {
+  switch (mode) {
+    case raft::CorrMode::kVolume:
+      return CorrelationMode::kVolume;
+    case raft::CorrMode::kOnTheFly:
+      return CorrelationMode::kOnTheFly;
+    case raft::CorrMode::kAuto:
+      break;
+  }
+  return CorrelationMode::kAuto;
+}
+
+rt::ContextOptions context_options(const EngineOptions& options) {
+  rt::ContextOptions o;
+  o.device = options.device;
+  o.validation = options.validation;
+  o.device_memory_budget = options.device_memory_budget;
+  return o;
+}
+
+std::optional<raft::Arch> expected_arch(const EngineOptions& options) {
+  if (!options.expected_architecture) return std::nullopt;
+  return *options.expected_architecture == Architecture::kLarge ? raft::Arch::kLarge
+                                                                : raft::Arch::kSmall;
+}
+
+raft::HostImage to_raft(const ImageView& image) {
+  return {image.data, image.width, image.height, image.row_stride,
+          image.format == PixelFormat::kBgr8};
+}
+
+raft::DeviceImageSource to_raft(const DeviceImage& image) {
+  return {image.buffer, image.offset,     image.width,
+          image.height, image.row_stride, image.format == PixelFormat::kBgr8};
+}
+
+}  // namespace
+
+Result<std::vector<DeviceDescription>> list_devices() {
+  return capture([] {
+    std::vector<DeviceDescription> out;
+    for (const auto& info : unwrap(rt::enumerate_devices())) out.push_back(describe(info));
+    return out;
+  });
+}
+
+struct Engine::Impl {
+  std::shared_ptr<rt::Context> context;
+  std::shared_ptr<const raft::Model> model;
+  Architecture architecture = Architecture::kSmall;
+  DeviceDescription device;
+  std::map<std::string, std::string> metadata;
+
+  // Both weight sources end here: a context (vkflow's or the caller's) and the model on it.
+  static std::unique_ptr<Impl> build(const raft::Weights& weights,
+                                     std::shared_ptr<rt::Context> context) {
+    auto impl = std::make_unique<Impl>();
+    impl->context = std::move(context);
+    impl->model = unwrap(raft::Model::create(impl->context, weights));
+    impl->architecture =
+        weights.arch == raft::Arch::kLarge ? Architecture::kLarge : Architecture::kSmall;
+    impl->device = describe(impl->context->info());
+    impl->metadata = weights.metadata;
+    return impl;
+  }
+};
+
+struct Session::Impl {
+  explicit Impl(std::shared_ptr<const raft::Model> model) : estimator(std::move(model)) {}
+
+  raft::Estimator estimator;
+  raft::ForwardSplat splat;
+  // The previous frame's low-resolution flow and its grid; the splatted start of the next.
+  std::vector<float> previous_low, warm_init;
+  int previous_width = 0, previous_height = 0;
+  bool has_previous = false;
+  uint64_t frames = 0;
+
+  template <class Image>
+  Status run(const Image& image1, const Image& image2, const EstimateOptions& options,
+             const FlowView& out) {
+    return capture([&] {
+      raft::EstimateOptions o;
+      o.iterations = options.iterations;
+      o.corr = to_raft(options.correlation);
+      o.pad = options.padding == PaddingMode::kKittiBottom ? raft::PadMode::kKittiBottom
+                                                           : raft::PadMode::kCentered;
+      o.full_resolution = options.resolution == OutputResolution::kFull;
+      const auto [low_w, low_h] = raft::Estimator::low_size(image1.width, image1.height);
+      const size_t low_values = size_t(2) * low_w * low_h;
+      if (options.warm_start && has_previous && previous_width == low_w &&
+          previous_height == low_h) {
+        warm_init.resize(low_values);
+        splat.run(previous_low, low_w, low_h, warm_init);
+        o.flow_init = warm_init;
+      }
+      unwrap(estimator.estimate_into(to_raft(image1), to_raft(image2), o,
+                                     {out.data, out.width, out.height, out.row_stride_floats}));
+      previous_low.resize(low_values);
+      unwrap(estimator.copy_flow_low(previous_low));
+      previous_width = low_w;
+      previous_height = low_h;
+      has_previous = true;
+      ++frames;
+    });
+  }
+};
+
+Engine::Engine(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Engine::~Engine() = default;
+
+Result<std::shared_ptr<Engine>> Engine::create(const std::filesystem::path& weights,
+                                               const EngineOptions& options) {
+  return capture([&] {
+    const raft::Weights w = unwrap(raft::load_weights(weights, expected_arch(options)));
+    auto context = unwrap(rt::Context::create(context_options(options)));
+    return std::shared_ptr<Engine>(new Engine(Impl::build(w, std::move(context))));
+  });
+}
+
+Result<std::shared_ptr<Engine>> Engine::create(std::span<const uint8_t> weights,
+                                               const EngineOptions& options) {
+  return capture([&] {
+    const raft::Weights w = unwrap(raft::load_weights(weights, expected_arch(options)));
+    auto context = unwrap(rt::Context::create(context_options(options)));
+    return std::shared_ptr<Engine>(new Engine(Impl::build(w, std::move(context))));
+  });
+}
+
+namespace {
+
+rt::ExternalDevice to_runtime(const ExternalDevice& device) {
+  return {device.instance, device.physical_device, device.device,      device.queue_family,
+          device.queue,    device.lock_queue,      device.unlock_queue};
+}
+
+}  // namespace
+
+Result<std::shared_ptr<Engine>> Engine::create(const std::filesystem::path& weights,
+                                               const ExternalDevice& device,
+                                               const EngineOptions& options) {
+  return capture([&] {
+    const raft::Weights w = unwrap(raft::load_weights(weights, expected_arch(options)));
+    auto context = unwrap(rt::Context::create(to_runtime(device), context_options(options)));
+    return std::shared_ptr<Engine>(new Engine(Impl::build(w, std::move(context))));
+  });
+}
+
+Result<std::shared_ptr<Engine>> Engine::create(std::span<const uint8_t> weights,
+                                               const ExternalDevice& device,
+                                               const EngineOptions& options) {
+  return capture([&] {
+    const raft::Weights w = unwrap(raft::load_weights(weights, expected_arch(options)));
+    auto context = unwrap(rt::Context::create(to_runtime(device), context_options(options)));
+    return std::shared_ptr<Engine>(new Engine(Impl::build(w, std::move(context))));
+  });
+}
+
+Architecture Engine::architecture() const {
+  return impl_->architecture;
+}
+const DeviceDescription& Engine::device() const {
+  return impl_->device;
+}
+
+std::string Engine::weights_metadata(const std::string& key) const {
+  try {
+    auto it = impl_->metadata.find(key);
+    return it == impl_->metadata.end() ? std::string() : it->second;
+  } catch (...) {
+    return {};
+  }
+}
+
+CorrelationMode Engine::resolve_correlation(int width, int height) const {
+  const raft::Estimator probe(impl_->model);  // holds no buffers: just the device's limits
+  return from_raft(probe.resolve_corr_mode(height, width, raft::CorrMode::kAuto));
+}
+
+uint64_t Engine::validation_message_count() const {
+  return impl_->context->validation_message_count();
+}
+
+Result<std::unique_ptr<Session>> Engine::create_session() {
+  return capture([&] {
+    return std::unique_ptr<Session>(new Session(std::make_unique<Session::Impl>(impl_->model)));
+  });
+}
+
+Session::Session(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Session::~Session() = default;
+
+Result<Flow> Session::estimate(const ImageView& image1, const ImageView& image2,
+                               const EstimateOptions& options) {
+  return capture([&] {
+    Flow flow;
+    if (options.resolution == OutputResolution::kFull) {
+      flow.width = image1.width;
+      flow.height = image1.height;
+    } else {
+      std::tie(flow.width, flow.height) =
+          raft::Estimator::low_size(std::max(image1.width, 0), std::max(image1.height, 0));
+    }
+    flow.uv.resize(size_t(2) * flow.width * flow.height);
+    unwrap(impl_->run(image1, image2, options, {flow.uv.data(), flow.width, flow.height, 0}));
+    flow.correlation_used = from_raft(impl_->estimator.last_corr_mode());
+    flow.timings = last_timings();
+    return flow;
+  });
+}
+
+Status Session::estimate_into(const ImageView& image1, const ImageView& image2,
+                              const EstimateOptions& options, const FlowView& out) {
+  return impl_->run(image1, image2, options, out);
+}
+
+Status Session::estimate_into(const DeviceImage& image1, const DeviceImage& image2,
+                              const EstimateOptions& options, const FlowView& out) {
+  return impl_->run(image1, image2, options, out);
+}
+
+void Session::reset_warm_start() {
+  impl_->has_previous = false;
+}
+
+std::vector<StageTime> Session::last_timings() const {
+  try {
+    std::vector<StageTime> out;
+    for (const auto& t : impl_->estimator.timings()) out.push_back({t.label, t.milliseconds});
+    return out;
+  } catch (...) {
+    return {};
+  }
+}
+
+SessionStats Session::stats() const {
+  SessionStats s;
+  s.frames = impl_->frames;
+  s.device_allocations = impl_->estimator.allocation_counts().device_memory_allocations;
+  s.buffers_created = impl_->estimator.allocation_counts().buffers_created;
+  s.recordings = impl_->estimator.recordings();
+  return s;
+}
+
+}  // namespace vkflow

@@ -1,0 +1,199 @@
+/* vkflow's C API: dense optical flow (RAFT) on Vulkan, for C and any FFI.
+ *
+ * ABI rules: handles are opaque pointers; enums travel as int32_t; every options struct starts
+ * with `struct_size` (set it with the matching *_init function, or to sizeof the struct), so a
+ * newer library reads an older caller's shorter struct and gives the missing fields their
+ * defaults. Fields are only ever appended.
+ *
+ * Errors: every function that can fail returns a vkflow_status; VKFLOW_OK is 0. The message of
+ * the most recent failure on the calling thread is vkflow_last_error_message(). Nothing in the
+ * library aborts, exits or lets an exception escape.
+ *
+ * Threads: one engine serves any number of sessions; sessions may be used from different
+ * threads at the same time, each session by one thread at a time.
+ */
+#ifndef VKFLOW_VKFLOW_H
+#define VKFLOW_VKFLOW_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <vulkan/vulkan.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct vkflow_engine_t* vkflow_engine;
+typedef struct vkflow_session_t* vkflow_session;
+
+/* Mirrors vkflow::ErrorCode (value = code + 1). */
+typedef enum vkflow_status {
+  VKFLOW_OK = 0,
+  VKFLOW_ERROR_INVALID_ARGUMENT = 1,
+  VKFLOW_ERROR_NO_VULKAN = 2,
+  VKFLOW_ERROR_NO_DEVICE = 3,
+  VKFLOW_ERROR_NO_COMPUTE_QUEUE = 4,
+  VKFLOW_ERROR_OUT_OF_DEVICE_MEMORY = 5,
+  VKFLOW_ERROR_OUT_OF_HOST_MEMORY = 6,
+  VKFLOW_ERROR_DEVICE_LOST = 7,
+  VKFLOW_ERROR_TOO_LARGE = 8,
+  VKFLOW_ERROR_IO = 9,
+  VKFLOW_ERROR_FORMAT = 10,
+  VKFLOW_ERROR_UNSUPPORTED = 11,
+  VKFLOW_ERROR_VALIDATION = 12,
+  VKFLOW_ERROR_INTERNAL = 13
+} vkflow_status;
+
+typedef enum vkflow_architecture {
+  VKFLOW_ARCHITECTURE_ANY = 0, /* as an expectation: accept either */
+  VKFLOW_ARCHITECTURE_LARGE = 1,
+  VKFLOW_ARCHITECTURE_SMALL = 2
+} vkflow_architecture;
+
+typedef enum vkflow_correlation {
+  VKFLOW_CORRELATION_AUTO = 0, /* the volume when it fits the device, else on the fly */
+  VKFLOW_CORRELATION_VOLUME = 1,
+  VKFLOW_CORRELATION_ON_THE_FLY = 2
+} vkflow_correlation;
+
+typedef enum vkflow_padding {
+  VKFLOW_PADDING_CENTERED = 0,
+  VKFLOW_PADDING_KITTI_BOTTOM = 1
+} vkflow_padding;
+
+typedef enum vkflow_pixel_format {
+  VKFLOW_PIXEL_RGB8 = 0,
+  VKFLOW_PIXEL_BGR8 = 1
+} vkflow_pixel_format;
+
+typedef enum vkflow_resolution {
+  VKFLOW_RESOLUTION_FULL = 0, /* the input size */
+  VKFLOW_RESOLUTION_LOW = 1   /* the padded size / 8, RAFT's iteration grid */
+} vkflow_resolution;
+
+/* A Vulkan device owned by the caller; vkflow never destroys these handles, which must
+ * outlive the engine. If lock_queue/unlock_queue are given, vkflow calls them around each of
+ * its queue submissions (with user_data); otherwise the caller must not submit to `queue`
+ * while a vkflow call is running. */
+typedef struct vkflow_external_device {
+  uint32_t struct_size;
+  VkInstance instance;
+  VkPhysicalDevice physical_device;
+  VkDevice device;
+  uint32_t queue_family;
+  VkQueue queue;
+  void (*lock_queue)(void* user_data);
+  void (*unlock_queue)(void* user_data);
+  void* user_data;
+} vkflow_external_device;
+
+typedef struct vkflow_engine_options {
+  uint32_t struct_size;
+  const char* device;            /* NULL or "": automatic; an index; or a UUID */
+  int32_t validation;            /* non-zero: enable the Khronos validation layer */
+  uint64_t device_memory_budget; /* bytes; 0: the device's limit */
+  int32_t expected_architecture; /* vkflow_architecture; fail if the weights differ */
+  const vkflow_external_device* external_device; /* NULL: vkflow creates its own device */
+} vkflow_engine_options;
+
+typedef struct vkflow_estimate_options {
+  uint32_t struct_size;
+  int32_t iterations;  /* default 12 */
+  int32_t correlation; /* vkflow_correlation */
+  int32_t padding;     /* vkflow_padding */
+  int32_t resolution;  /* vkflow_resolution */
+  int32_t warm_start;  /* non-zero: start from the previous frame's forward-splatted flow */
+} vkflow_estimate_options;
+
+/* An interleaved 8-bit image in host memory; row_stride 0 = width * 3. */
+typedef struct vkflow_image {
+  const uint8_t* data;
+  int32_t width, height;
+  size_t row_stride;
+  int32_t format; /* vkflow_pixel_format */
+} vkflow_image;
+
+/* An interleaved 8-bit image in a caller-owned VkBuffer on the engine's device, created with
+ * VK_BUFFER_USAGE_TRANSFER_SRC_BIT; it is copied on the device. */
+typedef struct vkflow_device_image {
+  VkBuffer buffer;
+  VkDeviceSize offset;
+  int32_t width, height;
+  size_t row_stride;
+  int32_t format; /* vkflow_pixel_format */
+} vkflow_device_image;
+
+/* Caller memory for a flow: interleaved (u, v) float pairs, u right, v down, from image 1 to
+ * image 2; rows row_stride_floats apart (0 = width * 2). */
+typedef struct vkflow_flow_buffer {
+  float* data;
+  int32_t width, height;
+  size_t row_stride_floats;
+} vkflow_flow_buffer;
+
+typedef struct vkflow_session_stats {
+  uint32_t struct_size;
+  uint64_t frames;
+  uint64_t device_allocations; /* vkAllocateMemory calls made for this session */
+  uint64_t buffers_created;
+  uint64_t recordings; /* command sequences recorded */
+} vkflow_session_stats;
+
+/* The library's semantic version; any pointer may be NULL. */
+void vkflow_version(int* major, int* minor, int* patch);
+/* "MAJOR.MINOR.PATCH"; static storage. */
+const char* vkflow_version_string(void);
+/* The message of the most recent failed call on this thread ("" if none); valid until the
+ * next failing call on this thread. */
+const char* vkflow_last_error_message(void);
+/* A short name for a status ("ok", "invalid argument", ...); static storage. */
+const char* vkflow_status_string(vkflow_status status);
+
+/* Fill an options struct with its defaults and its struct_size. */
+void vkflow_engine_options_init(vkflow_engine_options* options);
+void vkflow_estimate_options_init(vkflow_estimate_options* options);
+void vkflow_external_device_init(vkflow_external_device* device);
+
+/* Create an engine from a vkflow safetensors weights file or its bytes (copied; the buffer
+ * may be freed afterwards). options may be NULL (defaults). On success *engine is set. */
+vkflow_status vkflow_engine_create_from_file(const char* path, const vkflow_engine_options* options,
+                                             vkflow_engine* engine);
+vkflow_status vkflow_engine_create_from_memory(const void* bytes, size_t size,
+                                               const vkflow_engine_options* options,
+                                               vkflow_engine* engine);
+/* Releases the engine; sessions created from it stay usable until they are destroyed.
+ * NULL is ignored. */
+void vkflow_engine_destroy(vkflow_engine engine);
+/* VKFLOW_ARCHITECTURE_LARGE or _SMALL. */
+int32_t vkflow_engine_architecture(vkflow_engine engine);
+/* The device's name; valid while the engine lives. */
+const char* vkflow_engine_device_name(vkflow_engine engine);
+
+/* One session per camera stream: its own buffers and warm-start state. */
+vkflow_status vkflow_session_create(vkflow_engine engine, vkflow_session* session);
+/* NULL is ignored. */
+void vkflow_session_destroy(vkflow_session session);
+
+/* Estimates the flow from image1 to image2 into `out`, which must be the input size (full
+ * resolution) or the padded size / 8 (low). options may be NULL (defaults). After the first
+ * call of a size and options, this allocates nothing. */
+vkflow_status vkflow_session_estimate(vkflow_session session, const vkflow_image* image1,
+                                      const vkflow_image* image2,
+                                      const vkflow_estimate_options* options,
+                                      const vkflow_flow_buffer* out);
+/* The same from images already on the device. */
+vkflow_status vkflow_session_estimate_device(vkflow_session session,
+                                             const vkflow_device_image* image1,
+                                             const vkflow_device_image* image2,
+                                             const vkflow_estimate_options* options,
+                                             const vkflow_flow_buffer* out);
+/* The next warm-started call starts cold. NULL is ignored. */
+void vkflow_session_reset_warm_start(vkflow_session session);
+/* Fills *stats (set its struct_size first, or use sizeof). */
+vkflow_status vkflow_session_get_stats(vkflow_session session, vkflow_session_stats* stats);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* VKFLOW_VKFLOW_H */

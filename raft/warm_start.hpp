@@ -1,0 +1,29 @@
+// RAFT's video warm start: the previous frame's low-resolution flow, carried forward to the
+// next frame. Each pixel x moves to x + f(x); the next frame's flow at pixel p is the flow of
+// the moved point nearest to p (what the RAFT authors do with scipy's griddata 'nearest').
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace vkflow::raft {
+
+// Forward splatting with a reusable bucket grid: after the first call of a size it allocates
+// nothing. Points are the moved pixels strictly inside (0, width) × (0, height), as in the
+// authors' code; among equally near points the one from the lowest pixel index wins. With no
+// point inside, the result is zero flow.
+class ForwardSplat {
+ public:
+  // `flow` and `out`: interleaved (u, v), height × width, row-major; they must not overlap.
+  void run(std::span<const float> flow, int width, int height, std::span<float> out);
+
+ private:
+  std::vector<double> point_x_, point_y_;  // moved positions, grouped by cell
+  std::vector<float> point_u_, point_v_;
+  std::vector<uint32_t> point_index_;  // source pixel, for the tie rule
+  std::vector<uint32_t> cell_start_;   // cells + 1 offsets into the grouped arrays
+  std::vector<uint32_t> cell_fill_;
+};
+
+}  // namespace vkflow::raft
