@@ -52,7 +52,8 @@ std::optional<std::string> ParsedArgs::choice(const std::string& name,
   std::string allowed;
   for (const auto c : choices) {
     if (c == *text) return text;
-    allowed += (allowed.empty() ? "" : "|") + std::string(c);
+    if (!allowed.empty()) allowed += '|';
+    allowed += c;
   }
   usage_error(name + " must be one of " + allowed + ", got '" + *text + "'");
 }
@@ -118,8 +119,10 @@ void expect_positionals(const ParsedArgs& args, std::span<const std::string_view
   const auto& given = args.positionals;
   if (given.size() < names.size()) {
     std::string missing;
-    for (size_t i = given.size(); i < names.size(); ++i)
-      missing += (missing.empty() ? "" : ", ") + std::string(names[i]);
+    for (size_t i = given.size(); i < names.size(); ++i) {
+      if (!missing.empty()) missing += ", ";
+      missing += names[i];
+    }
     usage_error("missing argument" + std::string(names.size() - given.size() > 1 ? "s " : " ") +
                 missing);
   }

@@ -7,7 +7,7 @@ if(TARGET vkflow_cli)
                         vkflow_runtime GTest::gtest_main vkflow_warnings)
   target_compile_definitions(vkflow_cli_tests PRIVATE VKFLOW_CLI="$<TARGET_FILE:vkflow_cli>")
   add_dependencies(vkflow_cli_tests vkflow_cli)
+  # One value per property: gtest_discover_tests splits "a;b" values into separate arguments.
   gtest_discover_tests(vkflow_cli_tests DISCOVERY_TIMEOUT 60
-                       PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=1;OMP_NUM_THREADS=1"
-                                  FIXTURES_REQUIRED golden)
+                       PROPERTIES ENVIRONMENT VKFLOW_VALIDATION=1 FIXTURES_REQUIRED golden)
 endif()

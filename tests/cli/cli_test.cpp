@@ -60,8 +60,9 @@ class CliTest : public ::testing::Test {
   // Runs the tool with `args` (each quoted); `env` is prepended verbatim (e.g. "env -u X").
   CliRun run(const std::vector<std::string>& args, const std::string& env = "") const {
     std::string cmd = env + " " + quoted(VKFLOW_CLI);
-    for (const auto& a : args) cmd += " " + quoted(a);
-    cmd += " >" + quoted(path("stdout.txt").string()) + " 2>" + quoted(path("stderr.txt").string());
+    for (const auto& a : args) cmd.append(" ").append(quoted(a));
+    cmd.append(" >").append(quoted(path("stdout.txt").string()));
+    cmd.append(" 2>").append(quoted(path("stderr.txt").string()));
     const int raw = std::system(cmd.c_str());
     CliRun r;
     r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
