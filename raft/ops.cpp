@@ -15,6 +15,13 @@ uint32_t groups_for(size_t items, uint32_t per_group) {
   return static_cast<uint32_t>((items + per_group - 1) / per_group);
 }
 
+// A 1-D job of `items` invocations: at most 65535 workgroups along x; the shaders stride over
+// the rest (FOR_EACH_ELEMENT in shaders/common.glsl).
+std::array<uint32_t, 3> flat_groups(size_t items, uint32_t per_group) {
+  const size_t groups = (items + per_group - 1) / per_group;
+  return {static_cast<uint32_t>(std::min<size_t>(groups, 65535)), 1, 1};
+}
+
 uint32_t u32(size_t v) {
   if (v > 0xffffffffu) fail(ErrorCode::kTooLarge, "tensor index exceeds 32 bits");
   return static_cast<uint32_t>(v);
@@ -181,7 +188,7 @@ void pointwise(rt::Context& ctx, rt::Sequence& seq, Pointwise op, std::array<rt:
                const PointwisePush& push) {
   const auto& p = pipeline(ctx, "pointwise", shaders::spirv_pointwise(), 4, sizeof push,
                            kWorkgroup, {static_cast<uint32_t>(op)});
-  seq.dispatch(p, args, rt::Sequence::bytes_of(push), {groups_for(push.count, kWorkgroup), 1, 1});
+  seq.dispatch(p, args, rt::Sequence::bytes_of(push), flat_groups(push.count, kWorkgroup));
 }
 
 void check_span(Span1d s, size_t count, const char* what) {
@@ -264,7 +271,7 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
   } push{u32(size_t(in.n) * in.c), u32(in.h), u32(in.w), u32(out.h), u32(out.w)};
   const auto& p = pipeline(ctx, "avg_pool", shaders::spirv_avg_pool(), 2, sizeof push, kWorkgroup, {});
   seq.dispatch(p, {rt::in(in.buffer), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
-               {groups_for(out.elements(), kWorkgroup), 1, 1});
+               flat_groups(out.elements(), kWorkgroup));
 }
 
 namespace {
@@ -352,7 +359,7 @@ void upsample(rt::Context& ctx, rt::Sequence& seq, bool convex, const DeviceTens
   const auto& p = pipeline(ctx, "upsample", shaders::spirv_upsample(), 3, sizeof push, kWorkgroup,
                            {convex ? 1u : 0u});
   seq.dispatch(p, {rt::in(flow.buffer), rt::in(mask.buffer), rt::out(out.buffer)},
-               rt::Sequence::bytes_of(push), {groups_for(out.plane(), kWorkgroup), 1, 1});
+               rt::Sequence::bytes_of(push), flat_groups(out.plane(), kWorkgroup));
 }
 
 }  // namespace
@@ -388,7 +395,7 @@ void prepare_image(rt::Context& ctx, rt::Sequence& seq, const ImageUpload& image
   const auto& p = pipeline(ctx, "prepare_input", shaders::spirv_prepare_input(), 2, sizeof push,
                            kWorkgroup, {});
   seq.dispatch(p, {rt::in(*image.bytes), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
-               {groups_for(out.plane(), kWorkgroup), 1, 1});
+               flat_groups(out.plane(), kWorkgroup));
 }
 
 }  // namespace vkflow::raft

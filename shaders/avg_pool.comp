@@ -1,4 +1,6 @@
 #version 450
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
 // 2×2 average pool, stride 2, floor mode, over each H×W plane of a stack of planes (the
 // correlation volume's second-image axes, or the channels of a feature map).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
@@ -6,14 +8,16 @@ layout(std430, binding = 0) readonly buffer In { float src[]; };
 layout(std430, binding = 1) writeonly buffer Out { float dst[]; };
 layout(push_constant) uniform Push { uint planes, in_h, in_w, out_h, out_w; } pc;
 
-void main() {
-  uint i = gl_GlobalInvocationID.x;
+void process(uint i) {
   uint out_plane = pc.out_h * pc.out_w;
-  if (i >= pc.planes * out_plane) return;
   uint plane = i / out_plane;
   uint r = i % out_plane;
   uint y = r / pc.out_w, x = r % pc.out_w;
   uint base = plane * pc.in_h * pc.in_w + (2u * y) * pc.in_w + 2u * x;
   float s = src[base] + src[base + 1u] + src[base + pc.in_w] + src[base + pc.in_w + 1u];
   dst[i] = s * 0.25;
+}
+
+void main() {
+  FOR_EACH_ELEMENT(i, pc.planes * pc.out_h * pc.out_w) process(i);
 }

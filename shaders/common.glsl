@@ -21,3 +21,10 @@ vec4 activate(vec4 v, int act) {
   if (act == ACT_TANH) return vec4(safe_tanh(v.x), safe_tanh(v.y), safe_tanh(v.z), safe_tanh(v.w));
   return v;
 }
+
+// 1-D jobs larger than 65535 workgroups (Vulkan's minimum maxComputeWorkGroupCount) are
+// dispatched as at most FLAT_GROUPS workgroups, each invocation striding over the elements.
+// (A 2-D grid of workgroups lost elements on lavapipe 22.3 for rows y > 0.)
+const uint FLAT_GROUPS = 65535u;
+#define FOR_EACH_ELEMENT(i, count) \
+  for (uint i = gl_GlobalInvocationID.x; i < (count); i += FLAT_GROUPS * gl_WorkGroupSize.x)

@@ -25,9 +25,7 @@ layout(push_constant) uniform Push {
   uint width, plane_size;  // OP_UPDATE_COORDS: the grid's width and H*W
 } pc;
 
-void main() {
-  uint i = gl_GlobalInvocationID.x;
-  if (i >= pc.count) return;
+void process(uint i) {
   uint o = pc.out_offset + i;
   if (OP == OP_ADD_RELU) {
     out_data[o] = max(a[pc.a_offset + i] + b[pc.b_offset + i], 0.0);
@@ -48,4 +46,8 @@ void main() {
     float grid = (i < pc.plane_size) ? float(p % pc.width) : float(p / pc.width);
     aux[pc.aux_offset + i] = c - grid;
   }
+}
+
+void main() {
+  FOR_EACH_ELEMENT(i, pc.count) process(i);
 }

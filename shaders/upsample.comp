@@ -1,4 +1,6 @@
 #version 450
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
 // Full-resolution flow from the 1/8 flow. CONVEX: RAFT-large's learned upsampling, a softmax
 // over 9 neighbours of the mask (already scaled by 0.25) weighting 8*flow of the 3×3
 // neighbourhood, zero outside. BILINEAR: RAFT-small's 8 * bilinear resize, align_corners.
@@ -10,10 +12,8 @@ layout(std430, binding = 1) readonly buffer Mask { float mask[]; };  // 1×576×
 layout(std430, binding = 2) writeonly buffer Out { float out_data[]; };  // 1×2×8H×8W
 layout(push_constant) uniform Push { uint h, w; } pc;
 
-void main() {
+void process(uint i) {
   uint oh = 8u * pc.h, ow = 8u * pc.w;
-  uint i = gl_GlobalInvocationID.x;
-  if (i >= oh * ow) return;
   uint oy = i / ow, ox = i % ow;
   uint plane = pc.h * pc.w;
   float u = 0.0, v = 0.0;
@@ -56,4 +56,8 @@ void main() {
   }
   out_data[i] = u;
   out_data[oh * ow + i] = v;
+}
+
+void main() {
+  FOR_EACH_ELEMENT(i, 64u * pc.h * pc.w) process(i);
 }

@@ -406,3 +406,34 @@ TEST_F(OpsTest, PrepareImagePadsAndNormalises) {
 
 }  // namespace
 }  // namespace vkflow::raft
+
+namespace vkflow::raft {
+namespace {
+
+// Jobs of more than 65535 workgroups go out as 2-D grids; these shapes take that path.
+TEST_F(OpsTest, LargeFlatJobsCoverEveryElement) {
+  ref::Tensor a = random_tensor(2, 64, 240, 320, 101), b = random_tensor(2, 64, 240, 320, 102);
+  DeviceTensor da = upload(a, "a"), db = upload(b, "b"), out = make_tensor(ctx(), 2, 64, 240, 320, "o");
+  run([&](rt::Sequence& seq) { add_relu(ctx(), seq, da, db, out); });
+  expect_close(download(out), ref::add_relu(a, b).data, {1e-6, 1e-6}, "add_relu 9.8M");
+
+  ref::Tensor planes = random_tensor(4800, 1, 60, 80, 103);
+  ref::Tensor want = ref::avg_pool2x2(planes);
+  DeviceTensor dp = upload(planes, "planes"), pooled = make_tensor(ctx(), 4800, 1, 30, 40, "pooled");
+  run([&](rt::Sequence& seq) { avg_pool2x2(ctx(), seq, dp, pooled); });
+  expect_close(download(pooled), want.data, {1e-6, 1e-6}, "avg_pool 5.8M");
+}
+
+TEST_F(OpsTest, CorrelationAtMiddleburySize) {
+  // 640×480 → a 60×80 grid: 4800 planes, a 92 MB level 0.
+  const int c = 16, h = 60, w = 80;
+  ref::Tensor f1 = random_tensor(1, c, h, w, 111), f2 = random_tensor(1, c, h, w, 112);
+  ref::Tensor want = ref::correlation_volume(f1, f2);
+  DeviceTensor d1 = upload(f1, "f1"), d2 = upload(f2, "f2");
+  DeviceTensor vol = make_tensor(ctx(), h * w, 1, h, w, "corr0");
+  run([&](rt::Sequence& seq) { correlation_volume(ctx(), seq, d1, d2, vol); });
+  expect_close(download(vol), want.data, {1e-5, 1e-5}, "volume 4800x4800");
+}
+
+}  // namespace
+}  // namespace vkflow::raft

@@ -27,6 +27,7 @@ struct Pair {
 };
 
 std::string pair_name(const ::testing::TestParamInfo<Pair>& info) { return info.param.name; }
+void PrintTo(const Pair& p, std::ostream* os) { *os << p.name; }
 
 class OfficialTest : public testing::VulkanTest {
  protected:
@@ -58,6 +59,13 @@ class OfficialTest : public testing::VulkanTest {
                                   {b->rgb.data(), b->width, b->height, 0, false}, opts);
     EXPECT_TRUE(r.ok()) << r.error().message;
     if (!r.ok()) return {};
+    double total = 0, iterations = 0;
+    for (const auto& t : r->timings) {
+      total += t.milliseconds;
+      if (t.label.rfind("iteration", 0) == 0) iterations += t.milliseconds;
+    }
+    std::printf("%s: %dx%d, %s correlation, GPU %.0f ms, %.1f ms per iteration\n", p.name.c_str(),
+                r->width, r->height, to_string(r->corr_used), total, iterations / p.iterations);
     host::FlowField f = host::make_flow_field(r->width, r->height);
     f.uv = r->flow;
     return f;
