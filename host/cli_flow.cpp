@@ -1,6 +1,7 @@
 // `vkflow flow` and `vkflow devices`.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 
@@ -43,14 +44,30 @@ void print_timings(const std::vector<StageTime>& timings, double wall_ms) {
   std::printf("wall time of the estimate: %.3f ms\n", wall_ms);
 }
 
-// The colour panel with the wheel as its key, and the arrows over a blend of frame and colour.
+// Length scale for the arrows: typical motion (the 90th percentile of |flow|) spans most of
+// the grid spacing, so small motion stays visible; never shorter than the true length.
+float arrow_scale(const host::FlowField& flow, int spacing) {
+  std::vector<float> radii;
+  radii.reserve(flow.uv.size() / 2);
+  for (size_t i = 0; i + 1 < flow.uv.size(); i += 2)
+    radii.push_back(std::hypot(flow.uv[i], flow.uv[i + 1]));
+  if (radii.empty()) return 1.f;
+  auto rank = radii.begin() + static_cast<std::ptrdiff_t>(radii.size() * 9 / 10);
+  std::nth_element(radii.begin(), rank, radii.end());
+  const float typical = *rank;
+  if (!(typical > 0.f)) return 1.f;
+  return std::clamp(0.8f * static_cast<float>(spacing) / typical, 1.f, 10.f);
+}
+
+// The colour panel with the wheel as its key, and dark arrows over a blend of frame and colour.
 host::Image figure_of(const host::Image& frame1, const host::Image& frame2,
                       const host::FlowField& flow, const host::Image& color) {
   host::Image keyed = color;
   host::draw_color_wheel_legend(keyed, std::max(24, std::min(frame1.width, frame1.height) / 4));
   const int spacing = std::max(8, std::min(frame1.width, frame1.height) / 24);
   const host::Image overlay =
-      host::draw_flow_arrows(host::blend_images(frame1, color, 0.4f), flow, spacing);
+      host::draw_flow_arrows(host::blend_images(frame1, color, 0.5f), flow, spacing,
+                             arrow_scale(flow, spacing), host::Rgb{20, 20, 20});
   return host::four_panel_figure(frame1, frame2, keyed, overlay);
 }
 
