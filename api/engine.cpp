@@ -211,6 +211,11 @@ const DeviceDescription& Engine::device() const {
   return impl_->device;
 }
 
+VulkanHandles Engine::vulkan_handles() const {
+  const rt::Context& c = *impl_->context;
+  return {c.instance(), c.physical_device(), c.device(), c.queue_family()};
+}
+
 std::string Engine::weights_metadata(const std::string& key) const {
   try {
     auto it = impl_->metadata.find(key);

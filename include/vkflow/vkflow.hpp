@@ -29,6 +29,7 @@ struct Version {
   int major, minor, patch;
 };
 Version version();
+// "MAJOR.MINOR.PATCH", static storage.
 const char* version_string();
 
 struct DeviceDescription {
@@ -123,6 +124,15 @@ struct FlowView {
   size_t row_stride_floats = 0;
 };
 
+// The Vulkan objects an engine runs on (its own or the caller's), e.g. to create the buffers of
+// DeviceImage inputs on the right device. vkflow owns them unless they came from ExternalDevice.
+struct VulkanHandles {
+  VkInstance instance = VK_NULL_HANDLE;
+  VkPhysicalDevice physical_device = VK_NULL_HANDLE;
+  VkDevice device = VK_NULL_HANDLE;
+  uint32_t queue_family = 0;
+};
+
 struct SessionStats {
   uint64_t frames = 0;
   uint64_t device_allocations = 0;  // vkAllocateMemory calls made for this session
@@ -145,10 +155,15 @@ class Engine {
   static Result<std::shared_ptr<Engine>> create(std::span<const uint8_t> weights,
                                                 const ExternalDevice& device,
                                                 const EngineOptions& options = {});
+  // Sessions keep what they need alive: an engine may be destroyed before its sessions.
   ~Engine();
 
+  // The architecture of the loaded weights.
   Architecture architecture() const;
+  // The device the engine runs on.
   const DeviceDescription& device() const;
+  // Its Vulkan handles.
+  VulkanHandles vulkan_handles() const;
   // Metadata of the weights file (e.g. "source").
   std::string weights_metadata(const std::string& key) const;
   // Which correlation mode kAuto picks for this input size on this device.
@@ -156,6 +171,7 @@ class Engine {
   // Validation-layer messages seen so far (debug mode).
   uint64_t validation_message_count() const;
 
+  // A new stream: its own device buffers (made at its first frame) and warm-start state.
   Result<std::unique_ptr<Session>> create_session();
 
   struct Impl;
@@ -169,19 +185,24 @@ class Engine {
 class Session {
  public:
   ~Session();
+  // Estimates the flow from image1 to image2 (same size, each side >= 128) into a new Flow:
+  // the input size, or the padded size / 8 for OutputResolution::kLow. Allocates the result.
   Result<Flow> estimate(const ImageView& image1, const ImageView& image2,
                         const EstimateOptions& options = {});
   // Writes into caller memory (no allocation in steady state); `out` must be the input size
   // (full resolution) or the padded size / 8 (low resolution).
   Status estimate_into(const ImageView& image1, const ImageView& image2,
                        const EstimateOptions& options, const FlowView& out);
-  // Images already on the device; the result into caller memory.
+  // Images already on the device; the result into caller memory. The buffers must be on this
+  // engine's device (see Engine::vulkan_handles) and hold offset + (height - 1) * row_stride +
+  // width * 3 bytes; they may change from call to call without re-recording.
   Status estimate_into(const DeviceImage& image1, const DeviceImage& image2,
                        const EstimateOptions& options, const FlowView& out);
   // Forgets the previous frame (the next warm-started call starts cold).
   void reset_warm_start();
-  // Timings of the most recent call.
+  // GPU timings per stage of the most recent call.
   std::vector<StageTime> last_timings() const;
+  // Frames, allocations and recordings so far (the steady-state check).
   SessionStats stats() const;
 
   struct Impl;

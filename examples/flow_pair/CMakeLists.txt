@@ -1,0 +1,8 @@
+cmake_minimum_required(VERSION 3.25)
+project(vkflow_flow_pair LANGUAGES CXX)
+find_package(vkflow REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
+add_executable(flow_pair main.cpp)
+target_compile_features(flow_pair PRIVATE cxx_std_20)
+target_link_libraries(flow_pair PRIVATE vkflow::vkflow ${OpenCV_LIBS})
+target_include_directories(flow_pair PRIVATE ${OpenCV_INCLUDE_DIRS})

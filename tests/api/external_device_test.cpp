@@ -1,0 +1,202 @@
+// An engine on a Vulkan device the test creates itself (as an in-vehicle runtime would), with
+// queue lock hooks, and inputs in device buffers the caller owns.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstring>
+#include <mutex>
+
+#include "api_fixtures.hpp"
+
+namespace vkflow::api_test {
+namespace {
+
+// The host application's side: its own instance, device and compute queue.
+class OwnDevice {
+ public:
+  bool create(std::string& why) {
+    VkApplicationInfo app{VK_STRUCTURE_TYPE_APPLICATION_INFO};
+    app.apiVersion = VK_API_VERSION_1_2;
+    VkInstanceCreateInfo ici{VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO};
+    ici.pApplicationInfo = &app;
+    if (vkCreateInstance(&ici, nullptr, &instance) != VK_SUCCESS)
+      return (why = "no instance"), false;
+    uint32_t count = 0;
+    vkEnumeratePhysicalDevices(instance, &count, nullptr);
+    if (count == 0) return (why = "no physical device"), false;
+    std::vector<VkPhysicalDevice> devices(count);
+    vkEnumeratePhysicalDevices(instance, &count, devices.data());
+    physical = devices[0];
+    uint32_t families = 0;
+    vkGetPhysicalDeviceQueueFamilyProperties(physical, &families, nullptr);
+    std::vector<VkQueueFamilyProperties> props(families);
+    vkGetPhysicalDeviceQueueFamilyProperties(physical, &families, props.data());
+    for (family = 0; family < families; ++family)
+      if (props[family].queueFlags & VK_QUEUE_COMPUTE_BIT) break;
+    if (family == families) return (why = "no compute queue"), false;
+    const float priority = 1.f;
+    VkDeviceQueueCreateInfo qci{VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO};
+    qci.queueFamilyIndex = family;
+    qci.queueCount = 1;
+    qci.pQueuePriorities = &priority;
+    VkDeviceCreateInfo dci{VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO};
+    dci.queueCreateInfoCount = 1;
+    dci.pQueueCreateInfos = &qci;
+    if (vkCreateDevice(physical, &dci, nullptr, &device) != VK_SUCCESS)
+      return (why = "no device"), false;
+    vkGetDeviceQueue(device, family, 0, &queue);
+    return true;
+  }
+  ~OwnDevice() {
+    for (auto& [buffer, memory] : buffers) {
+      vkDestroyBuffer(device, buffer, nullptr);
+      vkFreeMemory(device, memory, nullptr);
+    }
+    if (device) vkDestroyDevice(device, nullptr);
+    if (instance) vkDestroyInstance(instance, nullptr);
+  }
+
+  // A host-visible transfer-source buffer holding `bytes`.
+  VkBuffer buffer_with(const std::vector<uint8_t>& bytes) {
+    VkBufferCreateInfo bci{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
+    bci.size = bytes.size();
+    bci.usage = VK_BUFFER_USAGE_TRANSFER_SRC_BIT;
+    VkBuffer buffer = VK_NULL_HANDLE;
+    EXPECT_EQ(vkCreateBuffer(device, &bci, nullptr, &buffer), VK_SUCCESS);
+    VkMemoryRequirements req;
+    vkGetBufferMemoryRequirements(device, buffer, &req);
+    VkPhysicalDeviceMemoryProperties mem;
+    vkGetPhysicalDeviceMemoryProperties(physical, &mem);
+    const VkMemoryPropertyFlags want =
+        VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT;
+    uint32_t type = 0;
+    while (type < mem.memoryTypeCount && !((req.memoryTypeBits & (1u << type)) &&
+                                           (mem.memoryTypes[type].propertyFlags & want) == want))
+      ++type;
+    VkMemoryAllocateInfo mai{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
+    mai.allocationSize = req.size;
+    mai.memoryTypeIndex = type;
+    VkDeviceMemory memory = VK_NULL_HANDLE;
+    EXPECT_EQ(vkAllocateMemory(device, &mai, nullptr, &memory), VK_SUCCESS);
+    EXPECT_EQ(vkBindBufferMemory(device, buffer, memory, 0), VK_SUCCESS);
+    void* mapped = nullptr;
+    EXPECT_EQ(vkMapMemory(device, memory, 0, VK_WHOLE_SIZE, 0, &mapped), VK_SUCCESS);
+    std::memcpy(mapped, bytes.data(), bytes.size());
+    vkUnmapMemory(device, memory);
+    buffers.emplace_back(buffer, memory);
+    return buffer;
+  }
+
+  VkInstance instance = VK_NULL_HANDLE;
+  VkPhysicalDevice physical = VK_NULL_HANDLE;
+  VkDevice device = VK_NULL_HANDLE;
+  uint32_t family = 0;
+  VkQueue queue = VK_NULL_HANDLE;
+  std::vector<std::pair<VkBuffer, VkDeviceMemory>> buffers;
+};
+
+// `lead` bytes of junk, then the image as BGR with rows `stride` apart.
+std::vector<uint8_t> bgr_rows(const std::vector<uint8_t>& rgb, int w, int h, size_t stride,
+                              size_t lead) {
+  std::vector<uint8_t> out(lead + stride * h, 0x5A);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int k = 0; k < 3; ++k)
+        out[lead + y * stride + 3 * x + k] = rgb[(size_t(y) * w + x) * 3 + (2 - k)];
+  return out;
+}
+
+TEST(ApiExternalDevice, SharesTheCallersDeviceAndBuffers) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 130, 197);
+  EstimateOptions options;
+  options.iterations = 3;
+  std::vector<float> want;
+  {
+    auto own = make_engine("raft_small");
+    ASSERT_TRUE(own);
+    auto s = own->create_session();
+    ASSERT_TRUE(s.ok());
+    auto r = (*s)->estimate(c.view1(), c.view2(), options);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    want = r->uv;
+  }
+
+  OwnDevice host;
+  std::string why;
+  ASSERT_TRUE(host.create(why)) << why;
+  std::mutex queue_mutex;
+  std::atomic<int> locks{0}, unlocks{0};
+  ExternalDevice external;
+  external.instance = host.instance;
+  external.physical_device = host.physical;
+  external.device = host.device;
+  external.queue_family = host.family;
+  external.queue = host.queue;
+  external.lock_queue = [&] {
+    queue_mutex.lock();
+    ++locks;
+  };
+  external.unlock_queue = [&] {
+    ++unlocks;
+    queue_mutex.unlock();
+  };
+  {
+    auto engine = Engine::create(weights_path("raft_small"), external);
+    ASSERT_TRUE(engine.ok()) << engine.error().message;
+    EXPECT_EQ((*engine)->vulkan_handles().device, host.device);
+    auto session = (*engine)->create_session();
+    ASSERT_TRUE(session.ok());
+    auto r = (*session)->estimate(c.view1(), c.view2(), options);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    EXPECT_TRUE(r->uv == want) << "the caller's device gives another result";
+    EXPECT_GT(locks.load(), 0);
+    EXPECT_EQ(locks.load(), unlocks.load());
+
+    // Device inputs: strided BGR rows at an offset (one copy region per row) ...
+    const size_t stride = size_t(c.width) * 3 + 13, lead = 64;
+    VkBuffer b1 = host.buffer_with(bgr_rows(c.image1, c.width, c.height, stride, lead));
+    VkBuffer b2 = host.buffer_with(bgr_rows(c.image2, c.width, c.height, stride, lead));
+    std::vector<float> out(want.size(), -1.f);
+    const FlowView view{out.data(), c.width, c.height, 0};
+    const DeviceImage d1{b1, lead, c.width, c.height, stride, PixelFormat::kBgr8};
+    const DeviceImage d2{b2, lead, c.width, c.height, stride, PixelFormat::kBgr8};
+    Status st = (*session)->estimate_into(d1, d2, options, view);
+    ASSERT_TRUE(st.ok()) << st.error().message;
+    EXPECT_TRUE(out == want) << "strided device images";
+
+    // ... then packed rows in other buffers: same result, and no new recording.
+    const uint64_t recordings = (*session)->stats().recordings;
+    const size_t packed = size_t(c.width) * 3;
+    VkBuffer p1 = host.buffer_with(bgr_rows(c.image1, c.width, c.height, packed, 0));
+    VkBuffer p2 = host.buffer_with(bgr_rows(c.image2, c.width, c.height, packed, 0));
+    std::fill(out.begin(), out.end(), -1.f);
+    st = (*session)->estimate_into(DeviceImage{p1, 0, c.width, c.height, 0, PixelFormat::kBgr8},
+                                   DeviceImage{p2, 0, c.width, c.height, 0, PixelFormat::kBgr8},
+                                   options, view);
+    ASSERT_TRUE(st.ok()) << st.error().message;
+    EXPECT_TRUE(out == want) << "packed device images";
+    EXPECT_EQ((*session)->stats().recordings, recordings);
+
+    const Status null_buffer = (*session)->estimate_into(
+        DeviceImage{VK_NULL_HANDLE, 0, c.width, c.height}, d2, options, view);
+    ASSERT_FALSE(null_buffer.ok());
+    EXPECT_EQ(null_buffer.error().code, ErrorCode::kInvalidArgument);
+  }
+  // The engine is gone; the caller's handles are still theirs (destroyed by ~OwnDevice).
+  EXPECT_EQ(vkDeviceWaitIdle(host.device), VK_SUCCESS);
+}
+
+TEST(ApiExternalDevice, RejectsIncompleteHandles) {
+  ExternalDevice external;  // all null
+  auto engine = Engine::create(weights_path("raft_small"), external);
+  ASSERT_FALSE(engine.ok());
+  // The weights load first; without fixtures that is the error, otherwise the handles are.
+  if (fs::exists(weights_path("raft_small")))
+    EXPECT_EQ(engine.error().code, ErrorCode::kInvalidArgument) << engine.error().message;
+  else
+    EXPECT_EQ(engine.error().code, ErrorCode::kIo) << engine.error().message;
+}
+
+}  // namespace
+}  // namespace vkflow::api_test

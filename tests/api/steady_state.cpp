@@ -1,0 +1,135 @@
+// The steady-state check runs in its own executable: it replaces the global operator new to
+// count this thread's host allocations, and runs without the validation layer, which
+// allocates inside every vkQueueSubmit.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <new>
+
+#include "api_fixtures.hpp"
+
+namespace {
+thread_local uint64_t allocations_on_this_thread = 0;
+}
+
+// GCC cannot see that these operators pair malloc with free themselves.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
+void* operator new(std::size_t size) {
+  ++allocations_on_this_thread;
+  if (void* p = std::malloc(size ? size : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) {
+  return operator new(size);
+}
+void* operator new(std::size_t size, std::align_val_t align) {
+  ++allocations_on_this_thread;
+  const size_t a = static_cast<size_t>(align);
+  if (void* p = std::aligned_alloc(a, (size + a - 1) / a * a)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size, std::align_val_t align) {
+  return operator new(size, align);
+}
+void operator delete(void* p) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+
+namespace vkflow::api_test {
+namespace {
+
+struct Case {
+  const char* name;
+  EstimateOptions options;
+};
+
+std::vector<Case> cases() {
+  EstimateOptions full;
+  full.iterations = 4;
+  EstimateOptions warm_low = full;
+  warm_low.warm_start = true;
+  warm_low.resolution = OutputResolution::kLow;
+  EstimateOptions onthefly = full;
+  onthefly.correlation = CorrelationMode::kOnTheFly;
+  onthefly.warm_start = true;
+  return {{"full", full}, {"warm_low", warm_low}, {"onthefly_warm", onthefly}};
+}
+
+TEST(ApiSteadyState, NoAllocationAfterTheFirstFrame) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 130, 197);
+  auto engine = make_engine("raft_small");
+  ASSERT_TRUE(engine);
+  for (const Case& k : cases()) {
+    SCOPED_TRACE(k.name);
+    auto session = engine->create_session();
+    ASSERT_TRUE(session.ok());
+    const bool low = k.options.resolution == OutputResolution::kLow;
+    const int w = low ? 25 : c.width, h = low ? 17 : c.height;
+    std::vector<float> out(size_t(2) * w * h);
+    const FlowView view{out.data(), w, h, 0};
+    ASSERT_TRUE((*session)->estimate_into(c.view1(), c.view2(), k.options, view).ok());
+    // A second frame too: the warm-start state is sized at the first warm-started frame.
+    ASSERT_TRUE((*session)->estimate_into(c.view1(), c.view2(), k.options, view).ok());
+    const SessionStats warmed = (*session)->stats();
+    EXPECT_GT(warmed.device_allocations + warmed.buffers_created, 0u)
+        << "the counters see the first frame's allocations";
+
+    constexpr int kFrames = 5;
+    std::vector<double> ms;
+    for (int f = 0; f < kFrames; ++f) {
+      const uint64_t before = allocations_on_this_thread;
+      const auto t0 = std::chrono::steady_clock::now();
+      const Status st = (*session)->estimate_into(c.view1(), c.view2(), k.options, view);
+      const auto t1 = std::chrono::steady_clock::now();
+      const uint64_t host_allocations = allocations_on_this_thread - before;
+      ASSERT_TRUE(st.ok()) << st.error().message;
+      EXPECT_EQ(host_allocations, 0u) << "frame " << f;
+      ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    }
+    const SessionStats after = (*session)->stats();
+    EXPECT_EQ(after.device_allocations, warmed.device_allocations);
+    EXPECT_EQ(after.buffers_created, warmed.buffers_created);
+    EXPECT_EQ(after.recordings, warmed.recordings);
+    EXPECT_EQ(after.frames, warmed.frames + kFrames);
+
+    std::vector<double> sorted = ms;
+    std::sort(sorted.begin(), sorted.end());
+    const double median = sorted[sorted.size() / 2];
+    std::cout << k.name << ": per-frame wall ms min " << sorted.front() << " median " << median
+              << " max " << sorted.back() << " (" << kFrames << " frames, 130x197, 4 iterations)"
+              << " device allocations " << after.device_allocations << ", buffers "
+              << after.buffers_created << ", recordings " << after.recordings << "\n";
+    // Stable latency: no frame may pay for re-recording or re-allocation. On a 2-core machine
+    // shared with other builds wall time jitters by tens of percent, so the bound is loose;
+    // the first frame (pipeline compile + allocation) is typically many times the median.
+    EXPECT_LE(sorted.back(), 3.0 * median);
+  }
+}
+
+}  // namespace
+}  // namespace vkflow::api_test
