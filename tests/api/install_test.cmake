@@ -24,14 +24,19 @@ foreach(f include/vkflow/vkflow.hpp include/vkflow/vkflow.h include/vkflow/error
   endif()
 endforeach()
 
-# The pkg-config file must point at the prefix it was installed to.
+# The pkg-config file must point at the prefix it was installed to: build the C test with
+# nothing but its flags, and run it.
 find_program(PKG_CONFIG pkg-config)
-if(PKG_CONFIG)
+find_program(C_COMPILER NAMES cc gcc)
+if(PKG_CONFIG AND C_COMPILER)
   set(ENV{PKG_CONFIG_PATH} ${prefix}/lib/pkgconfig)
+  run(${PKG_CONFIG} --variable=libdir vkflow)
+  string(STRIP "${last_output}" libdir)
   run(${PKG_CONFIG} --cflags --libs vkflow)
-  if(NOT last_output MATCHES "-I${prefix}/include" OR NOT last_output MATCHES "-lvkflow")
-    message(FATAL_ERROR "pkg-config gives: ${last_output}")
-  endif()
+  separate_arguments(flags UNIX_COMMAND "${last_output}")
+  run(${C_COMPILER} -std=c99 ${SOURCE_DIR}/tests/api/c_api_test.c -o ${WORK_DIR}/c_api_test
+      ${flags} -lm -Wl,-rpath,${libdir})
+  run(${WORK_DIR}/c_api_test ${WEIGHTS} ${BUILD_DIR}/golden/raft_small_128x160.safetensors)
 endif()
 
 # Outside project: nothing of the build tree is visible, only the prefix.
@@ -50,6 +55,10 @@ cv2.imwrite('${WORK_DIR}/b.png', base[10:138, 5:165])
 run(${WORK_DIR}/examples/flow_pair/flow_pair ${WEIGHTS} ${WORK_DIR}/a.png ${WORK_DIR}/b.png 4)
 if(NOT last_output MATCHES "mean flow")
   message(FATAL_ERROR "flow_pair printed: ${last_output}")
+endif()
+run(${WORK_DIR}/examples/flow_pair/flow_pair_static ${WEIGHTS} ${WORK_DIR}/a.png ${WORK_DIR}/b.png 4)
+if(NOT last_output MATCHES "mean flow")
+  message(FATAL_ERROR "flow_pair_static printed: ${last_output}")
 endif()
 run(${WORK_DIR}/examples/shared_device/shared_device ${WEIGHTS})
 if(NOT last_output MATCHES "flow on the application's device")
