@@ -47,10 +47,21 @@ std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
   options.device = request.device;
   options.validation = request.validation;
   options.expected_architecture = request.architecture;
-  std::string context = "cannot use weights " + request.weights.string();
-  if (request.architecture)
-    context += std::string(" for --model ") + architecture_name(*request.architecture);
-  return unwrap_with(Engine::create(request.weights, options), context);
+  auto engine = Engine::create(request.weights, options);
+  if (engine.ok()) return std::move(engine).value();
+  // Creation fails on the weights or on the device: say which.
+  const ErrorCode code = engine.error().code;
+  std::string context;
+  if (code == ErrorCode::kNoVulkan || code == ErrorCode::kNoDevice ||
+      code == ErrorCode::kNoComputeQueue || code == ErrorCode::kDeviceLost) {
+    context = "cannot open the Vulkan device";
+    if (!request.device.empty()) context += " '" + request.device + "'";
+  } else {
+    context = "cannot use weights " + request.weights.string();
+    if (request.architecture)
+      context += std::string(" for --model ") + architecture_name(*request.architecture);
+  }
+  fail(code, context + ": " + engine.error().message);
 }
 
 host::Image read_input_image(const fs::path& path) {

@@ -207,6 +207,13 @@ TEST_F(CliTest, VolumeTooLargeForTheDeviceSuggestsOnTheFly) {
   expect_failure(r, 1, {"--corr onthefly"});
 }
 
+TEST_F(CliTest, UnknownDeviceIsAnError) {
+  const std::string a = noise_png("a.png", 128, 128).string();
+  expect_failure(
+      run({"flow", a, a, "-o", "x.flo", "--weights", small_weights().string(), "--device", "99"}),
+      1, {"cannot open the Vulkan device '99'"});
+}
+
 TEST_F(CliTest, DevicesAreListed) {
   const CliRun r = run({"devices"});
   EXPECT_EQ(r.status, 0) << r.err;
