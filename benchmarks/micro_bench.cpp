@@ -77,7 +77,8 @@ int main(int argc, char** argv) {
     // RAFT-large at 440x1024 (1/8 grid 55x128): the motion encoder's 3x3 and the 1x1 corr conv.
     const ConvShape shapes[] = {{"conv3x3 256->192 @55x128", 256, 192, 55, 128, 3},
                                 {"conv1x1 324->256 @55x128", 324, 256, 55, 128, 1}};
-    const raft::ConvTiling tilings[] = {{4, 1, 64}, {8, 1, 64}, {16, 1, 64}, {8, 1, 32}, {16, 1, 128}};
+    const raft::ConvTiling tilings[] = {{16, 1, 64, false}, {16, 1, 64, true}, {8, 2, 64, true},
+                                        {16, 2, 64, true},  {8, 4, 64, true},  {16, 4, 64, true}};
     for (const auto& s : shapes) {
       auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
       auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * s.k * s.k, 0.01f);
@@ -94,10 +95,11 @@ int main(int argc, char** argv) {
         });
         const double gflops = flops / (ms * 1e6);
         const bool is_default = t.pixels == def.pixels && t.oc_vecs == def.oc_vecs &&
-                                t.workgroup == def.workgroup;
-        std::printf("%s  tiling %2ux%u wg %3u: %8.2f ms  %6.1f GFLOP/s  %5.1f%% of peak%s\n",
-                    s.name, t.pixels, 4 * t.oc_vecs, t.workgroup, ms, gflops,
-                    100.0 * gflops / peak, is_default ? "  (default)" : "");
+                                t.workgroup == def.workgroup && t.texel_loads == def.texel_loads;
+        std::printf("%s  %s loads, tile %2ux%u, wg %3u: %8.2f ms  %6.1f GFLOP/s  %5.1f%% of peak%s\n",
+                    s.name, t.texel_loads ? "texel  " : "storage", t.pixels, 4 * t.oc_vecs,
+                    t.workgroup, ms, gflops, 100.0 * gflops / peak,
+                    is_default ? "  (default)" : "");
       }
     }
   });

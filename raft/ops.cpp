@@ -141,27 +141,36 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   push.out_c = u32(conv.out_c);
   push.out_c_offset = u32(output.offset);
   push.out_c_total = u32(out.c);
+  const uint64_t max_texels = ctx.info().max_texel_buffer_elements;
+  bool texel = conv.tiling.texel_loads && conv.weights.size() / 16 <= max_texels;
+  for (const auto& s : inputs) texel = texel && s.tensor->elements() <= max_texels;
   std::array<rt::BufferArg, 6> args;
+  auto input_arg = [&](const rt::Buffer& b) { return texel ? rt::texels(b) : rt::in(b); };
   size_t i = 0;
   for (const auto& s : inputs) {
     push.c[i] = u32(s.channels());
     push.off[i] = u32(s.offset);
     push.tot[i] = u32(s.tensor->c);
-    args[i] = rt::in(s.tensor->buffer);
+    args[i] = input_arg(s.tensor->buffer);
     ++i;
   }
-  for (; i < 3; ++i) args[i] = rt::in(first.buffer);  // unused bindings (count 0)
+  for (; i < 3; ++i) args[i] = input_arg(first.buffer);  // unused bindings (count 0)
   const uint32_t oc_per_group = 4 * conv.tiling.oc_vecs;
   push.oc_groups = groups_for(conv.out_c, oc_per_group);
-  args[3] = rt::in(conv.weights);
+  args[3] = texel ? rt::texels4(conv.weights) : rt::in(conv.weights);
   args[4] = rt::in(conv.bias);
   args[5] = rt::out(out.buffer);
 
-  const auto& p = pipeline(ctx, "conv2d", shaders::spirv_conv2d(), 6, sizeof push,
-                           conv.tiling.workgroup,
-                           {u32(conv.kh), u32(conv.kw), u32(conv.stride),
-                            static_cast<uint32_t>(conv.activation), conv.tiling.pixels,
-                            conv.tiling.oc_vecs});
+  rt::PipelineDesc desc{texel ? "conv2d_texel" : "conv2d",
+                        texel ? shaders::spirv_conv2d_texel() : shaders::spirv_conv2d(),
+                        6,
+                        sizeof push,
+                        {conv.tiling.workgroup, 1, 1},
+                        {u32(conv.kh), u32(conv.kw), u32(conv.stride),
+                         static_cast<uint32_t>(conv.activation), conv.tiling.pixels,
+                         conv.tiling.oc_vecs},
+                        texel ? 0b1111u : 0u};
+  const auto& p = ctx.pipelines().get(desc);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
   seq.dispatch(p, args, rt::Sequence::bytes_of(push),
                {groups_for(tiles, conv.tiling.workgroup), push.oc_groups, u32(first.n)});

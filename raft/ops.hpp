@@ -42,6 +42,9 @@ struct ConvTiling {
   uint32_t pixels = 8;
   uint32_t oc_vecs = 1;
   uint32_t workgroup = 64;
+  // Read inputs and weights as uniform texel buffers where they fit the device's
+  // maxTexelBufferElements (the storage-buffer kernel otherwise).
+  bool texel_loads = true;
 };
 ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride);
 

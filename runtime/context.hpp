@@ -29,6 +29,7 @@ struct DeviceInfo {
   uint32_t api_version = 0;
   uint32_t driver_version = 0;
   uint64_t max_storage_buffer_range = 0;
+  uint64_t max_texel_buffer_elements = 0;
   uint64_t max_memory_allocation_size = 0;
   uint64_t device_local_heap_bytes = 0;
   uint32_t max_compute_shared_memory = 0;

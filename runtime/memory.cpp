@@ -49,13 +49,42 @@ Buffer& Buffer::operator=(Buffer&& o) noexcept {
   size_ = o.size_;
   mapped_ = std::exchange(o.mapped_, nullptr);
   name_ = std::move(o.name_);
+  view_r32_ = std::move(o.view_r32_);
+  view_rgba32_ = std::move(o.view_rgba32_);
   return *this;
 }
 
 Buffer::~Buffer() {
+  view_r32_.reset();
+  view_rgba32_.reset();
   buffer_.reset();
   if (allocator_) allocator_->release(block_, offset_, reserved_);
   allocator_ = nullptr;
+}
+
+VkBufferView Buffer::texel_view(VkFormat format) const {
+  const bool vec4 = format == VK_FORMAT_R32G32B32A32_SFLOAT;
+  if (!vec4 && format != VK_FORMAT_R32_SFLOAT)
+    fail(ErrorCode::kInternal, "texel views are R32_SFLOAT or R32G32B32A32_SFLOAT");
+  OwnedBufferView& view = vec4 ? view_rgba32_ : view_r32_;
+  if (view) return view.get();
+  if (!allocator_) fail(ErrorCode::kInternal, "texel view of an empty buffer");
+  const Context& ctx = allocator_->context_;
+  const uint64_t texel = vec4 ? 16 : 4;
+  const uint64_t range = size_ / texel * texel;
+  if (range / texel > ctx.info().max_texel_buffer_elements)
+    fail(ErrorCode::kTooLarge, "buffer '" + name_ + "' has " + std::to_string(range / texel) +
+                                   " texels; the device's texel buffers hold at most " +
+                                   std::to_string(ctx.info().max_texel_buffer_elements));
+  VkBufferViewCreateInfo ci{VK_STRUCTURE_TYPE_BUFFER_VIEW_CREATE_INFO};
+  ci.buffer = buffer_.get();
+  ci.format = format;
+  ci.offset = 0;
+  ci.range = range;
+  VkBufferView raw = VK_NULL_HANDLE;
+  vk_check(vkCreateBufferView(ctx.device(), &ci, nullptr, &raw), "vkCreateBufferView");
+  view = own<VkBufferView, vkDestroyBufferView>(ctx.device(), raw);
+  return raw;
 }
 
 Allocator::Allocator(Context& context) : context_(context) {}
@@ -104,8 +133,8 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
   VkDevice device = context_.device();
   VkBufferCreateInfo bci{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
   bci.size = bytes;
-  bci.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT |
-              VK_BUFFER_USAGE_TRANSFER_DST_BIT;
+  bci.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT |
+              VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
   bci.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
   VkBuffer raw = VK_NULL_HANDLE;
   vk_check(vkCreateBuffer(device, &bci, nullptr, &raw), "vkCreateBuffer");

@@ -35,6 +35,9 @@ class Buffer {
   bool valid() const { return static_cast<bool>(buffer_); }
   // Non-null when the host can read and write this buffer directly.
   void* mapped() const { return mapped_; }
+  // A view of the whole buffer as a uniform texel buffer of `format` (R32_SFLOAT or
+  // R32G32B32A32_SFLOAT), made on first use and kept with the buffer.
+  VkBufferView texel_view(VkFormat format) const;
 
  private:
   friend class Allocator;
@@ -44,6 +47,7 @@ class Buffer {
   uint64_t offset_ = 0, reserved_ = 0, size_ = 0;
   void* mapped_ = nullptr;
   std::string name_;
+  mutable OwnedBufferView view_r32_, view_rgba32_;
 };
 
 struct AllocatorStats {

@@ -6,7 +6,7 @@ namespace vkflow::rt {
 namespace {
 
 std::string cache_key(const PipelineDesc& d) {
-  std::string key = d.shader + "|" + std::to_string(d.workgroup[0]) + "," +
+  std::string key = d.shader + "|" + std::to_string(d.texel_bindings) + "|" + std::to_string(d.workgroup[0]) + "," +
                     std::to_string(d.workgroup[1]) + "," + std::to_string(d.workgroup[2]);
   for (uint32_t c : d.constants) key += "," + std::to_string(c);
   return key;
@@ -58,7 +58,10 @@ const Pipeline& PipelineCache::get(const PipelineDesc& desc) {
 
   std::vector<VkDescriptorSetLayoutBinding> bindings(desc.bindings);
   for (uint32_t i = 0; i < desc.bindings; ++i)
-    bindings[i] = {i, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr};
+    bindings[i] = {i,
+                   (desc.texel_bindings >> i) & 1u ? VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER
+                                                   : VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+                   1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr};
   VkDescriptorSetLayoutCreateInfo slci{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
   slci.bindingCount = desc.bindings;
   slci.pBindings = bindings.data();

@@ -23,10 +23,12 @@ class Context;
 struct PipelineDesc {
   std::string shader;                  // cache key and error messages
   std::span<const uint32_t> spirv;     // embedded words
-  uint32_t bindings = 0;               // storage buffers at bindings 0..n-1
+  uint32_t bindings = 0;               // buffers at bindings 0..n-1 (storage buffers unless
+                                       // marked in texel_bindings)
   uint32_t push_constant_bytes = 0;    // ≤ 128
   std::array<uint32_t, 3> workgroup{64, 1, 1};
   std::vector<uint32_t> constants;     // values for constant ids 3, 4, ...
+  uint32_t texel_bindings = 0;         // bit mask of bindings that are uniform texel buffers
 };
 
 class Pipeline {

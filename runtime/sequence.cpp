@@ -76,11 +76,12 @@ VkDescriptorSet Sequence::allocate_set(VkDescriptorSetLayout layout, uint32_t bi
     if (!descriptor_pools_.empty() && sets_in_current_pool_ >= kSetsPerPool) {
       sets_in_current_pool_ = 0;
     }
-    VkDescriptorPoolSize size{VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, kSetsPerPool * 8};
+    VkDescriptorPoolSize sizes[2] = {{VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, kSetsPerPool * 8},
+                                     {VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER, kSetsPerPool * 8}};
     VkDescriptorPoolCreateInfo dpci{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
     dpci.maxSets = kSetsPerPool;
-    dpci.poolSizeCount = 1;
-    dpci.pPoolSizes = &size;
+    dpci.poolSizeCount = 2;
+    dpci.pPoolSizes = sizes;
     VkDescriptorPool pool = VK_NULL_HANDLE;
     vk_check(vkCreateDescriptorPool(device, &dpci, nullptr, &pool), "vkCreateDescriptorPool");
     descriptor_pools_.push_back(own<VkDescriptorPool, vkDestroyDescriptorPool>(device, pool));
@@ -160,15 +161,26 @@ void Sequence::dispatch(const Pipeline& pipeline, std::span<const BufferArg> arg
 
   VkDescriptorSet set = allocate_set(pipeline.set_layout(), desc.bindings);
   std::vector<VkDescriptorBufferInfo> infos(args.size());
+  std::vector<VkBufferView> views(args.size());
   std::vector<VkWriteDescriptorSet> writes(args.size());
   for (size_t i = 0; i < args.size(); ++i) {
-    infos[i] = {args[i].buffer->handle(), 0, VK_WHOLE_SIZE};
+    const bool texel = (desc.texel_bindings >> i) & 1u;
+    if (texel != (args[i].texel_format != VK_FORMAT_UNDEFINED))
+      fail(ErrorCode::kInternal, desc.shader + ": binding " + std::to_string(i) +
+                                     (texel ? " is a texel buffer" : " is a storage buffer"));
     writes[i] = {VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET};
     writes[i].dstSet = set;
     writes[i].dstBinding = static_cast<uint32_t>(i);
     writes[i].descriptorCount = 1;
-    writes[i].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    writes[i].pBufferInfo = &infos[i];
+    if (texel) {
+      views[i] = args[i].buffer->texel_view(args[i].texel_format);
+      writes[i].descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
+      writes[i].pTexelBufferView = &views[i];
+    } else {
+      infos[i] = {args[i].buffer->handle(), 0, VK_WHOLE_SIZE};
+      writes[i].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+      writes[i].pBufferInfo = &infos[i];
+    }
   }
   vkUpdateDescriptorSets(context_.device(), static_cast<uint32_t>(writes.size()), writes.data(), 0,
                          nullptr);

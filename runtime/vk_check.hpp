@@ -75,5 +75,6 @@ using OwnedCommandPool = DeviceOwned<VkCommandPool, vkDestroyCommandPool>;
 using OwnedFence = DeviceOwned<VkFence, vkDestroyFence>;
 using OwnedQueryPool = DeviceOwned<VkQueryPool, vkDestroyQueryPool>;
 using OwnedPipelineCache = DeviceOwned<VkPipelineCache, vkDestroyPipelineCache>;
+using OwnedBufferView = DeviceOwned<VkBufferView, vkDestroyBufferView>;
 
 }  // namespace vkflow::rt

@@ -22,10 +22,22 @@ layout(constant_id = 8) const int OC_VECS = 1;   // groups of 4 output channels 
 const int ROW = (PIXELS - 1) * STRIDE + KW;      // input samples one kernel row touches
 const int ACCS = PIXELS * OC_VECS;
 
+#ifdef TEXEL_INPUT
+// Inputs and weights through the texture path (one float / one vec4 per texel).
+layout(binding = 0) uniform samplerBuffer in0;
+layout(binding = 1) uniform samplerBuffer in1;
+layout(binding = 2) uniform samplerBuffer in2;
+layout(binding = 3) uniform samplerBuffer weights;
+#define LOAD_INPUT(BUF, INDEX) texelFetch(BUF, int(INDEX)).x
+#define LOAD_WEIGHT(INDEX) texelFetch(weights, int(INDEX))
+#else
 layout(std430, binding = 0) readonly buffer In0 { float in0[]; };
 layout(std430, binding = 1) readonly buffer In1 { float in1[]; };
 layout(std430, binding = 2) readonly buffer In2 { float in2[]; };
 layout(std430, binding = 3) readonly buffer Weights { vec4 weights[]; };
+#define LOAD_INPUT(BUF, INDEX) BUF[INDEX]
+#define LOAD_WEIGHT(INDEX) weights[INDEX]
+#endif
 layout(std430, binding = 4) readonly buffer Bias { vec4 bias[]; };
 layout(std430, binding = 5) writeonly buffer Out { float out_data[]; };
 
@@ -54,11 +66,11 @@ float row[ROW];
       uint line = plane + uint(iy) * pc.in_w;                                            \
       for (int j = 0; j < ROW; ++j) {                                                    \
         int ix = ix0 + j;                                                                \
-        row[j] = (ix >= 0 && ix < int(pc.in_w)) ? BUF[line + uint(ix)] : 0.0;            \
+        row[j] = (ix >= 0 && ix < int(pc.in_w)) ? LOAD_INPUT(BUF, line + uint(ix)) : 0.0;            \
       }                                                                                  \
       for (int kx = 0; kx < KW; ++kx) {                                                  \
         for (int v = 0; v < OC_VECS; ++v) {                                              \
-          vec4 w = weights[(((ocb0 + uint(v)) * c_in + gic) * uint(KH) + uint(ky)) * uint(KW) + uint(kx)]; \
+          vec4 w = LOAD_WEIGHT((((ocb0 + uint(v)) * c_in + gic) * uint(KH) + uint(ky)) * uint(KW) + uint(kx)); \
           for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] += w * row[p * STRIDE + kx]; \
         }                                                                                \
       }                                                                                  \
