@@ -12,17 +12,19 @@ target_compile_definitions(vkflow_test_support INTERFACE
   VKFLOW_BINARY_DIR="${PROJECT_BINARY_DIR}"
   VKFLOW_PYTHON="${VKFLOW_PYTHON}")
 
-# Golden fixtures: torchvision with seeded random weights, made once per build tree.
+# Test data made once per build tree; every GoogleTest requires the fixture vkflow_data
+# (one name: gtest_discover_tests splits list-valued properties).
+# Golden fixtures: torchvision with seeded random weights.
 add_test(NAME golden_fixtures
          COMMAND ${VKFLOW_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/golden/make_golden.py
                  ${PROJECT_BINARY_DIR}/golden)
-set_tests_properties(golden_fixtures PROPERTIES FIXTURES_SETUP golden ENVIRONMENT "OMP_NUM_THREADS=1")
+set_tests_properties(golden_fixtures PROPERTIES FIXTURES_SETUP vkflow_data ENVIRONMENT OMP_NUM_THREADS=1)
 
 # The official RAFT-small checkpoint from ../shared, converted, and torchvision's flow with it.
 add_test(NAME official_weights
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/accuracy/prepare_official.sh ${VKFLOW_PYTHON}
                  ${PROJECT_BINARY_DIR}/official)
-set_tests_properties(official_weights PROPERTIES FIXTURES_SETUP official)
+set_tests_properties(official_weights PROPERTIES FIXTURES_SETUP vkflow_data)
 
 # One GoogleTest executable per area: tests/<area>/*_test.cpp.
 foreach(area runtime ops raft host)
@@ -33,8 +35,7 @@ foreach(area runtime ops raft host)
                           vkflow_reference vkflow_host vkflow_runtime GTest::gtest_main
                           vkflow_warnings)
     gtest_discover_tests(vkflow_${area}_tests DISCOVERY_TIMEOUT 60
-                         PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=1;OMP_NUM_THREADS=1"
-                                    FIXTURES_REQUIRED "golden;official")
+                         PROPERTIES ENVIRONMENT VKFLOW_VALIDATION=1 FIXTURES_REQUIRED vkflow_data)
   endif()
 endforeach()
 

@@ -8,7 +8,7 @@ target_link_libraries(vkflow_api_tests PRIVATE vkflow_static vkflow_test_support
                       vkflow_warnings)
 gtest_discover_tests(vkflow_api_tests DISCOVERY_TIMEOUT 60
                      PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=1;OMP_NUM_THREADS=1"
-                                FIXTURES_REQUIRED golden)
+                                FIXTURES_REQUIRED vkflow_data)
 
 # Replaces operator new to count host allocations; no validation layer (it allocates inside
 # vkQueueSubmit, which would be counted against vkflow).
@@ -18,7 +18,7 @@ target_link_libraries(vkflow_api_steady_state_tests PRIVATE vkflow_static vkflow
                       GTest::gtest_main vkflow_warnings)
 gtest_discover_tests(vkflow_api_steady_state_tests DISCOVERY_TIMEOUT 60
                      PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=0;OMP_NUM_THREADS=1"
-                                FIXTURES_REQUIRED golden)
+                                FIXTURES_REQUIRED vkflow_data)
 
 # C, linking the shared library only.
 add_executable(vkflow_c_api_test c_api_test.c)
@@ -28,7 +28,7 @@ target_link_libraries(vkflow_c_api_test PRIVATE vkflow::vkflow m)
 add_test(NAME api_c_test
          COMMAND vkflow_c_api_test ${PROJECT_BINARY_DIR}/golden/raft_small_weights.safetensors
                  ${PROJECT_BINARY_DIR}/golden/raft_small_128x160.safetensors)
-set_tests_properties(api_c_test PROPERTIES FIXTURES_REQUIRED golden SKIP_RETURN_CODE 77
+set_tests_properties(api_c_test PROPERTIES FIXTURES_REQUIRED vkflow_data SKIP_RETURN_CODE 77
                                            ENVIRONMENT "VKFLOW_VALIDATION=1")
 
 # cmake --install into a scratch prefix, then examples/ as an outside project against it.
@@ -38,5 +38,5 @@ add_test(NAME api_install_test
                  -DPYTHON=${VKFLOW_PYTHON}
                  -DWEIGHTS=${PROJECT_BINARY_DIR}/golden/raft_small_weights.safetensors
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
-set_tests_properties(api_install_test PROPERTIES FIXTURES_REQUIRED golden TIMEOUT 600
+set_tests_properties(api_install_test PROPERTIES FIXTURES_REQUIRED vkflow_data TIMEOUT 600
                                                  ENVIRONMENT "OMP_NUM_THREADS=1")

@@ -9,5 +9,5 @@ if(TARGET vkflow_cli)
   add_dependencies(vkflow_cli_tests vkflow_cli)
   # One value per property: gtest_discover_tests splits "a;b" values into separate arguments.
   gtest_discover_tests(vkflow_cli_tests DISCOVERY_TIMEOUT 60
-                       PROPERTIES ENVIRONMENT VKFLOW_VALIDATION=1 FIXTURES_REQUIRED golden)
+                       PROPERTIES ENVIRONMENT VKFLOW_VALIDATION=1 FIXTURES_REQUIRED vkflow_data)
 endif()
