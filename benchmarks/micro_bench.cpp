@@ -38,7 +38,8 @@ double time_ms(rt::Context& ctx, int repeats, Record&& record) {
 double fma_peak_gflops(rt::Context& ctx, int repeats) {
   constexpr uint32_t kInvocations = 64 * 1024, kIterations = 2048;
   rt::Buffer sink = ctx.allocator().create(kInvocations * 16, rt::MemoryKind::kDevice, "sink");
-  const auto& p = ctx.pipelines().get({"fma_peak", shaders::spirv_fma_peak(), 1, 8, {64, 1, 1}, {}});
+  const auto& p =
+      ctx.pipelines().get({"fma_peak", shaders::spirv_fma_peak(), 1, 8, {64, 1, 1}, {}});
   struct {
     uint32_t iterations;
     float seed;
@@ -77,8 +78,9 @@ int main(int argc, char** argv) {
     // RAFT-large at 440x1024 (1/8 grid 55x128): the motion encoder's 3x3 and the 1x1 corr conv.
     const ConvShape shapes[] = {{"conv3x3 256->192 @55x128", 256, 192, 55, 128, 3},
                                 {"conv1x1 324->256 @55x128", 324, 256, 55, 128, 1}};
-    const raft::ConvTiling tilings[] = {{16, 1, 64, false}, {16, 1, 64, true}, {8, 2, 64, true},
-                                        {16, 2, 64, true},  {8, 4, 64, true},  {16, 4, 64, true}};
+    const raft::ConvTiling tilings[] = {{16, 1, 64, false, false}, {16, 1, 64, true, false},
+                                        {16, 1, 16, true, true},   {16, 1, 32, true, true},
+                                        {16, 1, 64, true, true},   {8, 1, 64, true, true}};
     for (const auto& s : shapes) {
       auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
       auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * s.k * s.k, 0.01f);
@@ -86,20 +88,24 @@ int main(int argc, char** argv) {
       rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
       raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
       const double flops = 2.0 * s.out_c * s.in_c * s.k * s.k * s.h * s.w;
-      const auto def = raft::default_conv_tiling(ctx.info(), s.k, s.k, 1);
+      const auto def = raft::default_conv_tiling(ctx.info(), s.k, s.k, 1, s.out_c);
       for (const auto& t : tilings) {
-        raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, 1,
-                                                s.k / 2, s.k / 2, raft::Activation::kRelu, "bench", &t);
+        raft::DeviceConv conv =
+            raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, 1, s.k / 2, s.k / 2,
+                            raft::Activation::kRelu, "bench", &t);
         const double ms = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
           raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
         });
         const double gflops = flops / (ms * 1e6);
         const bool is_default = t.pixels == def.pixels && t.oc_vecs == def.oc_vecs &&
-                                t.workgroup == def.workgroup && t.texel_loads == def.texel_loads;
-        std::printf("%s  %s loads, tile %2ux%u, wg %3u: %8.2f ms  %6.1f GFLOP/s  %5.1f%% of peak%s\n",
-                    s.name, t.texel_loads ? "texel  " : "storage", t.pixels, 4 * t.oc_vecs,
-                    t.workgroup, ms, gflops, 100.0 * gflops / peak,
-                    is_default ? "  (default)" : "");
+                                t.workgroup == def.workgroup && t.texel_loads == def.texel_loads &&
+                                t.oc_lanes == def.oc_lanes;
+        std::printf(
+            "%s  %s loads, lanes over %s, tile %2ux%u, wg %3u: %8.2f ms  %6.1f GFLOP/s  "
+            "%5.1f%% of peak%s\n",
+            s.name, t.texel_loads ? "texel  " : "storage", t.oc_lanes ? "channels" : "pixels  ",
+            t.pixels, 4 * t.oc_vecs, t.workgroup, ms, gflops, 100.0 * gflops / peak,
+            is_default ? "  (default)" : "");
       }
     }
   });

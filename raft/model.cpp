@@ -20,7 +20,8 @@ class Builder {
       for (float& v : w) v *= scale;
       for (float& v : b) v *= scale;
     }
-    return make_conv(ctx_, w, b, l.out_c, l.in_c, l.kh, l.kw, stride, l.kh / 2, l.kw / 2, act, name);
+    return make_conv(ctx_, w, b, l.out_c, l.in_c, l.kh, l.kw, stride, l.kh / 2, l.kw / 2, act,
+                     name);
   }
 
   // z and r read the same input: one conv with their output channels stacked.
@@ -44,8 +45,8 @@ class Builder {
     const int strides[3] = {1, 2, 2};
     for (int stage = 0; stage < 3; ++stage) {
       for (int b = 0; b < 2; ++b) {
-        const std::string block = prefix + ".layer" + std::to_string(stage + 1) + "." +
-                                  std::to_string(b);
+        const std::string block =
+            prefix + ".layer" + std::to_string(stage + 1) + "." + std::to_string(b);
         ResidualBlock rb;
         rb.stride = b == 0 ? strides[stage] : 1;
         const int convs = arch == Arch::kLarge ? 2 : 3;
@@ -102,7 +103,8 @@ Result<std::shared_ptr<const Model>> Model::create(std::shared_ptr<rt::Context> 
     const std::string me = "update_block.motion_encoder.";
     UpdateBlock& u = m->update_;
     u.corr_convs.push_back(b.conv(me + "convcorr1.0", 1, Activation::kRelu));
-    if (arch == Arch::kLarge) u.corr_convs.push_back(b.conv(me + "convcorr2.0", 1, Activation::kRelu));
+    if (arch == Arch::kLarge)
+      u.corr_convs.push_back(b.conv(me + "convcorr2.0", 1, Activation::kRelu));
     u.flow_conv1 = b.conv(me + "convflow1.0", 1, Activation::kRelu);
     u.flow_conv2 = b.conv(me + "convflow2.0", 1, Activation::kRelu);
     u.motion_conv = b.conv(me + "conv.0", 1, Activation::kRelu);

@@ -26,8 +26,9 @@ enum class EncoderNorm { kInstance, kFoldedOrNone };
 
 // One residual block: large = two 3×3 convs; small = bottleneck 1×1, 3×3, 1×1.
 struct ResidualBlock {
-  std::vector<DeviceConv> convs;  // the main path, in order; the first strided conv carries the stride
-  bool has_skip = false;          // a 1×1 strided projection of the input
+  std::vector<DeviceConv>
+      convs;              // the main path, in order; the first strided conv carries the stride
+  bool has_skip = false;  // a 1×1 strided projection of the input
   DeviceConv skip;
   int out_c = 0, stride = 1;
 };

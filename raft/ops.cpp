@@ -51,17 +51,24 @@ DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std
   return t;
 }
 
-int conv_out_size(int in, int k, int stride, int pad) { return (in + 2 * pad - k) / stride + 1; }
+int conv_out_size(int in, int k, int stride, int pad) {
+  return (in + 2 * pad - k) / stride + 1;
+}
 
-ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride) {
-  (void)device;  // one table for now; per-device tables go here once measured
-  (void)kh;
-  (void)kw;
-  // Measured on lavapipe (vkflow_micro_bench): 16 pixels x 4 channels beats 8x4 by 20-25 %.
-  // More output channels per invocation (oc_vecs > 1) made LLVM compile for 25 s a pipeline.
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride,
+                               int out_c) {
+  // Measured on lavapipe (vkflow_micro_bench): 16 pixels per invocation beats 8 by 20-25 %;
+  // more output channels per invocation (oc_vecs > 1) made LLVM compile for 25 s a pipeline.
   ConvTiling t;
   t.pixels = stride == 1 ? 16 : 8;
   t.oc_vecs = 1;
+  // On lavapipe, 1x1 convs with enough output channels to fill the SIMD lanes (8 blocks of 4)
+  // run 15-20 % faster with lanes over channels; 3x3 ones run 5-10 % slower.
+  const int blocks = (out_c + 3) / 4;
+  if (device.is_cpu && kh == 1 && kw == 1 && blocks >= 8) {
+    t.oc_lanes = true;
+    t.workgroup = static_cast<uint32_t>(std::min(64, (blocks + 7) / 8 * 8));
+  }
   return t;
 }
 
@@ -83,19 +90,28 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
   conv.pad_y = pad_y;
   conv.pad_x = pad_x;
   conv.activation = activation;
-  conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride);
+  conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride, out_c);
 
-  const int oc_per_group = 4 * static_cast<int>(conv.tiling.oc_vecs);
-  const int blocks = (out_c + oc_per_group - 1) / oc_per_group * static_cast<int>(conv.tiling.oc_vecs);
-  // vec4 over output channels: packed[((block * in_c + ic) * kh + ky) * kw + kx][lane].
+  if (conv.tiling.oc_lanes) {
+    conv.tiling.oc_vecs = 1;
+    conv.tiling.texel_loads = true;
+  }
+  // Blocks of 4 output channels, padded to what one dispatch covers (zeros past out_c).
+  const int per_group =
+      static_cast<int>(conv.tiling.oc_lanes ? conv.tiling.workgroup : conv.tiling.oc_vecs);
+  const int blocks = ((out_c + 3) / 4 + per_group - 1) / per_group * per_group;
+  conv.weight_blocks = blocks;
   std::vector<float> packed(size_t(blocks) * in_c * kh * kw * 4, 0.f);
   for (int oc = 0; oc < out_c; ++oc)
     for (int ic = 0; ic < in_c; ++ic)
       for (int ky = 0; ky < kh; ++ky)
         for (int kx = 0; kx < kw; ++kx) {
           const size_t src = ((size_t(oc) * in_c + ic) * kh + ky) * kw + kx;
-          const size_t dst = (((size_t(oc / 4) * in_c + ic) * kh + ky) * kw + kx) * 4 + oc % 4;
-          packed[dst] = weight[src];
+          const size_t tap = (size_t(ic) * kh + ky) * kw + kx;
+          // Pixel lanes: [block][ic][ky][kx]; channel lanes: [ic][ky][kx][block].
+          const size_t vec =
+              conv.tiling.oc_lanes ? tap * blocks + oc / 4 : size_t(oc / 4) * in_c * kh * kw + tap;
+          packed[vec * 4 + oc % 4] = weight[src];
         }
   std::vector<float> packed_bias(size_t(blocks) * 4, 0.f);
   for (int oc = 0; oc < out_c && !bias.empty(); ++oc) packed_bias[oc] = bias[oc];
@@ -112,7 +128,8 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   for (const auto& s : inputs) {
     check(s.tensor->n == first.n && s.tensor->h == first.h && s.tensor->w == first.w,
           "conv2d inputs differ in n, h or w");
-    check(s.offset >= 0 && s.offset + s.channels() <= s.tensor->c, "conv2d input slice out of range");
+    check(s.offset >= 0 && s.offset + s.channels() <= s.tensor->c,
+          "conv2d input slice out of range");
     in_c += s.channels();
   }
   check(in_c == conv.in_c, "conv2d: inputs have " + std::to_string(in_c) +
@@ -121,9 +138,10 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   const int ow = conv_out_size(first.w, conv.kw, conv.stride, conv.pad_x);
   const DeviceTensor& out = *output.tensor;
   check(out.n == first.n && out.h == oh && out.w == ow,
-        "conv2d output is " + std::to_string(out.h) + "x" + std::to_string(out.w) +
-            ", expected " + std::to_string(oh) + "x" + std::to_string(ow));
-  check(output.offset >= 0 && output.offset + conv.out_c <= out.c, "conv2d output slice out of range");
+        "conv2d output is " + std::to_string(out.h) + "x" + std::to_string(out.w) + ", expected " +
+            std::to_string(oh) + "x" + std::to_string(ow));
+  check(output.offset >= 0 && output.offset + conv.out_c <= out.c,
+        "conv2d output slice out of range");
 
   struct {
     uint32_t in_h, in_w, out_h, out_w;
@@ -155,25 +173,38 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
     ++i;
   }
   for (; i < 3; ++i) args[i] = input_arg(first.buffer);  // unused bindings (count 0)
-  const uint32_t oc_per_group = 4 * conv.tiling.oc_vecs;
-  push.oc_groups = groups_for(conv.out_c, oc_per_group);
+  push.oc_groups = u32(conv.weight_blocks);
   args[3] = texel ? rt::texels4(conv.weights) : rt::in(conv.weights);
   args[4] = rt::in(conv.bias);
   args[5] = rt::out(out.buffer);
 
-  rt::PipelineDesc desc{texel ? "conv2d_texel" : "conv2d",
-                        texel ? shaders::spirv_conv2d_texel() : shaders::spirv_conv2d(),
-                        6,
-                        sizeof push,
-                        {conv.tiling.workgroup, 1, 1},
-                        {u32(conv.kh), u32(conv.kw), u32(conv.stride),
-                         static_cast<uint32_t>(conv.activation), conv.tiling.pixels,
-                         conv.tiling.oc_vecs},
-                        texel ? 0b1111u : 0u};
+  const bool oc_lanes = conv.tiling.oc_lanes;
+  if (oc_lanes && !texel)
+    fail(ErrorCode::kTooLarge,
+         "conv2d: a tensor exceeds the device's texel buffer limit; "
+         "build the conv with oc_lanes off");
+  rt::PipelineDesc desc{
+      oc_lanes ? "conv2d_oc_lanes"
+      : texel  ? "conv2d_texel"
+               : "conv2d",
+      oc_lanes ? shaders::spirv_conv2d_oc_lanes()
+      : texel  ? shaders::spirv_conv2d_texel()
+               : shaders::spirv_conv2d(),
+      6,
+      sizeof push,
+      {conv.tiling.workgroup, 1, 1},
+      {u32(conv.kh), u32(conv.kw), u32(conv.stride), static_cast<uint32_t>(conv.activation),
+       conv.tiling.pixels, conv.tiling.oc_vecs},
+      texel ? 0b1111u : 0u};
   const auto& p = ctx.pipelines().get(desc);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
-  seq.dispatch(p, args, rt::Sequence::bytes_of(push),
-               {groups_for(tiles, conv.tiling.workgroup), push.oc_groups, u32(first.n)});
+  if (oc_lanes)
+    seq.dispatch(p, args, rt::Sequence::bytes_of(push),
+                 {u32(tiles), push.oc_groups / conv.tiling.workgroup, u32(first.n)});
+  else
+    seq.dispatch(p, args, rt::Sequence::bytes_of(push),
+                 {groups_for(tiles, conv.tiling.workgroup), push.oc_groups / conv.tiling.oc_vecs,
+                  u32(first.n)});
 }
 
 void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool relu, float eps) {
@@ -195,8 +226,8 @@ struct PointwisePush {
 
 void pointwise(rt::Context& ctx, rt::Sequence& seq, Pointwise op, std::array<rt::BufferArg, 4> args,
                const PointwisePush& push) {
-  const auto& p = pipeline(ctx, "pointwise", shaders::spirv_pointwise(), 4, sizeof push,
-                           kWorkgroup, {static_cast<uint32_t>(op)});
+  const auto& p = pipeline(ctx, "pointwise", shaders::spirv_pointwise(), 4, sizeof push, kWorkgroup,
+                           {static_cast<uint32_t>(op)});
   seq.dispatch(p, args, rt::Sequence::bytes_of(push), flat_groups(push.count, kWorkgroup));
 }
 
@@ -248,11 +279,13 @@ void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delt
   const DeviceTensor& f = *flow_out.tensor;
   check(f.h == coords1.h && f.w == coords1.w && flow_out.offset + 2 <= f.c,
         "update_coords: flow output slice mismatch");
-  PointwisePush push{u32(coords1.elements()), 0, 0, 0, u32(size_t(flow_out.offset) * f.plane()),
-                     u32(coords1.w), u32(coords1.plane())};
-  pointwise(ctx, seq, Pointwise::kUpdateCoords,
-            {rt::in(delta.buffer), rt::in(delta.buffer), rt::inout(coords1.buffer), rt::out(f.buffer)},
-            push);
+  PointwisePush push{
+      u32(coords1.elements()), 0, 0, 0, u32(size_t(flow_out.offset) * f.plane()), u32(coords1.w),
+      u32(coords1.plane())};
+  pointwise(
+      ctx, seq, Pointwise::kUpdateCoords,
+      {rt::in(delta.buffer), rt::in(delta.buffer), rt::inout(coords1.buffer), rt::out(f.buffer)},
+      push);
 }
 
 void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
@@ -278,7 +311,8 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
   struct {
     uint32_t planes, in_h, in_w, out_h, out_w;
   } push{u32(size_t(in.n) * in.c), u32(in.h), u32(in.w), u32(out.h), u32(out.w)};
-  const auto& p = pipeline(ctx, "avg_pool", shaders::spirv_avg_pool(), 2, sizeof push, kWorkgroup, {});
+  const auto& p =
+      pipeline(ctx, "avg_pool", shaders::spirv_avg_pool(), 2, sizeof push, kWorkgroup, {});
   seq.dispatch(p, {rt::in(in.buffer), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
                flat_groups(out.elements(), kWorkgroup));
 }
@@ -350,8 +384,8 @@ void corr_lookup_on_the_fly(rt::Context& ctx, rt::Sequence& seq, const DeviceTen
   push.out_c_total = u32(out.tensor->c);
   lookup(ctx, seq, true,
          {rt::in(fmap1.buffer), rt::in(fmap2_pyramid[0]->buffer), rt::in(fmap2_pyramid[1]->buffer),
-          rt::in(fmap2_pyramid[2]->buffer), rt::in(fmap2_pyramid[3]->buffer),
-          rt::in(coords.buffer), rt::out(out.tensor->buffer)},
+          rt::in(fmap2_pyramid[2]->buffer), rt::in(fmap2_pyramid[3]->buffer), rt::in(coords.buffer),
+          rt::out(out.tensor->buffer)},
          push, radius, coords.plane());
 }
 
@@ -398,9 +432,11 @@ void prepare_image(rt::Context& ctx, rt::Sequence& seq, const ImageUpload& image
   struct {
     uint32_t height, width, row_stride, byte_offset, pad_top, pad_left, out_h, out_w, bgr,
         out_offset;
-  } push{image.height, image.width, image.row_stride, image.byte_offset, u32(pad.top),
-         u32(pad.left), u32(out.h), u32(out.w), image.bgr ? 1u : 0u,
-         u32(size_t(batch_index) * 3 * out.plane())};
+  } push{image.height,        image.width,
+         image.row_stride,    image.byte_offset,
+         u32(pad.top),        u32(pad.left),
+         u32(out.h),          u32(out.w),
+         image.bgr ? 1u : 0u, u32(size_t(batch_index) * 3 * out.plane())};
   const auto& p = pipeline(ctx, "prepare_input", shaders::spirv_prepare_input(), 2, sizeof push,
                            kWorkgroup, {});
   seq.dispatch(p, {rt::in(*image.bytes), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),

@@ -31,8 +31,12 @@ struct ChannelSlice {
   int count = -1;  // -1: every channel from offset on
   int channels() const { return count < 0 ? tensor->c - offset : count; }
 };
-inline ChannelSlice all_of(const DeviceTensor& t) { return {&t, 0, t.c}; }
-inline ChannelSlice slice(const DeviceTensor& t, int offset, int count) { return {&t, offset, count}; }
+inline ChannelSlice all_of(const DeviceTensor& t) {
+  return {&t, 0, t.c};
+}
+inline ChannelSlice slice(const DeviceTensor& t, int offset, int count) {
+  return {&t, offset, count};
+}
 
 enum class Activation : uint32_t { kNone = 0, kRelu = 1, kSigmoid = 2, kTanh = 3 };
 
@@ -45,12 +49,16 @@ struct ConvTiling {
   // Read inputs and weights as uniform texel buffers where they fit the device's
   // maxTexelBufferElements (the storage-buffer kernel otherwise).
   bool texel_loads = true;
+  // Lanes over output-channel blocks (one pixel tile per workgroup) instead of over pixel
+  // tiles; `workgroup` is then the number of channel blocks per workgroup. Needs texel loads.
+  bool oc_lanes = false;
 };
-ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride);
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int out_c);
 
 // Conv weights on the device, repacked as vec4 over output channels for the tiling.
 struct DeviceConv {
   int out_c = 0, in_c = 0, kh = 0, kw = 0, stride = 1, pad_y = 0, pad_x = 0;
+  int weight_blocks = 0;  // vec4 blocks of output channels in the packed weights
   Activation activation = Activation::kNone;
   ConvTiling tiling;
   rt::Buffer weights, bias;

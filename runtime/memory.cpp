@@ -17,7 +17,9 @@ std::string mib(uint64_t bytes) {
   return buf;
 }
 
-uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
+uint64_t align_up(uint64_t v, uint64_t a) {
+  return (v + a - 1) / a * a;
+}
 
 // The innermost open AllocationScope of this thread, if any.
 thread_local AllocationCounts* current_scope = nullptr;
@@ -34,9 +36,13 @@ void count_device_allocation() {
 AllocationScope::AllocationScope(AllocationCounts& counts) : previous_(current_scope) {
   current_scope = &counts;
 }
-AllocationScope::~AllocationScope() { current_scope = previous_; }
+AllocationScope::~AllocationScope() {
+  current_scope = previous_;
+}
 
-Buffer::Buffer(Buffer&& o) noexcept { *this = std::move(o); }
+Buffer::Buffer(Buffer&& o) noexcept {
+  *this = std::move(o);
+}
 
 Buffer& Buffer::operator=(Buffer&& o) noexcept {
   if (this == &o) return *this;
@@ -99,8 +105,8 @@ uint32_t Allocator::choose_memory_type(uint32_t type_bits, MemoryKind kind,
         return static_cast<int>(i);
     return -1;
   };
-  const VkMemoryPropertyFlags host = VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT |
-                                     VK_MEMORY_PROPERTY_HOST_COHERENT_BIT;
+  const VkMemoryPropertyFlags host =
+      VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT;
   int type = -1;
   if (kind == MemoryKind::kDevice) {
     if (!context_.options().force_staging) type = find(VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT | host);
@@ -112,8 +118,8 @@ uint32_t Allocator::choose_memory_type(uint32_t type_bits, MemoryKind kind,
   }
   if (type < 0) fail(ErrorCode::kUnsupported, "no suitable Vulkan memory type");
   const auto flags = mem.memoryTypes[type].propertyFlags;
-  host_visible = (flags & host) == host &&
-                 !(kind == MemoryKind::kDevice && context_.options().force_staging);
+  host_visible =
+      (flags & host) == host && !(kind == MemoryKind::kDevice && context_.options().force_staging);
   return static_cast<uint32_t>(type);
 }
 
@@ -121,10 +127,9 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
   const auto& info = context_.info();
   if (bytes == 0) bytes = 4;
   if (kind == MemoryKind::kDevice && bytes > info.max_storage_buffer_range)
-    fail(ErrorCode::kTooLarge, "buffer '" + name + "' needs " + mib(bytes) +
-                                   " but the device binds at most " +
-                                   mib(info.max_storage_buffer_range) +
-                                   " per storage buffer (maxStorageBufferRange)");
+    fail(ErrorCode::kTooLarge,
+         "buffer '" + name + "' needs " + mib(bytes) + " but the device binds at most " +
+             mib(info.max_storage_buffer_range) + " per storage buffer (maxStorageBufferRange)");
   if (info.max_memory_allocation_size && bytes > info.max_memory_allocation_size)
     fail(ErrorCode::kTooLarge, "buffer '" + name + "' needs " + mib(bytes) +
                                    " but the device allocates at most " +
@@ -170,8 +175,8 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
       buffer.block_ = b;
       buffer.offset_ = start;
       buffer.reserved_ = need;
-      buffer.mapped_ = host_visible && block.mapped ? static_cast<char*>(block.mapped) + start
-                                                    : nullptr;
+      buffer.mapped_ =
+          host_visible && block.mapped ? static_cast<char*>(block.mapped) + start : nullptr;
       stats_.buffers_created++;
       count_buffer();
       stats_.live_bytes += need;
@@ -186,7 +191,8 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
     block_size = std::min(block_size, std::max(need, info.max_memory_allocation_size));
   const uint64_t budget = context_.options().device_memory_budget;
   if (budget && stats_.reserved_bytes + block_size > budget) {
-    block_size = std::max(need, budget > stats_.reserved_bytes ? budget - stats_.reserved_bytes : 0);
+    block_size =
+        std::max(need, budget > stats_.reserved_bytes ? budget - stats_.reserved_bytes : 0);
     if (stats_.reserved_bytes + block_size > budget)
       fail(ErrorCode::kOutOfDeviceMemory,
            "buffer '" + buffer.name_ + "' needs " + mib(need) + " but only " +
@@ -199,10 +205,9 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
   VkDeviceMemory memory = VK_NULL_HANDLE;
   VkResult r = vkAllocateMemory(device, &mai, nullptr, &memory);
   if (r == VK_ERROR_OUT_OF_DEVICE_MEMORY || r == VK_ERROR_OUT_OF_HOST_MEMORY)
-    fail(ErrorCode::kOutOfDeviceMemory, "the device could not allocate " + mib(block_size) +
-                                            " for buffer '" + buffer.name_ + "' (" +
-                                            vk_result_name(r) + "); " + mib(stats_.reserved_bytes) +
-                                            " already allocated");
+    fail(ErrorCode::kOutOfDeviceMemory,
+         "the device could not allocate " + mib(block_size) + " for buffer '" + buffer.name_ +
+             "' (" + vk_result_name(r) + "); " + mib(stats_.reserved_bytes) + " already allocated");
   vk_check(r, "vkAllocateMemory");
   Block block{own<VkDeviceMemory, vkFreeMemory>(device, memory), type, block_size, nullptr, {}};
   if (host_visible)

@@ -6,8 +6,9 @@ namespace vkflow::rt {
 namespace {
 
 std::string cache_key(const PipelineDesc& d) {
-  std::string key = d.shader + "|" + std::to_string(d.texel_bindings) + "|" + std::to_string(d.workgroup[0]) + "," +
-                    std::to_string(d.workgroup[1]) + "," + std::to_string(d.workgroup[2]);
+  std::string key = d.shader + "|" + std::to_string(d.texel_bindings) + "|" +
+                    std::to_string(d.workgroup[0]) + "," + std::to_string(d.workgroup[1]) + "," +
+                    std::to_string(d.workgroup[2]);
   for (uint32_t c : d.constants) key += "," + std::to_string(c);
   return key;
 }

@@ -21,14 +21,14 @@ class Context;
 // A shader and how it is specialised. Constant ids 0, 1, 2 are the workgroup size
 // (local_size_{x,y,z}_id); ids from 3 on are the kernel's own (tile shapes, variants).
 struct PipelineDesc {
-  std::string shader;                  // cache key and error messages
-  std::span<const uint32_t> spirv;     // embedded words
-  uint32_t bindings = 0;               // buffers at bindings 0..n-1 (storage buffers unless
-                                       // marked in texel_bindings)
-  uint32_t push_constant_bytes = 0;    // ≤ 128
+  std::string shader;                // cache key and error messages
+  std::span<const uint32_t> spirv;   // embedded words
+  uint32_t bindings = 0;             // buffers at bindings 0..n-1 (storage buffers unless
+                                     // marked in texel_bindings)
+  uint32_t push_constant_bytes = 0;  // ≤ 128
   std::array<uint32_t, 3> workgroup{64, 1, 1};
-  std::vector<uint32_t> constants;     // values for constant ids 3, 4, ...
-  uint32_t texel_bindings = 0;         // bit mask of bindings that are uniform texel buffers
+  std::vector<uint32_t> constants;  // values for constant ids 3, 4, ...
+  uint32_t texel_bindings = 0;      // bit mask of bindings that are uniform texel buffers
 };
 
 class Pipeline {

@@ -122,8 +122,7 @@ void Sequence::flush_barriers(VkPipelineStageFlags dst_stage) {
   // Write-after-read needs only an execution dependency, which the stage masks give.
   const VkPipelineStageFlags src =
       src_stages_ ? src_stages_ : VkPipelineStageFlags{VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT};
-  vkCmdPipelineBarrier(cmd_, src,
-                       dst_stage, 0, 0, nullptr, static_cast<uint32_t>(barriers.size()),
+  vkCmdPipelineBarrier(cmd_, src, dst_stage, 0, 0, nullptr, static_cast<uint32_t>(barriers.size()),
                        barriers.data(), 0, nullptr);
   written_.clear();
   read_.clear();
@@ -251,11 +250,11 @@ void Sequence::submit_and_wait() {
   context_.submit_and_wait(cmd_, fence_.get());
   last_results_.assign(query_count_, 0);
   if (queries_ && query_count_ > 0)
-    vk_check(vkGetQueryPoolResults(context_.device(), queries_.get(), 0, query_count_,
-                                   last_results_.size() * sizeof(uint64_t), last_results_.data(),
-                                   sizeof(uint64_t),
-                                   VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT),
-             "vkGetQueryPoolResults");
+    vk_check(
+        vkGetQueryPoolResults(context_.device(), queries_.get(), 0, query_count_,
+                              last_results_.size() * sizeof(uint64_t), last_results_.data(),
+                              sizeof(uint64_t), VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT),
+        "vkGetQueryPoolResults");
 }
 
 std::vector<StageTiming> Sequence::timings() const {

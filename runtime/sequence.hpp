@@ -28,11 +28,19 @@ struct BufferArg {
   VkFormat texel_format = VK_FORMAT_UNDEFINED;  // set: bound as a uniform texel buffer
 };
 
-inline BufferArg in(const Buffer& b) { return {&b, Access::kRead}; }
-inline BufferArg out(const Buffer& b) { return {&b, Access::kWrite}; }
-inline BufferArg inout(const Buffer& b) { return {&b, Access::kReadWrite}; }
+inline BufferArg in(const Buffer& b) {
+  return {&b, Access::kRead};
+}
+inline BufferArg out(const Buffer& b) {
+  return {&b, Access::kWrite};
+}
+inline BufferArg inout(const Buffer& b) {
+  return {&b, Access::kReadWrite};
+}
 // Read through the texture path: one float, or one vec4, per texel.
-inline BufferArg texels(const Buffer& b) { return {&b, Access::kRead, VK_FORMAT_R32_SFLOAT}; }
+inline BufferArg texels(const Buffer& b) {
+  return {&b, Access::kRead, VK_FORMAT_R32_SFLOAT};
+}
 inline BufferArg texels4(const Buffer& b) {
   return {&b, Access::kRead, VK_FORMAT_R32G32B32A32_SFLOAT};
 }

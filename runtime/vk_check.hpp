@@ -26,7 +26,8 @@ class Owned {
   Owned(const Owned&) = delete;
   Owned& operator=(const Owned&) = delete;
   Owned(Owned&& other) noexcept
-      : handle_(std::exchange(other.handle_, VK_NULL_HANDLE)), destroy_(std::move(other.destroy_)) {}
+      : handle_(std::exchange(other.handle_, VK_NULL_HANDLE)),
+        destroy_(std::move(other.destroy_)) {}
   Owned& operator=(Owned&& other) noexcept {
     if (this != &other) {
       reset();

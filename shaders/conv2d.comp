@@ -4,10 +4,13 @@
 // output. Fused bias and activation.
 //
 // One invocation computes PIXELS consecutive output pixels of one row for 4*OC_VECS output
-// channels. Weights are repacked on the host as vec4 over four output channels:
-// weights[((oc_block * C_in + ic) * KH + ky) * KW + kx], oc_block = oc / 4, zero past C_out.
-// The weight index depends only on the workgroup and the loop counters, so every lane of a
-// workgroup reads the same address (a scalar load on CPU drivers, a broadcast on GPUs).
+// channels; weights are repacked on the host as vec4 over four output channels, zero past
+// C_out. Two ways to spread the work over the lanes of a workgroup:
+//  - lanes over pixel tiles (default): every lane of a workgroup shares its output channels,
+//    so weight loads are uniform; weights[((oc_block * C_in + ic) * KH + ky) * KW + kx].
+//  - OC_LANES: one pixel tile per workgroup, lanes over output-channel blocks, so the input
+//    row loads are uniform (scalar loads on CPU drivers) and each lane reads its own weights;
+//    weights[((ic * KH + ky) * KW + kx) * oc_groups + oc_block], OC_VECS = 1.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -48,11 +51,19 @@ layout(push_constant) uniform Push {
   uint c0, c1, c2;           // channels taken from each input (0 = unused)
   uint off0, off1, off2;     // first channel taken from each input
   uint tot0, tot1, tot2;     // channel count of each input tensor
-  uint oc_groups;            // ceil(out_c / (4 * OC_VECS))
+  uint oc_groups;            // vec4 blocks of output channels in the weights (padded)
 } pc;
 
 vec4 acc[ACCS];
 float row[ROW];
+
+#ifdef OC_LANES
+#define WEIGHT_INDEX(v, gic, ky, kx) \
+  (((gic) * uint(KH) + uint(ky)) * uint(KW) + uint(kx)) * pc.oc_groups + ocb0 + uint(v)
+#else
+#define WEIGHT_INDEX(v, gic, ky, kx) \
+  ((((ocb0 + uint(v)) * c_in + (gic)) * uint(KH) + uint(ky)) * uint(KW) + uint(kx))
+#endif
 
 // Accumulates `count` channels of one input. BUF is the buffer array, IC_BASE the index of its
 // first channel in the concatenated input.
@@ -70,7 +81,7 @@ float row[ROW];
       }                                                                                  \
       for (int kx = 0; kx < KW; ++kx) {                                                  \
         for (int v = 0; v < OC_VECS; ++v) {                                              \
-          vec4 w = LOAD_WEIGHT((((ocb0 + uint(v)) * c_in + gic) * uint(KH) + uint(ky)) * uint(KW) + uint(kx)); \
+          vec4 w = LOAD_WEIGHT(WEIGHT_INDEX(v, gic, ky, kx));                             \
           for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] += w * row[p * STRIDE + kx]; \
         }                                                                                \
       }                                                                                  \
@@ -79,12 +90,17 @@ float row[ROW];
 
 void main() {
   uint tiles_per_row = (pc.out_w + uint(PIXELS) - 1u) / uint(PIXELS);
+#ifdef OC_LANES
+  uint tile = gl_WorkGroupID.x;
+  uint ocb0 = gl_WorkGroupID.y * gl_WorkGroupSize.x + gl_LocalInvocationID.x;
+#else
   uint tile = gl_GlobalInvocationID.x;
   if (tile >= tiles_per_row * pc.out_h) return;
+  uint ocb0 = gl_WorkGroupID.y * uint(OC_VECS);   // first vec4 block of output channels
+#endif
   uint oy = tile / tiles_per_row;
   uint ox0 = (tile % tiles_per_row) * uint(PIXELS);
   uint n = gl_WorkGroupID.z;
-  uint ocb0 = gl_WorkGroupID.y * uint(OC_VECS);   // first vec4 block of output channels
   uint c_in = pc.c0 + pc.c1 + pc.c2;
   int ix0 = int(ox0) * STRIDE - pc.pad_x;
 

@@ -78,7 +78,9 @@ struct ConvCase {
   ref::Activation act;
 };
 
-Activation to_gpu(ref::Activation a) { return static_cast<Activation>(a); }
+Activation to_gpu(ref::Activation a) {
+  return static_cast<Activation>(a);
+}
 
 class ConvTest : public OpsTest, public ::testing::WithParamInterface<ConvCase> {};
 
@@ -100,7 +102,8 @@ TEST_P(ConvTest, MatchesReference) {
   ref::Tensor want = ref::conv2d(ptrs, weight, bias, c.out_c, c.kh, c.kw, params);
 
   std::vector<DeviceTensor> dev;
-  for (size_t i = 0; i < inputs.size(); ++i) dev.push_back(upload(inputs[i], "in" + std::to_string(i)));
+  for (size_t i = 0; i < inputs.size(); ++i)
+    dev.push_back(upload(inputs[i], "in" + std::to_string(i)));
   DeviceConv conv = make_conv(ctx(), weight, bias, c.out_c, in_c, c.kh, c.kw, c.stride, c.pad_y,
                               c.pad_x, to_gpu(c.act), c.name);
   DeviceTensor out = make_tensor(ctx(), want.n, want.c, want.h, want.w, "out");
@@ -130,9 +133,20 @@ INSTANTIATE_TEST_SUITE_P(
         ConvCase{"concat3_gru", 1, 10, 14, {5, 3, 6}, 9, 3, 3, 1, 1, 1, ref::Activation::kSigmoid},
         ConvCase{"concat2", 1, 10, 14, {2, 7}, 4, 7, 7, 1, 3, 3, ref::Activation::kRelu},
         // RAFT-small and RAFT-large layer shapes at a 128×160 input (1/8: 16×20).
-        ConvCase{"small_gru", 1, 16, 20, {96, 64, 82}, 96, 3, 3, 1, 1, 1, ref::Activation::kSigmoid},
+        ConvCase{
+            "small_gru", 1, 16, 20, {96, 64, 82}, 96, 3, 3, 1, 1, 1, ref::Activation::kSigmoid},
         ConvCase{"large_corr2", 1, 16, 20, {256}, 192, 3, 3, 1, 1, 1, ref::Activation::kRelu},
-        ConvCase{"large_gru_1x5", 1, 16, 20, {128, 128, 128}, 128, 1, 5, 1, 0, 2,
+        ConvCase{"large_gru_1x5",
+                 1,
+                 16,
+                 20,
+                 {128, 128, 128},
+                 128,
+                 1,
+                 5,
+                 1,
+                 0,
+                 2,
                  ref::Activation::kTanh},
         ConvCase{"large_corr1", 1, 16, 20, {324}, 256, 1, 1, 1, 0, 0, ref::Activation::kRelu},
         ConvCase{"mask_1x1", 1, 16, 20, {256}, 576, 1, 1, 1, 0, 0, ref::Activation::kNone},
@@ -159,7 +173,9 @@ TEST_F(OpsTest, ConvReadsAndWritesChannelSlices) {
   rt::upload(ctx(), out.buffer, std::vector<float>(out.elements(), -7.f).data(),
              out.elements() * 4);
   DeviceConv conv = make_conv(ctx(), weight, bias, 5, 6, 3, 3, 1, 1, 1, Activation::kNone, "slice");
-  run([&](rt::Sequence& seq) { conv2d(ctx(), seq, conv, {slice(a, 3, 4), slice(b, 4, 2)}, slice(out, 2, 5)); });
+  run([&](rt::Sequence& seq) {
+    conv2d(ctx(), seq, conv, {slice(a, 3, 4), slice(b, 4, 2)}, slice(out, 2, 5));
+  });
   auto got = download(out);
   const size_t plane = 9 * 11;
   std::vector<float> got_slice(got.begin() + 2 * plane, got.begin() + 7 * plane);
@@ -201,7 +217,8 @@ TEST_F(OpsTest, PointwiseOpsMatchReference) {
   ref::Tensor a = random_tensor(1, 6, 9, 13, 21), b = random_tensor(1, 6, 9, 13, 22);
   ref::Tensor z = random_tensor(1, 6, 9, 13, 23, 0.f, 1.f);
   DeviceTensor da = upload(a, "a"), db = upload(b, "b"), dz = upload(z, "z");
-  DeviceTensor sum = make_tensor(ctx(), 1, 6, 9, 13, "sum"), prod = make_tensor(ctx(), 1, 6, 9, 13, "p");
+  DeviceTensor sum = make_tensor(ctx(), 1, 6, 9, 13, "sum"),
+               prod = make_tensor(ctx(), 1, 6, 9, 13, "p");
   DeviceTensor h = upload(a, "h");
   run([&](rt::Sequence& seq) {
     add_relu(ctx(), seq, da, db, sum);
@@ -220,7 +237,8 @@ TEST_F(OpsTest, ContextSplitMatchesReference) {
   ref::Tensor hidden, context;
   ref::split_context(x, 96, hidden, context);
   DeviceTensor dx = upload(x, "x");
-  DeviceTensor dh = make_tensor(ctx(), 1, 96, 16, 20, "h"), dc = make_tensor(ctx(), 1, 64, 16, 20, "c");
+  DeviceTensor dh = make_tensor(ctx(), 1, 96, 16, 20, "h"),
+               dc = make_tensor(ctx(), 1, 64, 16, 20, "c");
   const size_t plane = 16 * 20;
   run([&](rt::Sequence& seq) {
     tanh_of(ctx(), seq, {&dx, 0}, {&dh, 0}, 96 * plane);
@@ -278,7 +296,8 @@ TEST_F(OpsTest, CorrelationVolumeAndPyramidMatchReference) {
   std::vector<DeviceTensor> levels;
   levels.push_back(make_tensor(ctx(), h * w, 1, h, w, "corr0"));
   for (int l = 1; l < 4; ++l)
-    levels.push_back(make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2, "corr"));
+    levels.push_back(
+        make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2, "corr"));
   run([&](rt::Sequence& seq) {
     correlation_volume(ctx(), seq, d1, d2, levels[0]);
     for (int l = 1; l < 4; ++l) avg_pool2x2(ctx(), seq, levels[l - 1], levels[l]);
@@ -377,8 +396,8 @@ TEST_F(OpsTest, PrepareImagePadsAndNormalises) {
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w * 3; ++x) rgb[y * stride + x] = static_cast<uint8_t>(rng() & 0xff);
   Pad pad{2, 1, 3, 0};
-  ref::Tensor want = ref::prepare_image(rgb.data(), h, w, stride, pad.top, pad.bottom, pad.left,
-                                        pad.right);
+  ref::Tensor want =
+      ref::prepare_image(rgb.data(), h, w, stride, pad.top, pad.bottom, pad.left, pad.right);
   std::vector<uint8_t> padded(rgb);
   padded.resize((padded.size() + 3) / 4 * 4);
   rt::Buffer bytes = ctx().allocator().create(padded.size(), rt::MemoryKind::kDevice, "rgb");
@@ -393,8 +412,8 @@ TEST_F(OpsTest, PrepareImagePadsAndNormalises) {
   run([&](rt::Sequence& seq) {
     prepare_image(ctx(), seq, {&bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, false}, pad,
                   out, 0);
-    prepare_image(ctx(), seq, {&bgr_bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, true}, pad,
-                  out, 1);
+    prepare_image(ctx(), seq, {&bgr_bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, true},
+                  pad, out, 1);
   });
   auto got = download(out);
   const size_t one = want.size();
@@ -413,13 +432,15 @@ namespace {
 // Jobs of more than 65535 workgroups go out as 2-D grids; these shapes take that path.
 TEST_F(OpsTest, LargeFlatJobsCoverEveryElement) {
   ref::Tensor a = random_tensor(2, 64, 240, 320, 101), b = random_tensor(2, 64, 240, 320, 102);
-  DeviceTensor da = upload(a, "a"), db = upload(b, "b"), out = make_tensor(ctx(), 2, 64, 240, 320, "o");
+  DeviceTensor da = upload(a, "a"), db = upload(b, "b"),
+               out = make_tensor(ctx(), 2, 64, 240, 320, "o");
   run([&](rt::Sequence& seq) { add_relu(ctx(), seq, da, db, out); });
   expect_close(download(out), ref::add_relu(a, b).data, {1e-6, 1e-6}, "add_relu 9.8M");
 
   ref::Tensor planes = random_tensor(4800, 1, 60, 80, 103);
   ref::Tensor want = ref::avg_pool2x2(planes);
-  DeviceTensor dp = upload(planes, "planes"), pooled = make_tensor(ctx(), 4800, 1, 30, 40, "pooled");
+  DeviceTensor dp = upload(planes, "planes"),
+               pooled = make_tensor(ctx(), 4800, 1, 30, 40, "pooled");
   run([&](rt::Sequence& seq) { avg_pool2x2(ctx(), seq, dp, pooled); });
   expect_close(download(pooled), want.data, {1e-6, 1e-6}, "avg_pool 5.8M");
 }
@@ -433,6 +454,49 @@ TEST_F(OpsTest, CorrelationAtMiddleburySize) {
   DeviceTensor vol = make_tensor(ctx(), h * w, 1, h, w, "corr0");
   run([&](rt::Sequence& seq) { correlation_volume(ctx(), seq, d1, d2, vol); });
   expect_close(download(vol), want.data, {1e-5, 1e-5}, "volume 4800x4800");
+}
+
+}  // namespace
+}  // namespace vkflow::raft
+
+namespace vkflow::raft {
+namespace {
+
+// Every kernel variant (storage or texel loads, lanes over pixels or over channels) on the
+// same concatenated-input 3×3 and strided 1×1 convs, whatever the device's default.
+TEST_F(OpsTest, EveryConvVariantMatchesReference) {
+  const ConvTiling variants[] = {{16, 1, 64, false, false},
+                                 {16, 1, 64, true, false},
+                                 {16, 1, 8, true, true},
+                                 {8, 1, 16, true, true}};
+  struct Shape {
+    int n, h, w, in_a, in_b, out_c, k, stride, pad;
+  };
+  const Shape shapes[] = {{1, 13, 29, 7, 5, 37, 3, 1, 1}, {2, 17, 31, 6, 3, 40, 1, 2, 0}};
+  for (const auto& s : shapes) {
+    ref::Tensor a = random_tensor(s.n, s.in_a, s.h, s.w, 201),
+                b = random_tensor(s.n, s.in_b, s.h, s.w, 202);
+    const int in_c = s.in_a + s.in_b;
+    const float bound = std::sqrt(3.f / float(in_c * s.k * s.k));
+    auto weight = random_floats(size_t(s.out_c) * in_c * s.k * s.k, 203, -bound, bound);
+    auto bias = random_floats(s.out_c, 204);
+    ref::Tensor want = ref::conv2d({&a, &b}, weight, bias, s.out_c, s.k, s.k,
+                                   {s.stride, s.pad, s.pad, ref::Activation::kRelu});
+    DeviceTensor da = upload(a, "a"), db = upload(b, "b");
+    for (const auto& t : variants) {
+      DeviceConv conv = make_conv(ctx(), weight, bias, s.out_c, in_c, s.k, s.k, s.stride, s.pad,
+                                  s.pad, Activation::kRelu, "variant", &t);
+      DeviceTensor out = make_tensor(ctx(), want.n, want.c, want.h, want.w, "out");
+      run([&](rt::Sequence& seq) {
+        conv2d(ctx(), seq, conv, {all_of(da), all_of(db)}, all_of(out));
+      });
+      // Sums of ≤ 108 products: 1e-5 covers fp32 rounding.
+      expect_close(download(out), want.data, {1e-5, 1e-5},
+                   std::string(t.texel_loads ? "texel" : "storage") +
+                       (t.oc_lanes ? " channel-lanes" : " pixel-lanes") + " k" +
+                       std::to_string(s.k));
+    }
+  }
 }
 
 }  // namespace

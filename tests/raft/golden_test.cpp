@@ -17,7 +17,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path golden_dir() { return testing::binary_dir() / "golden"; }
+fs::path golden_dir() {
+  return testing::binary_dir() / "golden";
+}
 
 // ctest generates the fixtures once (the golden_fixtures test); run alone, the test makes them.
 bool ensure_fixtures(std::string& why) {
@@ -72,7 +74,8 @@ void compare(const std::vector<float>& got, const std::vector<float>& want, doub
     worst = std::isnan(d) ? INFINITY : std::max(worst, d);
     sum += d;
   }
-  std::cout << what << ": max |diff| " << worst << " px, mean " << sum / double(got.size()) << " px\n";
+  std::cout << what << ": max |diff| " << worst << " px, mean " << sum / double(got.size())
+            << " px\n";
   EXPECT_LE(worst, max_tol) << what;
 }
 
@@ -87,8 +90,9 @@ TEST_P(GoldenTest, MatchesTorchvision) {
   ASSERT_TRUE(weights.ok()) << weights.error().message;
   auto model = Model::create(context_, *weights);
   ASSERT_TRUE(model.ok()) << model.error().message;
-  auto fixture = st::read_safetensors(golden_dir() / (c.model + "_" + std::to_string(c.height) +
-                                                      "x" + std::to_string(c.width) + ".safetensors"));
+  auto fixture =
+      st::read_safetensors(golden_dir() / (c.model + "_" + std::to_string(c.height) + "x" +
+                                           std::to_string(c.width) + ".safetensors"));
   ASSERT_TRUE(fixture.ok()) << fixture.error().message;
   const st::Tensor* im1 = fixture->find("image1");
   const st::Tensor* im2 = fixture->find("image2");

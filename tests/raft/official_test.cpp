@@ -17,7 +17,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path official_dir() { return testing::binary_dir() / "official"; }
+fs::path official_dir() {
+  return testing::binary_dir() / "official";
+}
 
 struct Pair {
   std::string name, image1, image2, gt;  // paths relative to shared/data
@@ -26,8 +28,12 @@ struct Pair {
   double reference_epe;  // torchvision 0.14, fp32, CPU (shared/README.md)
 };
 
-std::string pair_name(const ::testing::TestParamInfo<Pair>& info) { return info.param.name; }
-void PrintTo(const Pair& p, std::ostream* os) { *os << p.name; }
+std::string pair_name(const ::testing::TestParamInfo<Pair>& info) {
+  return info.param.name;
+}
+void PrintTo(const Pair& p, std::ostream* os) {
+  *os << p.name;
+}
 
 class OfficialTest : public testing::VulkanTest {
  protected:
@@ -74,8 +80,8 @@ class OfficialTest : public testing::VulkanTest {
   static inline std::unique_ptr<Estimator> estimator_;
 };
 
-#define VKFLOW_REQUIRE_OFFICIAL()                                                      \
-  VKFLOW_REQUIRE_SHARED("weights/raft-small.pth");                                     \
+#define VKFLOW_REQUIRE_OFFICIAL()                  \
+  VKFLOW_REQUIRE_SHARED("weights/raft-small.pth"); \
   if (!estimator_) FAIL() << "official weights were not converted (fixture official_weights)"
 
 class ReferenceTable : public OfficialTest, public ::testing::WithParamInterface<Pair> {};
@@ -143,9 +149,13 @@ INSTANTIATE_TEST_SUITE_P(Official, ReferenceTable, ::testing::ValuesIn(reference
 
 TEST_F(OfficialTest, SintelAlleyMatchesTorchvisionFlow) {
   VKFLOW_REQUIRE_OFFICIAL();
-  const Pair p{"sintel_clean_alley_1_2_3", "sintel/clean/alley_1/frame_0002.png",
-               "sintel/clean/alley_1/frame_0003.png", "sintel/flow/alley_1/frame_0002.flo", 32,
-               false, 0.274};
+  const Pair p{"sintel_clean_alley_1_2_3",
+               "sintel/clean/alley_1/frame_0002.png",
+               "sintel/clean/alley_1/frame_0003.png",
+               "sintel/flow/alley_1/frame_0002.flo",
+               32,
+               false,
+               0.274};
   host::FlowField flow = run(p);
   ASSERT_GT(flow.width, 0);
   auto gt = host::read_flow(testing::shared_dir() / "data" / p.gt);
@@ -164,8 +174,10 @@ TEST_F(OfficialTest, SintelAlleyMatchesTorchvisionFlow) {
     worst = std::max(worst, d);
   }
   const double mean = sum / double(flow.uv.size());
-  std::printf("Vulkan vs torchvision on Sintel clean alley_1 2->3: mean |diff| %.2e px, max %.2e px; "
-              "EPE %.4f\n", mean, worst, m->epe);
+  std::printf(
+      "Vulkan vs torchvision on Sintel clean alley_1 2->3: mean |diff| %.2e px, max %.2e px; "
+      "EPE %.4f\n",
+      mean, worst, m->epe);
   EXPECT_LE(mean, 0.01);  // the bound
 }
 
