@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 
 #include "host/flow_io.hpp"
@@ -27,6 +28,18 @@ struct Pair {
   bool kitti;
   double reference_epe;  // torchvision 0.14, fp32, CPU (shared/README.md)
 };
+
+// The whole table takes ~12 minutes on lavapipe (2 cores), too long for every CI run: by
+// default one pair per dataset runs (plus Sintel clean alley_1 2->3 in its own test below);
+// VKFLOW_FULL_ACCURACY=1 runs every pair.
+bool in_default_subset(const std::string& name) {
+  return name == "sintel_final_alley_1_2_3" || name == "middlebury_Dimetrodon" ||
+         name == "chairs_0000001" || name == "kitti15_000000";
+}
+bool full_accuracy_requested() {
+  const char* v = std::getenv("VKFLOW_FULL_ACCURACY");
+  return v && std::string(v) == "1";
+}
 
 std::string pair_name(const ::testing::TestParamInfo<Pair>& info) {
   return info.param.name;
@@ -89,6 +102,8 @@ class ReferenceTable : public OfficialTest, public ::testing::WithParamInterface
 TEST_P(ReferenceTable, EpeMatchesTorchvision) {
   VKFLOW_REQUIRE_OFFICIAL();
   const Pair& p = GetParam();
+  if (!in_default_subset(p.name) && !full_accuracy_requested())
+    GTEST_SKIP() << "part of the full table only: run with VKFLOW_FULL_ACCURACY=1";
   VKFLOW_REQUIRE_SHARED("data/" + p.gt);
   host::FlowField flow = run(p);
   ASSERT_GT(flow.width, 0);
