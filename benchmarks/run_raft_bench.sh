@@ -1,0 +1,103 @@
+#!/usr/bin/env bash
+# RAFT-large and RAFT-small on vkflow and on torchvision (CPU), same weights, same input,
+# same iterations, in one run; prints a table. See benchmarks/README.md.
+#
+#   benchmarks/run_raft_bench.sh [--large W.safetensors] [--small W.safetensors]
+#       [--build DIR] [--out DIR] [--height 440] [--width 1024] [--iters 12] [--repeats 2]
+#       [--corr auto|volume|onthefly] [--threads T] [--wait-idle]
+#
+# Without --large/--small, seeded random weights are generated (timing does not depend on
+# the values). --threads sets torchvision's threads (default: torch's default, all cores).
+# --wait-idle waits, before timing, until no vkflow test binary runs and the 1-minute load
+# average is below 1.
+set -euo pipefail
+
+repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+python=/usr/bin/python3
+build="$repo/build"
+out=""
+large="" small=""
+height=440 width=1024 iters=12 repeats=2 corr=auto threads=0 wait_idle=0
+
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --large) large=$2; shift 2 ;;
+    --small) small=$2; shift 2 ;;
+    --build) build=$2; shift 2 ;;
+    --out) out=$2; shift 2 ;;
+    --height) height=$2; shift 2 ;;
+    --width) width=$2; shift 2 ;;
+    --iters) iters=$2; shift 2 ;;
+    --repeats) repeats=$2; shift 2 ;;
+    --corr) corr=$2; shift 2 ;;
+    --threads) threads=$2; shift 2 ;;
+    --wait-idle) wait_idle=1; shift ;;
+    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    *) echo "run_raft_bench.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
+
+bench="$build/benchmarks/vkflow_raft_bench"
+if [[ ! -x "$bench" ]]; then
+  echo "run_raft_bench.sh: $bench not found; build it: cmake --build $build --target vkflow_raft_bench" >&2
+  exit 1
+fi
+out=${out:-"$build/raft_bench"}
+mkdir -p "$out"
+
+if [[ -z "$large" || -z "$small" ]]; then
+  if [[ ! -f "$out/weights/raft_large.safetensors" || ! -f "$out/weights/raft_small.safetensors" ]]; then
+    echo "== generating seeded random weights in $out/weights"
+    "$python" "$repo/benchmarks/make_bench_weights.py" "$out/weights"
+  fi
+  large=${large:-"$out/weights/raft_large.safetensors"}
+  small=${small:-"$out/weights/raft_small.safetensors"}
+fi
+
+if [[ $wait_idle -eq 1 ]]; then
+  echo "== waiting for an idle machine"
+  for _ in $(seq 180); do
+    load=$(cut -d' ' -f1 /proc/loadavg)
+    if ! pgrep -f 'vkflow_[a-z_]*tests' >/dev/null && awk -v l="$load" 'BEGIN { exit !(l < 1.0) }'; then
+      break
+    fi
+    sleep 10
+  done
+fi
+echo "== load before: $(cut -d' ' -f1-3 /proc/loadavg)"
+
+threads_arg=()
+[[ "$threads" != 0 ]] && threads_arg=(--threads "$threads")
+for model in large small; do
+  weights=$large
+  [[ $model == small ]] && weights=$small
+  echo "== vkflow RAFT-$model"
+  "$bench" --weights "$weights" --height "$height" --width "$width" --iters "$iters" \
+    --repeats "$repeats" --corr "$corr" --save-pair "$out/pair" | tee "$out/vkflow_$model.log"
+  echo "== torchvision RAFT-$model"
+  "$python" "$repo/benchmarks/torchvision_bench.py" "$weights" "$out/pair" --iters "$iters" \
+    --repeats "$repeats" "${threads_arg[@]}" | tee "$out/torchvision_$model.log"
+done
+echo "== load after: $(cut -d' ' -f1-3 /proc/loadavg)"
+
+"$python" - "$out" <<'PY'
+import json, os, sys
+out = sys.argv[1]
+last = lambda path: json.loads(open(path).read().strip().splitlines()[-1])
+rows = []
+for model in ("large", "small"):
+    v, t = last(os.path.join(out, f"vkflow_{model}.log")), last(os.path.join(out, f"torchvision_{model}.log"))
+    rows.append((f"RAFT-{model}", v["corr"], f"{v['gpu_ms']:.0f}", f"{v['wall_ms']:.0f}",
+                 f"{v['iteration_mean_ms']:.0f}", f"{t['wall_ms']:.0f} ({t['threads']} thr)",
+                 f"{t['wall_ms'] / v['gpu_ms']:.2f}",
+                 f"{v['reserved_bytes'] / 2**20:.0f} / {v['peak_live_bytes'] / 2**20:.0f}",
+                 f"{v['mean_flow'][0]:.3f},{v['mean_flow'][1]:.3f} | "
+                 f"{t['mean_flow'][0]:.3f},{t['mean_flow'][1]:.3f}"))
+    size = f"{v['width']}x{v['height']}, {v['iterations']} iterations, {v['repeats']} timed runs (medians)"
+head = ("model", "corr", "vkflow GPU ms", "vkflow wall ms", "ms/iteration", "torchvision ms",
+        "ratio tv/vkflow", "device MiB reserved / peak live", "mean flow vkflow | torchvision")
+widths = [max(len(str(r[i])) for r in rows + [head]) for i in range(len(head))]
+print(f"\n{size}; ratio = torchvision ms / vkflow GPU ms (> 1: vkflow faster)")
+for r in [head] + rows:
+    print("  ".join(str(c).ljust(w) for c, w in zip(r, widths)))
+PY
