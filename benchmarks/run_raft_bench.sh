@@ -4,12 +4,13 @@
 #
 #   benchmarks/run_raft_bench.sh [--large W.safetensors] [--small W.safetensors]
 #       [--build DIR] [--out DIR] [--height 440] [--width 1024] [--iters 12] [--repeats 2]
-#       [--corr auto|volume|onthefly] [--threads T] [--wait-idle]
+#       [--corr auto|volume|onthefly] [--threads T] [--wait-idle] [--max-load L]
 #
 # Without --large/--small, seeded random weights are generated (timing does not depend on
 # the values). --threads sets torchvision's threads (default: torch's default, all cores).
-# --wait-idle waits, before timing, until no vkflow test binary runs and the 1-minute load
-# average is below 1.
+# --wait-idle waits, before timing, until no vkflow test binary runs (up to 30 min) and then
+# until the 1-minute load average is below --max-load (default 1; up to 10 min, then it goes
+# on with a warning). The load averages before and after are printed with the results.
 set -euo pipefail
 
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -17,7 +18,7 @@ python=/usr/bin/python3
 build="$repo/build"
 out=""
 large="" small=""
-height=440 width=1024 iters=12 repeats=2 corr=auto threads=0 wait_idle=0
+height=440 width=1024 iters=12 repeats=2 corr=auto threads=0 wait_idle=0 max_load=1
 
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -32,7 +33,8 @@ while [[ $# -gt 0 ]]; do
     --corr) corr=$2; shift 2 ;;
     --threads) threads=$2; shift 2 ;;
     --wait-idle) wait_idle=1; shift ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    --max-load) max_load=$2; shift 2 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "run_raft_bench.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -55,14 +57,17 @@ if [[ -z "$large" || -z "$small" ]]; then
 fi
 
 if [[ $wait_idle -eq 1 ]]; then
-  echo "== waiting for an idle machine"
-  for _ in $(seq 180); do
-    load=$(cut -d' ' -f1 /proc/loadavg)
-    if ! pgrep -f 'vkflow_[a-z_]*tests' >/dev/null && awk -v l="$load" 'BEGIN { exit !(l < 1.0) }'; then
-      break
-    fi
+  echo "== waiting for the vkflow test binaries to finish and the load to drop below $max_load"
+  for _ in $(seq 90); do
+    pgrep -f 'vkflow_[a-z_]*tests' >/dev/null || break
+    sleep 20
+  done
+  for _ in $(seq 60); do
+    awk -v l="$(cut -d' ' -f1 /proc/loadavg)" -v m="$max_load" 'BEGIN { exit !(l < m) }' && break
     sleep 10
   done
+  awk -v l="$(cut -d' ' -f1 /proc/loadavg)" -v m="$max_load" 'BEGIN { exit !(l < m) }' ||
+    echo "run_raft_bench.sh: warning: load still at or above $max_load; timing anyway" >&2
 fi
 echo "== load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 
