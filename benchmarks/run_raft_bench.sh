@@ -34,7 +34,7 @@ while [[ $# -gt 0 ]]; do
     --threads) threads=$2; shift 2 ;;
     --wait-idle) wait_idle=1; shift ;;
     --max-load) max_load=$2; shift 2 ;;
-    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
     *) echo "run_raft_bench.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
