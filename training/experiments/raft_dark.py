@@ -220,6 +220,8 @@ def do_figures(out: Path, width: int = 640) -> list[Path]:
         panels = [imgs[0]] + [flow_to_colour(f, shared_radius) for f in flows.values()]
         labels = ["frame " + frames[0].stem] + list(flows)
         for panel, label in zip(panels, labels):
+            # Dark outline first: the labels must read on white (zero-flow) panels too.
+            cv2.putText(panel, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 4)
             cv2.putText(panel, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2)
         grid = np.concatenate([np.concatenate(panels[:2], 1), np.concatenate(panels[2:4] if len(panels) >= 4 else panels[2:] + [np.zeros_like(imgs[0])], 1)], 0)
         path = out / f"night_{folder}.png"
