@@ -551,9 +551,7 @@ Status Estimator::estimate_into(const HostImage& image1, const HostImage& image2
   return capture([&] {
     validate(image1, image2, options);
     check_target(options, image1.height, image1.width, out);
-    RecordKey key;
-    key.iterations = options.iterations;
-    key.full_resolution = options.full_resolution;
+    RecordKey key{options.iterations, options.full_resolution};
     begin_frame(image1.height, image1.width, options, key);
     write_host_images(image1, image2);
     ws_->sequence->submit_and_wait();
@@ -568,12 +566,7 @@ Status Estimator::estimate_into(const DeviceImageSource& image1, const DeviceIma
   return capture([&] {
     validate(image1, image2, options);
     check_target(options, image1.height, image1.width, out);
-    RecordKey key;
-    key.iterations = options.iterations;
-    key.full_resolution = options.full_resolution;
-    key.device_source = true;
-    key.bgr[0] = image1.bgr;
-    key.bgr[1] = image2.bgr;
+    RecordKey key{options.iterations, options.full_resolution, true, {image1.bgr, image2.bgr}};
     begin_frame(image1.height, image1.width, options, key);
     copy_device_images(image1, image2);
     ws_->sequence->submit_and_wait();

@@ -41,6 +41,8 @@ std::string in_quotes(const std::string& name) {
   return "'" + name + "'";
 }
 
+}  // namespace
+
 std::string shape_string(const std::vector<int64_t>& shape) {
   std::ostringstream out;
   out << "[";
@@ -48,6 +50,8 @@ std::string shape_string(const std::vector<int64_t>& shape) {
   out << "]";
   return out.str();
 }
+
+namespace {
 
 DType parse_dtype(const json& value, const std::string& tensor) {
   if (!value.is_string())

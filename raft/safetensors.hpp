@@ -39,6 +39,9 @@ struct File {
 // Header lengths above this are rejected before any allocation (the format's own limit).
 inline constexpr uint64_t kMaxHeaderBytes = 100u << 20;
 
+// "[2, 3, 4]": a shape as error messages print it.
+std::string shape_string(const std::vector<int64_t>& shape);
+
 Result<File> read_safetensors(std::span<const uint8_t> bytes);
 Result<File> read_safetensors(const std::filesystem::path& path);
 

@@ -139,14 +139,6 @@ void add_mask_predictor(Schema& schema, const ModelDims& dims) {
   schema.conv("mask_predictor.conv", upsampling_weights, 256, 1, 1);
 }
 
-std::string shape_string(const std::vector<int64_t>& shape) {
-  std::ostringstream out;
-  out << "[";
-  for (size_t i = 0; i < shape.size(); ++i) out << (i ? ", " : "") << shape[i];
-  out << "]";
-  return out.str();
-}
-
 std::string model_name(Arch arch) {
   return std::string("RAFT-") + to_string(arch);
 }
@@ -217,8 +209,8 @@ Weights build(const st::File& file, std::optional<Arch> expected_arch) {
       continue;
     }
     if (tensor->shape != spec.shape)
-      fail(ErrorCode::kFormat, "tensor '" + name + "' has shape " + shape_string(tensor->shape) +
-                                   ", " + model_name(arch) + " needs " + shape_string(spec.shape));
+      fail(ErrorCode::kFormat, "tensor '" + name + "' has shape " + st::shape_string(tensor->shape) +
+                                   ", " + model_name(arch) + " needs " + st::shape_string(spec.shape));
   }
 
   Weights weights;

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "raft/safetensors.hpp"
+#include "support/golden_fixtures.hpp"
 #include "support/test_support.hpp"
 #include "vkflow/vkflow.hpp"
 
@@ -19,25 +20,11 @@ namespace vkflow::api_test {
 
 namespace fs = std::filesystem;
 
-inline fs::path golden_dir() {
-  return testing::binary_dir() / "golden";
-}
+using testing::golden_dir;
 inline fs::path weights_path(const std::string& model) {
   return golden_dir() / (model + "_weights.safetensors");
 }
-
-// ctest makes the fixtures once (golden_fixtures); a test run alone makes them itself.
-inline bool ensure_fixtures(std::string& why) {
-  if (fs::exists(golden_dir() / "raft_large_128x160.safetensors")) return true;
-  const std::string cmd = std::string(VKFLOW_PYTHON) + " " +
-                          (testing::source_dir() / "tests/golden/make_golden.py").string() + " " +
-                          golden_dir().string();
-  if (std::system(cmd.c_str()) != 0) {
-    why = "could not run " + cmd;
-    return false;
-  }
-  return true;
-}
+inline bool ensure_fixtures(std::string& why) { return testing::ensure_golden_fixtures(why); }
 
 #define VKFLOW_REQUIRE_GOLDEN()                              \
   do {                                                       \

@@ -9,6 +9,7 @@
 #include "raft/estimator.hpp"
 #include "raft/safetensors.hpp"
 #include "raft/weights.hpp"
+#include "support/golden_fixtures.hpp"
 #include "support/test_support.hpp"
 #include "support/vulkan_fixture.hpp"
 
@@ -17,22 +18,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path golden_dir() {
-  return testing::binary_dir() / "golden";
-}
-
-// ctest generates the fixtures once (the golden_fixtures test); run alone, the test makes them.
-bool ensure_fixtures(std::string& why) {
-  if (fs::exists(golden_dir() / "raft_small_128x160.safetensors")) return true;
-  const std::string cmd = std::string(VKFLOW_PYTHON) + " " +
-                          (testing::source_dir() / "tests/golden/make_golden.py").string() + " " +
-                          golden_dir().string();
-  if (std::system(cmd.c_str()) != 0) {
-    why = "could not run " + cmd;
-    return false;
-  }
-  return true;
-}
+using testing::golden_dir;
 
 std::vector<float> tensor_f32(const st::File& f, const std::string& name) {
   const st::Tensor* t = f.find(name);
@@ -82,7 +68,7 @@ void compare(const std::vector<float>& got, const std::vector<float>& want, doub
 TEST_P(GoldenTest, MatchesTorchvision) {
   const Case& c = GetParam();
   std::string why;
-  if (!ensure_fixtures(why)) {
+  if (!testing::ensure_golden_fixtures(why)) {
     if (testing::in_ci()) FAIL() << why;
     GTEST_SKIP() << why;
   }
