@@ -82,4 +82,5 @@ def test_vkflow_flow_with_exported_weights_matches_torchvision(tmp_path):
     epe = float(np.linalg.norm(engine - reference, axis=2).mean())
     # The engine must reproduce torchvision within 0.01 px EPE with the same weights
     # (the project's accuracy requirement for the Vulkan path).
+    print(f"vkflow vs torchvision: mean EPE {epe:.5f} px, max {float(np.linalg.norm(engine - reference, axis=2).max()):.4f} px")
     assert epe < 0.01, epe
