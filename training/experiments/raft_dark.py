@@ -3,7 +3,7 @@ without the low-light framework for the same number of steps, then evaluate both
 untouched checkpoint on the real pairs with GT in ../shared/data, clean and as synthetic
 night versions (darkened, locally lit, blurred, noisy; GT unchanged), with fixed seeds.
 
-    python3 -m training.experiments.raft_dark all --out /work/out/raft_dark [--steps 1000]
+    python3 -m training.experiments.raft_dark all --out /tmp/vkflow_raft_dark [--steps 1000]
     python3 -m training.experiments.raft_dark {train,eval,figures} --out ...
 
 Training data: the FlyingChairs and Middlebury excerpts (9 pairs, RAFT augmentations,
