@@ -127,6 +127,24 @@ struct Session::Impl {
   template <class Image>
   Status run(const Image& image1, const Image& image2, const EstimateOptions& options,
              const FlowView& out) {
+    return run(image1, image2, options,
+               raft::FlowTarget{out.data, out.width, out.height, out.row_stride_floats});
+  }
+  template <class Image>
+  Status run(const Image& image1, const Image& image2, const EstimateOptions& options,
+             const DeviceFlowView& out) {
+    raft::FlowTarget target;
+    target.width = out.width;
+    target.height = out.height;
+    target.device_buffer = out.buffer;
+    target.device_offset = out.offset;
+    target.device_size = out.size;
+    if (!out.buffer) return Error{ErrorCode::kInvalidArgument, "output device buffer is null"};
+    return run(image1, image2, options, target);
+  }
+  template <class Image>
+  Status run(const Image& image1, const Image& image2, const EstimateOptions& options,
+             const raft::FlowTarget& out) {
     return capture([&] {
       raft::EstimateOptions o;
       o.iterations = options.iterations;
@@ -142,8 +160,7 @@ struct Session::Impl {
         splat.run(previous_low, low_w, low_h, warm_init);
         o.flow_init = warm_init;
       }
-      unwrap(estimator.estimate_into(to_raft(image1), to_raft(image2), o,
-                                     {out.data, out.width, out.height, out.row_stride_floats}));
+      unwrap(estimator.estimate_into(to_raft(image1), to_raft(image2), o, out));
       previous_low.resize(low_values);
       unwrap(estimator.copy_flow_low(previous_low));
       previous_width = low_w;
@@ -255,7 +272,8 @@ Result<Flow> Session::estimate(const ImageView& image1, const ImageView& image2,
           raft::Estimator::low_size(std::max(image1.width, 0), std::max(image1.height, 0));
     }
     flow.uv.resize(size_t(2) * flow.width * flow.height);
-    unwrap(impl_->run(image1, image2, options, {flow.uv.data(), flow.width, flow.height, 0}));
+    unwrap(
+        impl_->run(image1, image2, options, FlowView{flow.uv.data(), flow.width, flow.height, 0}));
     flow.correlation_used = from_raft(impl_->estimator.last_corr_mode());
     flow.timings = last_timings();
     return flow;
@@ -269,6 +287,16 @@ Status Session::estimate_into(const ImageView& image1, const ImageView& image2,
 
 Status Session::estimate_into(const DeviceImage& image1, const DeviceImage& image2,
                               const EstimateOptions& options, const FlowView& out) {
+  return impl_->run(image1, image2, options, out);
+}
+
+Status Session::estimate_into(const ImageView& image1, const ImageView& image2,
+                              const EstimateOptions& options, const DeviceFlowView& out) {
+  return impl_->run(image1, image2, options, out);
+}
+
+Status Session::estimate_into(const DeviceImage& image1, const DeviceImage& image2,
+                              const EstimateOptions& options, const DeviceFlowView& out) {
   return impl_->run(image1, image2, options, out);
 }
 

@@ -415,6 +415,16 @@ void Estimator::check_target(const EstimateOptions& options, int height, int wid
   const auto [low_w, low_h] = low_size(width, height);
   const int want_w = options.full_resolution ? width : low_w;
   const int want_h = options.full_resolution ? height : low_h;
+  if (out.device_buffer) {
+    const VkDeviceSize need = VkDeviceSize(want_w) * want_h * 2 * sizeof(float);
+    if (out.device_size < need)
+      fail(ErrorCode::kInvalidArgument, "output device buffer holds " +
+                                            std::to_string(out.device_size) +
+                                            " bytes; the flow needs " + std::to_string(need));
+    if (out.width != want_w || out.height != want_h)
+      fail(ErrorCode::kInvalidArgument, "output flow size mismatch");
+    return;
+  }
   if (!out.data) fail(ErrorCode::kInvalidArgument, "output flow memory is null");
   if (out.width != want_w || out.height != want_h)
     fail(ErrorCode::kInvalidArgument,
@@ -517,6 +527,43 @@ void Estimator::copy_device_images(const DeviceImageSource& image1,
   ctx.submit_and_wait(in.cmd, in.fence.get());
 }
 
+void Estimator::copy_result_to_device(const EstimateOptions& options, const FlowTarget& out) {
+  rt::Context& ctx = model_->context();
+  Workspace& ws = *ws_;
+  if (!ingest_) ingest_ = std::make_unique<DeviceIngest>(ctx);
+  DeviceIngest& in = *ingest_;
+  rt::vk_check(vkResetCommandBuffer(in.cmd, 0), "vkResetCommandBuffer");
+  VkCommandBufferBeginInfo bi{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
+  bi.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT;
+  rt::vk_check(vkBeginCommandBuffer(in.cmd, &bi), "vkBeginCommandBuffer");
+  const VkBuffer src = options.full_resolution ? ws.flow_up_out.device.buffer.handle()
+                                               : ws.flow_low_out.device.buffer.handle();
+  if (options.full_resolution) {
+    // Crop the padding: one region per row of each plane.
+    const VkDeviceSize row = VkDeviceSize(ws.width) * sizeof(float);
+    const VkDeviceSize src_plane = VkDeviceSize(ws.padded_h) * ws.padded_w * sizeof(float);
+    in.regions.resize(size_t(2) * ws.height);
+    for (int c = 0; c < 2; ++c)
+      for (int y = 0; y < ws.height; ++y)
+        in.regions[size_t(c) * ws.height + y] = {
+            c * src_plane +
+                (VkDeviceSize(y + ws.pad.top) * ws.padded_w + ws.pad.left) * sizeof(float),
+            out.device_offset + (VkDeviceSize(c) * ws.height + y) * row, row};
+  } else {
+    in.regions.assign(1, {0, out.device_offset, VkDeviceSize(2) * ws.h8 * ws.w8 * sizeof(float)});
+  }
+  // The recorded sequence has finished (it was waited for); make its writes visible to the copy.
+  VkMemoryBarrier mb{VK_STRUCTURE_TYPE_MEMORY_BARRIER};
+  mb.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT | VK_ACCESS_TRANSFER_WRITE_BIT;
+  mb.dstAccessMask = VK_ACCESS_TRANSFER_READ_BIT;
+  vkCmdPipelineBarrier(in.cmd,
+                       VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT | VK_PIPELINE_STAGE_TRANSFER_BIT,
+                       VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 1, &mb, 0, nullptr, 0, nullptr);
+  vkCmdCopyBuffer(in.cmd, src, out.device_buffer, uint32_t(in.regions.size()), in.regions.data());
+  rt::vk_check(vkEndCommandBuffer(in.cmd), "vkEndCommandBuffer");
+  ctx.submit_and_wait(in.cmd, in.fence.get());
+}
+
 void Estimator::write_result(const EstimateOptions& options, const FlowTarget& out) const {
   const Workspace& ws = *ws_;
   const size_t stride = out.row_stride_floats ? out.row_stride_floats : size_t(out.width) * 2;
@@ -556,7 +603,10 @@ Status Estimator::estimate_into(const HostImage& image1, const HostImage& image2
     write_host_images(image1, image2);
     ws_->sequence->submit_and_wait();
     has_result_ = true;
-    write_result(options, out);
+    if (out.device_buffer)
+      copy_result_to_device(options, out);
+    else
+      write_result(options, out);
   });
 }
 
@@ -571,7 +621,10 @@ Status Estimator::estimate_into(const DeviceImageSource& image1, const DeviceIma
     copy_device_images(image1, image2);
     ws_->sequence->submit_and_wait();
     has_result_ = true;
-    write_result(options, out);
+    if (out.device_buffer)
+      copy_result_to_device(options, out);
+    else
+      write_result(options, out);
   });
 }
 

@@ -52,6 +52,11 @@ struct FlowTarget {
   float* data = nullptr;
   int width = 0, height = 0;
   size_t row_stride_floats = 0;
+  // Or a caller-owned device buffer (VK_BUFFER_USAGE_TRANSFER_DST_BIT, on the estimator's
+  // device) of at least device_size bytes from device_offset: the flow is copied there on the
+  // device, planar (the u plane, then the v plane, width × height floats each); data unused.
+  VkBuffer device_buffer = VK_NULL_HANDLE;
+  VkDeviceSize device_offset = 0, device_size = 0;
 };
 
 struct FlowResult {
@@ -125,6 +130,7 @@ class Estimator {
   void write_host_images(const HostImage& image1, const HostImage& image2);
   void copy_device_images(const DeviceImageSource& image1, const DeviceImageSource& image2);
   void write_result(const EstimateOptions& options, const FlowTarget& out) const;
+  void copy_result_to_device(const EstimateOptions& options, const FlowTarget& out);
   void check_target(const EstimateOptions& options, int height, int width,
                     const FlowTarget& out) const;
 

@@ -124,6 +124,16 @@ struct FlowView {
   size_t row_stride_floats = 0;
 };
 
+// A caller-owned buffer on the engine's device (VK_BUFFER_USAGE_TRANSFER_DST_BIT) for a result
+// that stays on the device: planar float32, the u plane then the v plane, width × height each
+// (the input size at full resolution, the padded size / 8 at low resolution), from `offset`.
+// `size` is the bytes available from offset; the call fails if the flow does not fit.
+struct DeviceFlowView {
+  VkBuffer buffer = VK_NULL_HANDLE;
+  VkDeviceSize offset = 0, size = 0;
+  int width = 0, height = 0;
+};
+
 // The Vulkan objects an engine runs on (its own or the caller's), e.g. to create the buffers of
 // DeviceImage inputs on the right device. vkflow owns them unless they came from ExternalDevice.
 struct VulkanHandles {
@@ -137,7 +147,7 @@ struct SessionStats {
   uint64_t frames = 0;
   uint64_t device_allocations = 0;  // vkAllocateMemory calls made for this session
   uint64_t buffers_created = 0;
-  uint64_t recordings = 0;          // command sequences recorded
+  uint64_t recordings = 0;  // command sequences recorded
 };
 
 class Session;
@@ -198,6 +208,12 @@ class Session {
   // width * 3 bytes; they may change from call to call without re-recording.
   Status estimate_into(const DeviceImage& image1, const DeviceImage& image2,
                        const EstimateOptions& options, const FlowView& out);
+  // The result copied into a device buffer (no transfer through the host): from host images,
+  // or, for a fully on-device path, from device images.
+  Status estimate_into(const ImageView& image1, const ImageView& image2,
+                       const EstimateOptions& options, const DeviceFlowView& out);
+  Status estimate_into(const DeviceImage& image1, const DeviceImage& image2,
+                       const EstimateOptions& options, const DeviceFlowView& out);
   // Forgets the previous frame (the next warm-started call starts cold).
   void reset_warm_start();
   // GPU timings per stage of the most recent call.

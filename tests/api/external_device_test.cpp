@@ -56,11 +56,11 @@ class OwnDevice {
     if (instance) vkDestroyInstance(instance, nullptr);
   }
 
-  // A host-visible transfer-source buffer holding `bytes`.
+  // A host-visible transfer source/destination buffer holding `bytes`.
   VkBuffer buffer_with(const std::vector<uint8_t>& bytes) {
     VkBufferCreateInfo bci{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
     bci.size = bytes.size();
-    bci.usage = VK_BUFFER_USAGE_TRANSFER_SRC_BIT;
+    bci.usage = VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
     VkBuffer buffer = VK_NULL_HANDLE;
     EXPECT_EQ(vkCreateBuffer(device, &bci, nullptr, &buffer), VK_SUCCESS);
     VkMemoryRequirements req;
@@ -85,6 +85,19 @@ class OwnDevice {
     vkUnmapMemory(device, memory);
     buffers.emplace_back(buffer, memory);
     return buffer;
+  }
+
+  // The current contents of a buffer made by buffer_with.
+  std::vector<uint8_t> read(VkBuffer buffer, size_t bytes) {
+    std::vector<uint8_t> out(bytes);
+    for (auto& [b, memory] : buffers) {
+      if (b != buffer) continue;
+      void* mapped = nullptr;
+      EXPECT_EQ(vkMapMemory(device, memory, 0, VK_WHOLE_SIZE, 0, &mapped), VK_SUCCESS);
+      std::memcpy(out.data(), mapped, bytes);
+      vkUnmapMemory(device, memory);
+    }
+    return out;
   }
 
   VkInstance instance = VK_NULL_HANDLE;
@@ -177,6 +190,26 @@ TEST(ApiExternalDevice, SharesTheCallersDeviceAndBuffers) {
     ASSERT_TRUE(st.ok()) << st.error().message;
     EXPECT_TRUE(out == want) << "packed device images";
     EXPECT_EQ((*session)->stats().recordings, recordings);
+
+    // Fully on the device: device images in, the flow into the caller's buffer (planar).
+    const size_t plane = size_t(c.width) * c.height, out_lead = 256;
+    const size_t out_bytes = out_lead + 2 * plane * sizeof(float);
+    VkBuffer flow_buffer = host.buffer_with(std::vector<uint8_t>(out_bytes, 0));
+    st = (*session)->estimate_into(
+        d1, d2, options,
+        DeviceFlowView{flow_buffer, out_lead, 2 * plane * sizeof(float), c.width, c.height});
+    ASSERT_TRUE(st.ok()) << st.error().message;
+    const auto bytes = host.read(flow_buffer, out_bytes);
+    std::vector<float> planar(2 * plane);
+    std::memcpy(planar.data(), bytes.data() + out_lead, planar.size() * sizeof(float));
+    bool same = true;
+    for (size_t p = 0; p < plane; ++p)
+      same = same && planar[p] == want[2 * p] && planar[plane + p] == want[2 * p + 1];
+    EXPECT_TRUE(same) << "flow written to a device buffer";
+    const Status too_small = (*session)->estimate_into(
+        d1, d2, options, DeviceFlowView{flow_buffer, 0, 64, c.width, c.height});
+    ASSERT_FALSE(too_small.ok());
+    EXPECT_EQ(too_small.error().code, ErrorCode::kInvalidArgument);
 
     const Status null_buffer = (*session)->estimate_into(
         DeviceImage{VK_NULL_HANDLE, 0, c.width, c.height}, d2, options, view);
