@@ -209,8 +209,9 @@ Weights build(const st::File& file, std::optional<Arch> expected_arch) {
       continue;
     }
     if (tensor->shape != spec.shape)
-      fail(ErrorCode::kFormat, "tensor '" + name + "' has shape " + st::shape_string(tensor->shape) +
-                                   ", " + model_name(arch) + " needs " + st::shape_string(spec.shape));
+      fail(ErrorCode::kFormat, "tensor '" + name + "' has shape " +
+                                   st::shape_string(tensor->shape) + ", " + model_name(arch) +
+                                   " needs " + st::shape_string(spec.shape));
   }
 
   Weights weights;

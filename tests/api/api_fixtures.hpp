@@ -24,7 +24,9 @@ using testing::golden_dir;
 inline fs::path weights_path(const std::string& model) {
   return golden_dir() / (model + "_weights.safetensors");
 }
-inline bool ensure_fixtures(std::string& why) { return testing::ensure_golden_fixtures(why); }
+inline bool ensure_fixtures(std::string& why) {
+  return testing::ensure_golden_fixtures(why);
+}
 
 #define VKFLOW_REQUIRE_GOLDEN()                              \
   do {                                                       \

@@ -109,8 +109,10 @@ TEST(RuntimeErrors, NoDriverIsAClearError) {
   std::string saved = old ? old : "";
   setenv("VK_ICD_FILENAMES", "/nonexistent/icd.json", 1);
   auto r = Context::create();
-  if (old) setenv("VK_ICD_FILENAMES", saved.c_str(), 1);
-  else unsetenv("VK_ICD_FILENAMES");
+  if (old)
+    setenv("VK_ICD_FILENAMES", saved.c_str(), 1);
+  else
+    unsetenv("VK_ICD_FILENAMES");
   ASSERT_FALSE(r.ok());
   EXPECT_TRUE(r.error().code == ErrorCode::kNoVulkan || r.error().code == ErrorCode::kNoDevice)
       << to_string(r.error().code);

@@ -10,7 +10,9 @@
 
 namespace vkflow::testing {
 
-inline std::filesystem::path golden_dir() { return binary_dir() / "golden"; }
+inline std::filesystem::path golden_dir() {
+  return binary_dir() / "golden";
+}
 
 // ctest makes the fixtures once (the golden_fixtures test); a binary run alone makes them.
 inline bool ensure_golden_fixtures(std::string& why) {

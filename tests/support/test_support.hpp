@@ -22,8 +22,12 @@ inline bool in_ci() {
   return ci && std::string(ci) == "true";
 }
 
-inline std::filesystem::path source_dir() { return VKFLOW_SOURCE_DIR; }
-inline std::filesystem::path binary_dir() { return VKFLOW_BINARY_DIR; }
+inline std::filesystem::path source_dir() {
+  return VKFLOW_SOURCE_DIR;
+}
+inline std::filesystem::path binary_dir() {
+  return VKFLOW_BINARY_DIR;
+}
 
 inline std::vector<float> random_floats(size_t n, uint32_t seed, float lo = -1.f, float hi = 1.f) {
   std::mt19937 rng(seed);
@@ -37,11 +41,11 @@ inline std::vector<float> random_floats(size_t n, uint32_t seed, float lo = -1.f
 
 // A test that needs a file from ../shared: fails under CI=true when it is missing, skips
 // otherwise (a user's fresh clone has no ../shared).
-#define VKFLOW_REQUIRE_SHARED(relative_path)                                              \
-  do {                                                                                    \
-    const auto vkflow_p_ = ::vkflow::testing::shared_dir() / (relative_path);             \
-    if (!std::filesystem::exists(vkflow_p_)) {                                            \
-      if (::vkflow::testing::in_ci()) FAIL() << "missing shared file " << vkflow_p_;      \
-      GTEST_SKIP() << "shared file not present: " << vkflow_p_;                           \
-    }                                                                                     \
+#define VKFLOW_REQUIRE_SHARED(relative_path)                                         \
+  do {                                                                               \
+    const auto vkflow_p_ = ::vkflow::testing::shared_dir() / (relative_path);        \
+    if (!std::filesystem::exists(vkflow_p_)) {                                       \
+      if (::vkflow::testing::in_ci()) FAIL() << "missing shared file " << vkflow_p_; \
+      GTEST_SKIP() << "shared file not present: " << vkflow_p_;                      \
+    }                                                                                \
   } while (0)
