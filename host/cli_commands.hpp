@@ -12,6 +12,8 @@ namespace vkflow::cli {
 int run_flow(std::span<const std::string> args);
 int run_devices(std::span<const std::string> args);
 int run_golden(std::span<const std::string> args);
+int run_video(std::span<const std::string> args);
+int run_eval(std::span<const std::string> args);
 
 // The help text of a command ("" = the overview); nullptr for an unknown command.
 const char* help_text(std::string_view command);

@@ -11,6 +11,8 @@ constexpr const char* kOverview = R"(vkflow: dense optical flow (RAFT) on Vulkan
 usage: vkflow COMMAND [ARGS]
   flow            estimate the flow between two images
   devices         list the Vulkan devices
+  video           flow for every consecutive pair of a video, folder or glob
+  eval            evaluate weights on datasets (Table 2 layout, CSV, JSON)
   golden record   record the outputs of a model on given inputs (a regression baseline)
   golden check    re-run a recording on this device and compare
   help [COMMAND]  this text, or a command's options (also COMMAND --help)
@@ -71,6 +73,52 @@ check: re-runs every case with the recorded options on this device and prints th
   when any max is over the tolerance (default 1e-3 px).
 )";
 
+constexpr const char* kVideo =
+    R"(usage: vkflow video INPUT -o DIR [options]
+
+Flow for every consecutive pair of frames. INPUT is a video file (anything OpenCV opens), a
+folder of images (sorted by name) or a glob ('frames/*.png', quoted).
+
+options:
+  -o, --output DIR      output folder (created)
+  --step N              use every N-th frame (flow between frames i and i+N)
+  --flo                 write DIR/flow_NNNNNN.flo (the default when no output is chosen)
+  --png                 write DIR/flow_NNNNNN.png, the colour coding
+  --mp4 FILE            an MP4 of the 2x2 figure (frames, colour coding, arrows)
+  --max-flow R          radius of full saturation for the colours (default: the first
+                        pair's maximum, kept for the whole video so colours do not flicker)
+  --warm-start          start each pair from the previous pair's flow, forward-splatted
+  --iters N             refinement iterations per pair (default 12)
+  --weights W           weights, as for `vkflow flow`
+  --corr MODE           auto, volume or onthefly
+  --device N|UUID       Vulkan device
+  --validation          enable the Vulkan validation layer
+
+A progress bar with frames/s and ETA on a terminal, one log line per pair otherwise. At the
+end it prints the device allocations made after the first pair (0: buffers are reused).
+)";
+
+constexpr const char* kEval =
+    R"(usage: vkflow eval --dataset NAME [NAME ...] --root DIR [DIR ...] [options]
+
+Evaluates one or more weight files on datasets in their official layouts and prints a table:
+one row per weights file, per dataset the EPE (KITTI: also Fl-all, in %).
+
+datasets: sintel-clean, sintel-final, kitti15 (flow_occ), kitti15-noc, chairs (all samples;
+  chairs-val / chairs-train with FlyingChairs_train_val.txt), things-clean, things-final,
+  hd1k, synwoodscape, middlebury. One --root per dataset, or one for all.
+averaging: sintel pools all valid pixels of the set; kitti15 averages per-image EPE and
+  pools Fl-all over valid pixels; the others average per-image EPE.
+
+options:
+  --weights W [W ...]   weights files (default as for `vkflow flow`)
+  --iters N             iterations (default: 32 Sintel/Middlebury, 24 the others)
+  --limit N             only the first N samples of each dataset
+  --csv FILE            the table as CSV (weights,dataset,samples,epe,px1,px3,px5,fl_all)
+  --json FILE           the table and every sample's numbers as JSON
+  --device N|UUID       Vulkan device
+)";
+
 }  // namespace
 
 const char* help_text(std::string_view command) {
@@ -78,6 +126,8 @@ const char* help_text(std::string_view command) {
   if (command == "flow") return kFlow;
   if (command == "devices") return kDevices;
   if (command == "golden") return kGolden;
+  if (command == "video") return kVideo;
+  if (command == "eval") return kEval;
   return nullptr;
 }
 

@@ -33,6 +33,8 @@ int dispatch(const std::string& command, const std::vector<std::string>& args) {
   if (command == "flow") return run_flow(args);
   if (command == "devices") return run_devices(args);
   if (command == "golden") return run_golden(args);
+  if (command == "video") return run_video(args);
+  if (command == "eval") return run_eval(args);
   usage_error("unknown command '" + command + "'");
 }
 
