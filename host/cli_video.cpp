@@ -152,15 +152,17 @@ class Progress {
   std::chrono::steady_clock::time_point start_;
 };
 
-// The figure of `vkflow flow --figure`, kept simpler here: colour with legend, arrows on a
-// frame/colour blend.
+// The figure of `vkflow flow --figure`: colour with legend, dark arrows on a frame/colour blend.
 host::Image video_figure(const host::Image& frame1, const host::Image& frame2,
-                         const host::FlowField& flow, const host::Image& color) {
+                         const host::FlowField& flow, const host::Image& color, float radius) {
   host::Image keyed = color;
   host::draw_color_wheel_legend(keyed, std::max(24, std::min(frame1.width, frame1.height) / 4));
   const int spacing = std::max(8, std::min(frame1.width, frame1.height) / 24);
+  // One arrow scale for the whole video (from the fixed colour radius): the colour radius
+  // spans most of the grid spacing, never shorter than the true length.
+  const float scale = std::clamp(0.8f * static_cast<float>(spacing) / radius, 1.f, 10.f);
   const host::Image overlay = host::draw_flow_arrows(host::blend_images(frame1, color, 0.5f), flow,
-                                                     spacing, 1.f, host::Rgb{20, 20, 20});
+                                                     spacing, scale, host::Rgb{20, 20, 20});
   return host::four_panel_figure(frame1, frame2, keyed, overlay);
 }
 
@@ -245,7 +247,7 @@ int run_video(std::span<const std::string> arg_list) {
         unwrap_with(host::write_png(path, color), "cannot write " + path.string());
       }
       if (mp4) {
-        const host::Image figure = video_figure(previous, *next, field, color);
+        const host::Image figure = video_figure(previous, *next, field, color, *radius);
         if (!writer.isOpened() && !writer.open(*mp4, cv::VideoWriter::fourcc('m', 'p', '4', 'v'),
                                                10.0, cv::Size(figure.width, figure.height)))
           fail(ErrorCode::kIo, "cannot open " + *mp4 + " for writing an MP4 video");
