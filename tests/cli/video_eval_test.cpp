@@ -128,6 +128,15 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
   EXPECT_TRUE(fs::exists(path("step/flow_000000.flo"))) << ".flo is the default output";
   EXPECT_FALSE(fs::exists(path("step/flow_000001.flo")));
 
+  // A video file as input: the MP4 written above (512x256, 3 frames).
+  const ToolRun from_video =
+      run({"video", path("out/figure.mp4").string(), "-o", path("from_video").string(), "--iters",
+           "1", "--weights", golden_weights().string()});
+  ASSERT_EQ(from_video.status, 0) << from_video.err;
+  EXPECT_NE(from_video.out.find("2 pairs, 512x256"), std::string::npos) << from_video.out;
+
+  EXPECT_NE(run({"help", "video"}).out.find("--warm-start"), std::string::npos);
+  EXPECT_NE(run({"eval", "--help"}).out.find("--dataset NAME"), std::string::npos);
   EXPECT_EQ(run({"video", clip.string()}).status, 2) << "no -o";
   const ToolRun missing = run({"video", path("nothing").string(), "-o", path("x").string()});
   EXPECT_EQ(missing.status, 1);
