@@ -135,6 +135,20 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
   ASSERT_EQ(from_video.status, 0) << from_video.err;
   EXPECT_NE(from_video.out.find("2 pairs, 512x256"), std::string::npos) << from_video.out;
 
+  // On a terminal (script(1) provides one) the log lines become a bar with frames/s and ETA.
+  if (fs::exists("/usr/bin/script")) {
+    const std::string inner = quoted(VKFLOW_CLI) + " video " + quoted(clip.string()) + " -o " +
+                              quoted(path("tty").string()) + " --iters 1 --weights " +
+                              quoted(golden_weights().string());
+    const std::string cmd = "/usr/bin/script -qc " + quoted(inner) + " /dev/null >" +
+                            quoted(path("tty.txt").string()) + " 2>&1";
+    ASSERT_EQ(std::system(cmd.c_str()), 0);
+    const std::string shown = slurp(path("tty.txt"));
+    EXPECT_NE(shown.find("3/3 pairs"), std::string::npos) << shown;
+    EXPECT_NE(shown.find("frames/s  ETA"), std::string::npos) << shown;
+    EXPECT_EQ(shown.find("pair 1/3 "), std::string::npos) << "no log lines on a terminal";
+  }
+
   EXPECT_NE(run({"help", "video"}).out.find("--warm-start"), std::string::npos);
   EXPECT_NE(run({"eval", "--help"}).out.find("--dataset NAME"), std::string::npos);
   EXPECT_EQ(run({"video", clip.string()}).status, 2) << "no -o";
