@@ -2,6 +2,7 @@
 // the layout of the paper's Table 2 and written as CSV and JSON.
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -269,7 +270,12 @@ int run_eval(std::span<const std::string> arg_list) {
   for (const auto& w : args.list("--weights")) weights.emplace_back(w);
   if (weights.empty()) weights.push_back(resolve_weights(std::nullopt));
   std::vector<std::string> labels;
-  for (const auto& w : weights) labels.push_back(w.stem().string());
+  // Rows are named by file stem, by the whole path where two stems coincide.
+  for (const auto& w : weights) {
+    const auto same_stem = std::count_if(weights.begin(), weights.end(),
+                                         [&](const fs::path& o) { return o.stem() == w.stem(); });
+    labels.push_back(same_stem > 1 ? w.string() : w.stem().string());
+  }
 
   size_t total_pairs = 0;
   for (const auto& d : datasets) total_pairs += d.samples.size();
