@@ -49,8 +49,11 @@ install(TARGETS vkflow_shared vkflow_static EXPORT vkflowTargets
 install(FILES ${PROJECT_SOURCE_DIR}/include/vkflow/vkflow.hpp
               ${PROJECT_SOURCE_DIR}/include/vkflow/vkflow.h
               ${PROJECT_SOURCE_DIR}/include/vkflow/error.hpp
+              ${PROJECT_SOURCE_DIR}/include/vkflow/io.hpp
               ${vkflow_generated_include}/vkflow/version.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/vkflow)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/include/vkflow/io/
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/vkflow/io FILES_MATCHING PATTERN "*.hpp")
 install(EXPORT vkflowTargets NAMESPACE vkflow:: DESTINATION ${vkflow_cmake_dir})
 configure_package_config_file(vkflowConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/vkflowConfig.cmake
                               INSTALL_DESTINATION ${vkflow_cmake_dir})

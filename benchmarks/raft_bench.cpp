@@ -18,12 +18,12 @@
 
 #include <nlohmann/json.hpp>
 
-#include "host/image_io.hpp"
 #include "raft/estimator.hpp"
 #include "raft/model.hpp"
 #include "raft/weights.hpp"
 #include "runtime/context.hpp"
 #include "runtime/memory.hpp"
+#include "vkflow/io/image_io.hpp"
 
 using namespace vkflow;
 

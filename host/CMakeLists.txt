@@ -6,8 +6,8 @@ target_link_libraries(vkflow_host PUBLIC vkflow_runtime ${OpenCV_LIBS} Eigen3::E
                       nlohmann_json::nlohmann_json PRIVATE vkflow_warnings)
 target_include_directories(vkflow_host PUBLIC ${OpenCV_INCLUDE_DIRS})
 
-# The `vkflow` tool (build/host/vkflow). It uses only the public API library (api/) and the host
-# library; until api/ exists there is nothing to link it against.
+# The `vkflow` tool (build/host/vkflow): a client of the public API (include/vkflow: the engine
+# and the host-side I/O of vkflow/io.hpp) like any other, linked against the static library.
 if(EXISTS ${PROJECT_SOURCE_DIR}/api/CMakeLists.txt)
   file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp
        ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.cpp)
@@ -16,8 +16,9 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/api/CMakeLists.txt)
   # Resolved at generate time, so the order of add_subdirectory() calls does not matter.
   target_link_libraries(vkflow_cli PRIVATE
                         $<IF:$<TARGET_EXISTS:vkflow_static>,vkflow_static,vkflow_shared>
-                        vkflow_host vkflow_warnings)
-  target_include_directories(vkflow_cli PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/include)
+                        ${OpenCV_LIBS} vkflow_warnings)  # OpenCV: video files in `vkflow video`
+  # The tool's own headers (host/cli_*.hpp); everything else comes from include/vkflow.
+  target_include_directories(vkflow_cli PRIVATE ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
   # Last fallback for the default weights: the source tree's weights/default.safetensors.
   target_compile_definitions(vkflow_cli PRIVATE VKFLOW_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   install(TARGETS vkflow_cli RUNTIME DESTINATION bin)

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "host/flow_io.hpp"
-#include "host/image_io.hpp"
+#include "vkflow/io/flow_io.hpp"
+#include "vkflow/io/image_io.hpp"
 #include "vkflow/vkflow.hpp"
 
 namespace vkflow::cli {

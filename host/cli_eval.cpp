@@ -11,8 +11,8 @@
 #include "host/cli_args.hpp"
 #include "host/cli_commands.hpp"
 #include "host/cli_common.hpp"
-#include "host/datasets.hpp"
-#include "host/metrics.hpp"
+#include "vkflow/io/datasets.hpp"
+#include "vkflow/io/metrics.hpp"
 
 namespace vkflow::cli {
 

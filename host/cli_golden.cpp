@@ -14,7 +14,7 @@
 #include "host/cli_args.hpp"
 #include "host/cli_commands.hpp"
 #include "host/cli_common.hpp"
-#include "host/file_bytes.hpp"
+#include "vkflow/io/file_bytes.hpp"
 
 namespace vkflow::cli {
 

@@ -12,7 +12,7 @@
 #include "host/cli_args.hpp"
 #include "host/cli_commands.hpp"
 #include "host/cli_common.hpp"
-#include "host/flow_viz.hpp"
+#include "vkflow/io/flow_viz.hpp"
 
 namespace vkflow::cli {
 

@@ -1,4 +1,4 @@
-#include "host/datasets.hpp"
+#include "vkflow/io/datasets.hpp"
 
 #include <algorithm>
 #include <cstdio>

@@ -1,4 +1,4 @@
-#include "host/file_bytes.hpp"
+#include "vkflow/io/file_bytes.hpp"
 
 #include <fstream>
 #include <string>

@@ -1,4 +1,4 @@
-#include "host/flow_io.hpp"
+#include "vkflow/io/flow_io.hpp"
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -11,7 +11,7 @@
 #include <limits>
 #include <string>
 
-#include "host/file_bytes.hpp"
+#include "vkflow/io/file_bytes.hpp"
 
 namespace vkflow::host {
 namespace {

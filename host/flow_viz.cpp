@@ -1,4 +1,4 @@
-#include "host/flow_viz.hpp"
+#include "vkflow/io/flow_viz.hpp"
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>

@@ -1,4 +1,4 @@
-#include "host/image_io.hpp"
+#include "vkflow/io/image_io.hpp"
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -7,7 +7,7 @@
 #include <cstring>
 #include <string>
 
-#include "host/file_bytes.hpp"
+#include "vkflow/io/file_bytes.hpp"
 
 namespace vkflow::host {
 

@@ -1,4 +1,4 @@
-#include "host/padding.hpp"
+#include "vkflow/io/padding.hpp"
 
 #include <algorithm>
 #include <cstring>

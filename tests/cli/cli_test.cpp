@@ -11,10 +11,10 @@
 #include <sstream>
 #include <string>
 
-#include "host/flow_io.hpp"
-#include "host/image_io.hpp"
 #include "raft/safetensors.hpp"
 #include "support/test_support.hpp"
+#include "vkflow/io/flow_io.hpp"
+#include "vkflow/io/image_io.hpp"
 
 namespace vkflow {
 namespace {

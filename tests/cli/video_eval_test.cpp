@@ -13,10 +13,10 @@
 #include <sstream>
 #include <string>
 
-#include "host/datasets.hpp"
-#include "host/flow_io.hpp"
-#include "host/metrics.hpp"
 #include "support/test_support.hpp"
+#include "vkflow/io/datasets.hpp"
+#include "vkflow/io/flow_io.hpp"
+#include "vkflow/io/metrics.hpp"
 
 namespace vkflow {
 namespace {

@@ -5,7 +5,7 @@
 #include <cstdlib>
 #include <span>
 
-#include "host/flow_io.hpp"
+#include "vkflow/io/flow_io.hpp"
 
 #ifndef VKFLOW_FUZZ_FORMAT
 #error "define VKFLOW_FUZZ_FORMAT (0 = flo, 1 = pfm, 2 = kitti png)"

@@ -27,7 +27,7 @@ for index in 0 1 2; do
   # shellcheck disable=SC2086  # pkg-config output is a list of flags
   clang++ -std=c++20 -g -O1 -fno-omit-frame-pointer \
     -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
-    -DVKFLOW_FUZZ_FORMAT="${index}" -I"${repo}" ${opencv_cflags} \
+    -DVKFLOW_FUZZ_FORMAT="${index}" -I"${repo}" -I"${repo}/include" ${opencv_cflags} \
     "${repo}/tests/fuzz/fuzz_flow_readers.cpp" "${sources[@]}" ${opencv_libs} -o "${binary}"
 
   corpus="${work}/corpus_${format}"

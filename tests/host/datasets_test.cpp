@@ -1,14 +1,14 @@
 // The dataset readers on small trees in each official layout, built here from generated files
 // (and, where ../shared has them, links to real files).
-#include "host/datasets.hpp"
+#include "vkflow/io/datasets.hpp"
 
 #include <gtest/gtest.h>
 
 #include <fstream>
 
-#include "host/image_io.hpp"
 #include "host_test_util.hpp"
 #include "support/test_support.hpp"
+#include "vkflow/io/image_io.hpp"
 
 namespace vkflow::host {
 namespace {

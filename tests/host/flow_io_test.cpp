@@ -1,4 +1,4 @@
-#include "host/flow_io.hpp"
+#include "vkflow/io/flow_io.hpp"
 
 #include <bit>
 #include <cmath>
@@ -11,9 +11,9 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "host/file_bytes.hpp"
 #include "host_test_util.hpp"
 #include "support/test_support.hpp"
+#include "vkflow/io/file_bytes.hpp"
 
 namespace vkflow::host {
 namespace {

@@ -3,9 +3,9 @@
 #include <algorithm>
 #include <vector>
 
-#include "host/file_bytes.hpp"
-#include "host/flow_io.hpp"
 #include "support/test_support.hpp"
+#include "vkflow/io/file_bytes.hpp"
+#include "vkflow/io/flow_io.hpp"
 
 namespace vkflow::host {
 namespace {

@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <string>
 
-#include "host/flow_io.hpp"
+#include "vkflow/io/flow_io.hpp"
 
 namespace vkflow::testing {
 

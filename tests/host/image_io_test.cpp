@@ -1,4 +1,4 @@
-#include "host/image_io.hpp"
+#include "vkflow/io/image_io.hpp"
 
 #include <fstream>
 #include <string>

@@ -1,4 +1,4 @@
-#include "host/metrics.hpp"
+#include "vkflow/io/metrics.hpp"
 
 #include <cmath>
 #include <limits>

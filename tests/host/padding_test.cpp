@@ -1,4 +1,4 @@
-#include "host/padding.hpp"
+#include "vkflow/io/padding.hpp"
 
 #include "host_test_util.hpp"
 #include "support/test_support.hpp"

@@ -6,12 +6,12 @@
 #include <cstdlib>
 #include <filesystem>
 
-#include "host/flow_io.hpp"
-#include "host/image_io.hpp"
-#include "host/metrics.hpp"
 #include "raft/estimator.hpp"
 #include "support/test_support.hpp"
 #include "support/vulkan_fixture.hpp"
+#include "vkflow/io/flow_io.hpp"
+#include "vkflow/io/image_io.hpp"
+#include "vkflow/io/metrics.hpp"
 
 namespace vkflow::raft {
 namespace {

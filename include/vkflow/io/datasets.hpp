@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "host/flow_io.hpp"
-#include "runtime/error.hpp"
+#include "vkflow/error.hpp"
+#include "vkflow/io/flow_io.hpp"
 
 namespace vkflow::host {
 

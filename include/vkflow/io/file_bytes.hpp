@@ -6,7 +6,7 @@
 #include <span>
 #include <vector>
 
-#include "runtime/error.hpp"
+#include "vkflow/error.hpp"
 
 namespace vkflow::host {
 

@@ -8,8 +8,8 @@
 #include <cstdint>
 #include <optional>
 
-#include "host/flow_io.hpp"
-#include "host/image_io.hpp"
+#include "vkflow/io/flow_io.hpp"
+#include "vkflow/io/image_io.hpp"
 
 namespace vkflow::host {
 

@@ -7,7 +7,7 @@
 #include <string_view>
 #include <vector>
 
-#include "runtime/error.hpp"
+#include "vkflow/error.hpp"
 
 namespace vkflow::host {
 

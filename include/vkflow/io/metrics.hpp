@@ -3,7 +3,7 @@
 
 #include <cstddef>
 
-#include "host/flow_io.hpp"
+#include "vkflow/io/flow_io.hpp"
 
 namespace vkflow::host {
 

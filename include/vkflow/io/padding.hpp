@@ -1,8 +1,8 @@
 // Padding to a multiple of the network stride, and cropping the result back.
 #pragma once
 
-#include "host/flow_io.hpp"
-#include "host/image_io.hpp"
+#include "vkflow/io/flow_io.hpp"
+#include "vkflow/io/image_io.hpp"
 
 namespace vkflow::host {
 
