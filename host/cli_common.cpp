@@ -1,5 +1,11 @@
 #include "host/cli_common.hpp"
 
+#include <algorithm>
+
+#include <cstdio>
+
+#include <unistd.h>
+
 #include <cstdlib>
 #include <system_error>
 
@@ -127,6 +133,34 @@ std::optional<CorrelationMode> parse_correlation(const std::string& name) {
        {CorrelationMode::kAuto, CorrelationMode::kVolume, CorrelationMode::kOnTheFly})
     if (name == correlation_name(mode)) return mode;
   return std::nullopt;
+}
+
+Progress::Progress(size_t total, std::string items, std::string rate_unit)
+    : total_(total),
+      items_(std::move(items)),
+      rate_unit_(std::move(rate_unit)),
+      terminal_(isatty(fileno(stderr)) != 0),
+      start_(std::chrono::steady_clock::now()) {}
+
+void Progress::update(size_t done, const std::string& log_line) {
+  if (!terminal_) {
+    std::fprintf(stderr, "%s\n", log_line.c_str());
+    return;
+  }
+  const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double rate = elapsed > 0 ? static_cast<double>(done) / elapsed : 0;
+  const double eta = rate > 0 && total_ > done ? static_cast<double>(total_ - done) / rate : 0;
+  constexpr size_t kWidth = 30;
+  const size_t filled = total_ ? std::min(kWidth, done * kWidth / total_) : kWidth;
+  std::fprintf(stderr, "\r[%s%s] %zu/%zu %s  %.2f %s/s  ETA %.0f s ",
+               std::string(filled, '#').c_str(), std::string(kWidth - filled, '.').c_str(), done,
+               total_, items_.c_str(), rate, rate_unit_.c_str(), eta);
+  std::fflush(stderr);
+}
+
+void Progress::finish() const {
+  if (terminal_) std::fputc('\n', stderr);
 }
 
 }  // namespace vkflow::cli

@@ -2,6 +2,7 @@
 // pairs with the checks RAFT needs, and conversions between the API's and the host's types.
 #pragma once
 
+#include <chrono>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -61,5 +62,22 @@ T unwrap_with(Result<T> result, const std::string& context) {
   }
   if constexpr (!std::is_void_v<T>) return std::move(result).value();
 }
+
+// Progress over a known number of items: a bar with items/s and ETA when stderr is a
+// terminal, the caller's log line per item otherwise.
+class Progress {
+ public:
+  // `items` names what is counted ("pairs"), `rate_unit` what the rate is in ("frames").
+  Progress(size_t total, std::string items, std::string rate_unit);
+  // `done` items finished; `log_line` is printed (with a newline) when not on a terminal.
+  void update(size_t done, const std::string& log_line);
+  void finish() const;
+
+ private:
+  size_t total_;
+  std::string items_, rate_unit_;
+  bool terminal_;
+  std::chrono::steady_clock::time_point start_;
+};
 
 }  // namespace vkflow::cli

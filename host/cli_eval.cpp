@@ -105,44 +105,6 @@ void average(Score& score) {
   score.total.valid_pixels = static_cast<size_t>(pixels);
 }
 
-// A bar over pairs on a terminal; one line per pair (with its EPE) otherwise.
-class PairProgress {
- public:
-  explicit PairProgress(size_t total)
-      : total_(total),
-        terminal_(isatty(fileno(stderr)) != 0),
-        start_(std::chrono::steady_clock::now()) {}
-
-  void update(const Score& score, const SampleResult& sample, double seconds) {
-    ++done_;
-    const double elapsed =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    const double rate = static_cast<double>(done_) / elapsed;
-    const double eta = static_cast<double>(total_ - done_) / rate;
-    if (!terminal_) {
-      std::fprintf(stderr, "[%zu/%zu] %s %s %s: EPE %.3f, Fl-all %.2f %% (%.1f s)\n", done_, total_,
-                   score.weights_label.c_str(), score.dataset.c_str(), sample.name.c_str(),
-                   sample.metrics.epe, 100 * sample.metrics.fl_all, seconds);
-      return;
-    }
-    constexpr size_t kWidth = 30;
-    const size_t filled = total_ ? done_ * kWidth / total_ : kWidth;
-    std::fprintf(stderr, "\r[%s%s] %zu/%zu pairs  %.2f pairs/s  ETA %.0f s ",
-                 std::string(filled, '#').c_str(), std::string(kWidth - filled, '.').c_str(), done_,
-                 total_, rate, eta);
-    std::fflush(stderr);
-  }
-
-  void finish() const {
-    if (terminal_) std::fputc('\n', stderr);
-  }
-
- private:
-  size_t total_, done_ = 0;
-  bool terminal_;
-  std::chrono::steady_clock::time_point start_;
-};
-
 struct DatasetInput {
   std::string name;
   fs::path root;
@@ -279,7 +241,8 @@ int run_eval(std::span<const std::string> arg_list) {
 
   size_t total_pairs = 0;
   for (const auto& d : datasets) total_pairs += d.samples.size();
-  PairProgress progress(total_pairs * weights.size());
+  Progress progress(total_pairs * weights.size(), "pairs", "pairs");
+  size_t done = 0;
   std::vector<Score> scores;
   for (size_t w = 0; w < weights.size(); ++w) {
     EngineRequest request;
@@ -311,9 +274,13 @@ int run_eval(std::span<const std::string> arg_list) {
             unwrap_with(host::read_ground_truth(sample), "cannot read the ground truth");
         SampleResult result{sample.name, unwrap_with(host::evaluate_flow(to_flow_field(flow), gt),
                                                      "cannot evaluate " + sample.name)};
-        progress.update(
-            score, result,
+        char line[512];
+        std::snprintf(
+            line, sizeof line, "[%zu/%zu] %s %s %s: EPE %.3f, Fl-all %.2f %% (%.1f s)", done + 1,
+            total_pairs * weights.size(), score.weights_label.c_str(), score.dataset.c_str(),
+            result.name.c_str(), result.metrics.epe, 100 * result.metrics.fl_all,
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+        progress.update(++done, line);
         score.samples.push_back(std::move(result));
       }
       average(score);

@@ -116,42 +116,6 @@ class FrameSource {
   int position_ = 0;
 };
 
-// A one-line bar redrawn in place on a terminal; a plain log line per pair otherwise.
-class Progress {
- public:
-  explicit Progress(int total_pairs)
-      : total_(total_pairs),
-        terminal_(isatty(fileno(stderr)) != 0),
-        start_(std::chrono::steady_clock::now()) {}
-
-  void update(int done, const std::string& what, double pair_seconds, float max_flow) {
-    const double elapsed =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    const double rate = elapsed > 0 ? done / elapsed : 0;
-    const double eta = rate > 0 && total_ > done ? (total_ - done) / rate : 0;
-    if (!terminal_) {
-      std::fprintf(stderr, "pair %d/%d %s: %.2f s, max |flow| %.2f px\n", done, total_,
-                   what.c_str(), pair_seconds, max_flow);
-      return;
-    }
-    constexpr int kWidth = 30;
-    const int filled = total_ > 0 ? std::min(kWidth, done * kWidth / total_) : 0;
-    std::fprintf(stderr, "\r[%s%s] %d/%d pairs  %.2f frames/s  ETA %.0f s ",
-                 std::string(filled, '#').c_str(), std::string(kWidth - filled, '.').c_str(), done,
-                 total_, rate, eta);
-    std::fflush(stderr);
-  }
-
-  void finish() const {
-    if (terminal_) std::fputc('\n', stderr);
-  }
-
- private:
-  int total_;
-  bool terminal_;
-  std::chrono::steady_clock::time_point start_;
-};
-
 // The figure of `vkflow flow --figure`: colour with legend, dark arrows on a frame/colour blend.
 host::Image video_figure(const host::Image& frame1, const host::Image& frame2,
                          const host::FlowField& flow, const host::Image& color, float radius) {
@@ -210,7 +174,7 @@ int run_video(std::span<const std::string> arg_list) {
   auto session = unwrap_with(engine->create_session(), "cannot create a session");
 
   const int total_pairs = source.total() > 1 ? (source.total() - 1) / step : 0;
-  Progress progress(total_pairs);
+  Progress progress(size_t(total_pairs), "pairs", "frames");
   // One result buffer for the whole run: estimate_into writes into it without allocating.
   host::FlowField field = host::make_flow_field(previous.width, previous.height);
   FlowView out{field.uv.data(), field.width, field.height, 0};
@@ -258,7 +222,11 @@ int run_video(std::span<const std::string> arg_list) {
       }
     }
     ++pairs;
-    progress.update(pairs, name1 + " -> " + name2, pair_seconds, host::max_flow_radius(field));
+    char line[256];
+    std::snprintf(line, sizeof line, "pair %d/%d %s -> %s: %.2f s, max |flow| %.2f px", pairs,
+                  total_pairs, name1.c_str(), name2.c_str(), pair_seconds,
+                  host::max_flow_radius(field));
+    progress.update(size_t(pairs), line);
     previous = std::move(*next);
     name1 = name2;
   }
