@@ -162,17 +162,31 @@ class EncoderRecorder {
     return y;
   }
 
+  // Temporaries are named by role and shape, not by block, so the blocks of a stage share
+  // them (the sequence orders the reuse with barriers); block outputs alternate between two
+  // buffers because each block reads the previous one's.
+  static std::string role(const std::string& prefix, const std::string& what, int c, int h, int w) {
+    return prefix + "." + what + "@" + std::to_string(c) + "x" + std::to_string(h) + "x" +
+           std::to_string(w);
+  }
+
   DeviceTensor& run(const Encoder& e, const DeviceTensor& image, const std::string& prefix) {
     const DeviceTensor* x = &conv_norm(e, e.stem, image, prefix + ".stem", true);
     for (size_t b = 0; b < e.blocks.size(); ++b) {
       const ResidualBlock& block = e.blocks[b];
-      const std::string name = prefix + ".block" + std::to_string(b);
       const DeviceTensor* y = x;
-      for (size_t c = 0; c < block.convs.size(); ++c)
-        y = &conv_norm(e, block.convs[c], *y, name + ".conv" + std::to_string(c), true);
+      for (size_t c = 0; c < block.convs.size(); ++c) {
+        const DeviceConv& conv = block.convs[c];
+        const int oh = conv_out_size(y->h, conv.kh, conv.stride, conv.pad_y);
+        const int ow = conv_out_size(y->w, conv.kw, conv.stride, conv.pad_x);
+        y = &conv_norm(e, conv, *y, role(prefix, "conv" + std::to_string(c), conv.out_c, oh, ow),
+                       true);
+      }
       const DeviceTensor* skip = x;
-      if (block.has_skip) skip = &conv_norm(e, block.skip, *x, name + ".skip", false);
-      DeviceTensor& out = tensor_(name + ".out", y->n, y->c, y->h, y->w);
+      if (block.has_skip)
+        skip = &conv_norm(e, block.skip, *x, role(prefix, "skip", y->c, y->h, y->w), false);
+      DeviceTensor& out = tensor_(role(prefix, "out" + std::to_string(b % 2), y->c, y->h, y->w),
+                                  y->n, y->c, y->h, y->w);
       add_relu(ctx_, seq_, *skip, *y, out);
       x = &out;
     }
