@@ -606,15 +606,16 @@ void Estimator::write_result(const EstimateOptions& options, const FlowTarget& o
   }
 }
 
-Status Estimator::estimate_into(const HostImage& image1, const HostImage& image2,
-                                const EstimateOptions& options, const FlowTarget& out) {
+template <class Image, class Ingest>
+Status Estimator::run_frame(const Image& image1, const Image& image2,
+                            const EstimateOptions& options, const FlowTarget& out,
+                            const RecordKey& key, Ingest&& ingest) {
   rt::AllocationScope scope(counts_);
   return capture([&] {
     validate(image1, image2, options);
     check_target(options, image1.height, image1.width, out);
-    RecordKey key{options.iterations, options.full_resolution};
     begin_frame(image1.height, image1.width, options, key);
-    write_host_images(image1, image2);
+    ingest();
     ws_->sequence->submit_and_wait();
     has_result_ = true;
     if (out.device_buffer)
@@ -624,22 +625,19 @@ Status Estimator::estimate_into(const HostImage& image1, const HostImage& image2
   });
 }
 
+Status Estimator::estimate_into(const HostImage& image1, const HostImage& image2,
+                                const EstimateOptions& options, const FlowTarget& out) {
+  return run_frame(image1, image2, options, out,
+                   RecordKey{options.iterations, options.full_resolution},
+                   [&] { write_host_images(image1, image2); });
+}
+
 Status Estimator::estimate_into(const DeviceImageSource& image1, const DeviceImageSource& image2,
                                 const EstimateOptions& options, const FlowTarget& out) {
-  rt::AllocationScope scope(counts_);
-  return capture([&] {
-    validate(image1, image2, options);
-    check_target(options, image1.height, image1.width, out);
-    RecordKey key{options.iterations, options.full_resolution, true, {image1.bgr, image2.bgr}};
-    begin_frame(image1.height, image1.width, options, key);
-    copy_device_images(image1, image2);
-    ws_->sequence->submit_and_wait();
-    has_result_ = true;
-    if (out.device_buffer)
-      copy_result_to_device(options, out);
-    else
-      write_result(options, out);
-  });
+  return run_frame(
+      image1, image2, options, out,
+      RecordKey{options.iterations, options.full_resolution, true, {image1.bgr, image2.bgr}},
+      [&] { copy_device_images(image1, image2); });
 }
 
 Status Estimator::copy_flow_low(std::span<float> out) const {

@@ -129,6 +129,10 @@ class Estimator {
   void record(const RecordKey& key, CorrMode mode);
   void write_host_images(const HostImage& image1, const HostImage& image2);
   void copy_device_images(const DeviceImageSource& image1, const DeviceImageSource& image2);
+  // One frame: checks, (re)recording, the inputs (`ingest`), the submit and the result.
+  template <class Image, class Ingest>
+  Status run_frame(const Image& image1, const Image& image2, const EstimateOptions& options,
+                   const FlowTarget& out, const RecordKey& key, Ingest&& ingest);
   void write_result(const EstimateOptions& options, const FlowTarget& out) const;
   void copy_result_to_device(const EstimateOptions& options, const FlowTarget& out);
   void check_target(const EstimateOptions& options, int height, int width,
