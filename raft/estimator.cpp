@@ -108,8 +108,8 @@ CorrMode Estimator::resolve_corr_mode(int height, int width, CorrMode requested)
 
 void Estimator::prepare(int height, int width, const EstimateOptions& options, CorrMode mode) {
   rt::Context& ctx = model_->context();
-  if (ws_ && ws_->height == height && ws_->width == width && ws_->mode == mode &&
-      padding_for(height, width, options.pad).top == ws_->pad.top)
+  const Pad pad = padding_for(height, width, options.pad);
+  if (ws_ && ws_->height == height && ws_->width == width && ws_->mode == mode && ws_->pad == pad)
     return;
   if (mode == CorrMode::kVolume) {
     const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
@@ -126,7 +126,7 @@ void Estimator::prepare(int height, int width, const EstimateOptions& options, C
   ws->height = height;
   ws->width = width;
   ws->mode = mode;
-  ws->pad = padding_for(height, width, options.pad);
+  ws->pad = pad;
   ws->padded_h = height + ws->pad.top + ws->pad.bottom;
   ws->padded_w = width + ws->pad.left + ws->pad.right;
   ws->h8 = ws->padded_h / 8;

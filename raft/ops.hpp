@@ -134,6 +134,7 @@ struct ImageUpload {
 };
 struct Pad {
   int top = 0, bottom = 0, left = 0, right = 0;
+  bool operator==(const Pad&) const = default;
 };
 // Writes image `batch_index` of `out` (n×3×Hp×Wp).
 void prepare_image(rt::Context& ctx, rt::Sequence& seq, const ImageUpload& image, const Pad& pad,
