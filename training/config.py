@@ -1,7 +1,7 @@
 """Run configuration: JSON files merged over DEFAULTS, ``${VAR}`` expanded in strings,
 ``--set key.sub=value`` overrides (values parsed as JSON, else kept as strings).
 
-Environment defaults: VKFLOW_SHARED (``<repo>/../shared``) and VKFLOW_DATASETS
+Environment defaults: VKFLOW_SHARED (``<repo>/../shared``), VKFLOW_RUNS (``<repo>/../runs``) and VKFLOW_DATASETS
 (``<repo>/datasets``), so the schedules can name dataset roots portably.
 """
 
@@ -55,6 +55,8 @@ DEFAULTS: dict = {
 def env_defaults() -> None:
     os.environ.setdefault("VKFLOW_SHARED", str(REPO_ROOT.parent / "shared"))
     os.environ.setdefault("VKFLOW_DATASETS", str(REPO_ROOT / "datasets"))
+    # Long runs keep their checkpoints outside the repository by default.
+    os.environ.setdefault("VKFLOW_RUNS", str(REPO_ROOT.parent / "runs"))
 
 
 def deep_merge(base: dict, override: dict) -> dict:

@@ -24,7 +24,7 @@ import torch.distributed as dist
 from torch import nn
 from torch.utils.data import DataLoader
 
-from . import augment, datasets, losses, lowlight, models
+from . import augment, datasets, losses, lowlight, models, synthetic  # synthetic: registers "synthetic"
 from .config import load_config
 
 LOG_FIELDS = ["step", "loss", "loss_s", "loss_b", "train_epe", "lr", "seconds"]
