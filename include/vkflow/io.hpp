@@ -4,6 +4,7 @@
 // standard data-set layouts. Namespace vkflow::host; every function returns Result / Status.
 #pragma once
 
+#include "vkflow/io/camera.hpp"
 #include "vkflow/io/datasets.hpp"
 #include "vkflow/io/file_bytes.hpp"
 #include "vkflow/io/flow_io.hpp"
