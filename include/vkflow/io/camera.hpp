@@ -1,4 +1,4 @@
-// Camera models for fisheye work.
+// Camera models for fisheye work, and fisheye versions of pinhole data with exact flow.
 //
 // Camera frame: x right, y down, z forward. Pixels: u column, v row, integer values at pixel
 // centres. Everything is computed in double. project() and unproject() never return garbage:
@@ -177,5 +177,47 @@ struct PinholeCamera {
   // 0 < fov < 180 and the size is positive.
   static Result<PinholeCamera> from_fov(int width, int height, double horizontal_fov_deg);
 };
+
+// --- Fisheye versions of pinhole data -------------------------------------------------------
+//
+// Both cameras share the optical centre and axis. For each fisheye pixel p: r = unproject(p)
+// (invalid unless it succeeds with r.z > 1e-9), pinhole point x = (fx·r.x/r.z + cx,
+// fy·r.y/r.z + cy); p sees the pinhole image when 0 ≤ x ≤ W−1 and 0 ≤ y ≤ H−1, else it is
+// black in both frames and its flow invalid. Images: bilinear at x, rounded half away from
+// zero. Flow: bilinear over the neighbours with non-zero weight that are valid, normalised by
+// their weight, valid when that weight is > 0.5. Then x′ = x + f(x) and the flow is
+// project(K⁻¹x̃′) − project(K⁻¹x̃): the second term is p up to the round trip (< 1e-9 px)
+// and makes zero flow exactly zero.
+
+struct FisheyeConversion {
+  Image image1, image2;
+  FlowField flow;
+  std::vector<uint8_t> sees_pinhole;  // per pixel, 1 where the ray hits the pinhole image
+};
+
+// kInvalidArgument for inconsistent or differently sized inputs, a pinhole camera whose size
+// differs from the images', or non-positive / non-finite focal lengths.
+Result<FisheyeConversion> convert_to_fisheye(const Image& image1, const Image& image2,
+                                             const FlowField& flow, const PinholeCamera& pinhole,
+                                             const FisheyeCamera& fisheye);
+
+// DIR/img1.png, img2.png, flow.flo (invalid pixels as unknown), valid.png and mask.png
+// (grayscale, 255 = valid flow / sees the pinhole image, else 0). DIR is created.
+Status write_fisheye_conversion(const std::filesystem::path& dir,
+                                const FisheyeConversion& conversion);
+
+// --- Photometric check of a flow ------------------------------------------------------------
+
+struct WarpError {
+  double mean = 0;    // mean |from(p) − to(p + f(p))| over channels and counted pixels, 0..255
+  size_t pixels = 0;  // pixels counted
+};
+
+// Counts the pixels with valid flow whose target p + f(p) lies inside `to` (bilinear); with
+// `target_mask` (one entry per pixel of `to`), only targets whose non-zero-weight neighbours
+// are all set. kInvalidArgument for inconsistent or differently sized inputs, or when no
+// pixel counts.
+Result<WarpError> photometric_warp_error(const Image& from, const Image& to, const FlowField& flow,
+                                         const std::vector<uint8_t>* target_mask = nullptr);
 
 }  // namespace vkflow::host
