@@ -266,7 +266,7 @@ TEST(FisheyeConvert, WrittenFilesFollowTheirConventions) {
 // frames (and rounds them to 8 bits), and at 1280x966 the FV camera's centre has 342 px/rad
 // against Sintel's 512 (a 90 deg pinhole), so Sintel is shrunk and its texture sampled more
 // coarsely, which raises the bilinear warping error; Middlebury (fx 210-320) is enlarged.
-// Measured here: Sintel 1.14-1.35x the original, Middlebury 0.87-0.97x; with the camera at
+// Measured here: Sintel 1.16-1.35x the original, Middlebury 0.82-0.97x; with the camera at
 // 1920x1449 (513 px/rad) Sintel's errors come within 4 % of the original's.
 TEST(FisheyeConvert, RealPairsKeepTheirPhotometricConsistency) {
   VKFLOW_REQUIRE_SHARED("data/sintel/clean/alley_1/frame_0001.png");
