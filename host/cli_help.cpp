@@ -13,6 +13,8 @@ usage: vkflow COMMAND [ARGS]
   devices         list the Vulkan devices
   video           flow for every consecutive pair of a video, folder or glob
   eval            evaluate weights on datasets (Table 2 layout, CSV, JSON)
+  fisheye-convert a pinhole pair or data set as a fisheye camera sees it, with exact flow
+  flow-direction  whether a flow file maps IMG1 to IMG2 or back, by warping error
   golden record   record the outputs of a model on given inputs (a regression baseline)
   golden check    re-run a recording on this device and compare
   help [COMMAND]  this text, or a command's options (also COMMAND --help)
@@ -119,6 +121,43 @@ options:
   --device N|UUID       Vulkan device
 )";
 
+constexpr const char* kFisheyeConvert =
+    R"(usage: vkflow fisheye-convert --camera CALIB.json [--size WxH]
+                              [--pinhole-fov DEG | --pinhole fx,fy,cx,cy]
+                              IMG1 IMG2 FLOW -o OUTDIR
+       vkflow fisheye-convert --camera CALIB.json [...] --dataset NAME ROOT [--limit N] -o OUTDIR
+
+Renders a pinhole pair as a fisheye camera with the same optical centre and axis would see
+it, and computes its flow exactly: for a fisheye pixel p, the pinhole point x its ray hits
+is moved by the pinhole flow (bilinear over valid neighbours, valid when they carry more than
+half the weight) and projected back; the flow is the difference. Pixels whose ray misses the
+pinhole image are black in both frames and invalid.
+
+writes OUTDIR/img1.png, img2.png (8-bit RGB, bilinear), flow.flo (invalid pixels unknown),
+valid.png (8-bit gray, 255 = valid flow) and mask.png (255 = sees the pinhole image).
+
+options:
+  --camera CALIB.json   WoodScape / SynWoodScape radial_poly calibration, or KITTI-360 MEI
+                        parameters ("cam_params"); told apart by content
+  --size WxH            output size (default: the calibration's); the calibration is resized
+                        (k, cx, fx scale by W'/W; cy, fy by H'/H; aspect by the ratio)
+  --pinhole-fov DEG     the pinhole camera's horizontal field of view, 0 < DEG < 180
+                        (default 90): fx = fy = (W/2)/tan(DEG/2), centre ((W-1)/2, (H-1)/2)
+  --pinhole fx,fy,cx,cy the pinhole intrinsics in pixels instead
+  --dataset NAME ROOT   every sample with ground truth of sintel (both passes), middlebury,
+                        chairs or kitti (KITTI 2015, flow_occ), written to OUTDIR/<sample name>/
+  --limit N             with --dataset: only the first N samples
+  -o, --output OUTDIR   output folder (created)
+)";
+
+constexpr const char* kFlowDirection = R"(usage: vkflow flow-direction IMG1 IMG2 FLOW
+
+Decides whether FLOW maps IMG1 to IMG2 (forward: IMG1(p) ~ IMG2(p + f)) or IMG2 to IMG1
+(backward: IMG2(p) ~ IMG1(p + f)) by the mean absolute warping error of each hypothesis over
+the valid pixels whose target lies inside the image (0-255 scale, bilinear). Prints both and
+the verdict: forward, backward, or undecided when they are within 5 % of each other.
+)";
+
 }  // namespace
 
 const char* help_text(std::string_view command) {
@@ -128,6 +167,8 @@ const char* help_text(std::string_view command) {
   if (command == "golden") return kGolden;
   if (command == "video") return kVideo;
   if (command == "eval") return kEval;
+  if (command == "fisheye-convert") return kFisheyeConvert;
+  if (command == "flow-direction") return kFlowDirection;
   return nullptr;
 }
 

@@ -35,6 +35,8 @@ int dispatch(const std::string& command, const std::vector<std::string>& args) {
   if (command == "golden") return run_golden(args);
   if (command == "video") return run_video(args);
   if (command == "eval") return run_eval(args);
+  if (command == "fisheye-convert") return run_fisheye_convert(args);
+  if (command == "flow-direction") return run_flow_direction(args);
   usage_error("unknown command '" + command + "'");
 }
 
