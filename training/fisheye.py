@@ -198,7 +198,7 @@ def load_camera(path: str | Path, width: int | None = None, height: int | None =
         p = data["cam_params"]
         if p.get("camera_model", "MEI") != "MEI":
             raise ValueError(f"{path}: unsupported camera model {p.get('camera_model')!r}")
-        camera = MeiCamera(p["xi"], p["k1"], p["k2"], p["p1"], p["p2"], p["fx"], p["fy"], p["cx"], p["cy"], int(data.get("width", 1400)), int(data.get("height", 1400)))
+        camera = MeiCamera(p["xi"], p["k1"], p["k2"], p["p1"], p["p2"], p["fx"], p["fy"], p["cx"], p["cy"], int(data.get("image_width", 1400)), int(data.get("image_height", 1400)))
     else:
         raise ValueError(f"{path}: neither a radial_poly ('intrinsic') nor a MEI ('cam_params') calibration")
     if width is not None and height is not None:

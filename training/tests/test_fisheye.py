@@ -165,3 +165,47 @@ def test_sintel_pair_converted_warps_as_well_as_the_original():
     # explain most of the change between the frames: under half the error without it.
     assert converted < 1.5 * original
     assert converted < 0.5 * unmoved
+
+
+@pytest.mark.parametrize("calibration,size,fov", [("synwoodscape/FV.json", "320x241", 100.0), ("kitti360/kitti360_sample.json", "300x300", 120.0)])
+def test_python_twin_matches_vkflow_fisheye_convert(tmp_path, calibration, size, fov):
+    """The C++ converter (`vkflow fisheye-convert`) and this module on the same inputs."""
+    import os
+    import subprocess
+
+    from training import synthetic
+
+    binary = os.environ.get("VKFLOW_BIN")
+    if not binary or not os.path.exists(binary):
+        pytest.skip("VKFLOW_BIN (the built vkflow tool) is not set; ctest sets it")
+    camera_file = require_shared(f"data/fisheye/{calibration}")
+    sample = synthetic.generate(5, 1, synthetic.SceneConfig(height=150, width=200))
+    flow = sample["flow"].copy()
+    valid = np.ones(flow.shape[:2], bool)
+    valid[40:60, 50:120] = False  # a hole, so the mask rule is exercised
+    stored = flow.copy()
+    stored[~valid] = 1e10
+    cv2.imwrite(str(tmp_path / "a.png"), cv2.cvtColor(sample["img1"], cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(tmp_path / "b.png"), cv2.cvtColor(sample["img2"], cv2.COLOR_RGB2BGR))
+    flow_io.write_flo(tmp_path / "f.flo", stored)
+    out = tmp_path / "out"
+    subprocess.run([binary, "fisheye-convert", "--camera", str(camera_file), "--size", size, f"--pinhole-fov={fov}", str(tmp_path / "a.png"), str(tmp_path / "b.png"), str(tmp_path / "f.flo"), "-o", str(out)], check=True, capture_output=True)
+
+    width, height = (int(v) for v in size.split("x"))
+    camera = fisheye.load_camera(camera_file, width, height)
+    pinhole = fisheye.PinholeCamera.from_fov(200, 150, fov)
+    mine = fisheye.convert_pair(sample["img1"], sample["img2"], flow, valid, pinhole, camera)
+    theirs_flow = flow_io.read_flo(out / "flow.flo")
+    theirs_valid = cv2.imread(str(out / "valid.png"), cv2.IMREAD_GRAYSCALE) > 127
+    theirs_mask = cv2.imread(str(out / "mask.png"), cv2.IMREAD_GRAYSCALE) > 127
+    np.testing.assert_array_equal(theirs_mask, mine.mask)
+    # The weight > 0.5 rule can flip where the weight is 0.5 up to rounding: allow 0.1 %.
+    assert np.mean(theirs_valid != mine.valid) < 1e-3
+    both = theirs_valid & mine.valid
+    assert both.sum() > 0.2 * both.size
+    # Both in double; the .flo file stores float32 (|f| < 200 px: ≤ 1.5e-5 px of rounding).
+    assert np.abs(theirs_flow[both] - mine.flow[both]).max() < 3e-5
+    for name, img in (("img1.png", mine.img1), ("img2.png", mine.img2)):
+        theirs = cv2.cvtColor(cv2.imread(str(out / name)), cv2.COLOR_BGR2RGB).astype(int)
+        difference = np.abs(theirs - img.astype(int))
+        assert difference.max() <= 1 and np.mean(difference > 0) < 1e-3  # ±1 only at exact .5 ties

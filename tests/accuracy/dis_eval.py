@@ -1,0 +1,89 @@
+"""OpenCV's DIS optical flow (medium preset) on the datasets `vkflow eval` reads, averaged the
+same way, as the classical baseline next to the learned models.
+
+    /usr/bin/python3 tests/accuracy/dis_eval.py --dataset NAME ROOT [--dataset NAME ROOT ...]
+        [--json OUT.json] [--label LABEL]
+
+NAME: sintel-clean, sintel-final, middlebury, chairs, kitti15 (the readers of
+training/datasets.py). Sintel pools all valid pixels; KITTI averages per-image EPE and pools
+Fl-all; the others average per-image EPE — as `vkflow eval` does. DIS runs on 8-bit grey
+images (its only input), forward flow frame 1 → frame 2.
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import cv2
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, REPO)
+
+from training import datasets  # noqa: E402
+
+READERS = {
+    "sintel-clean": lambda root: datasets.MpiSintel(root, passes=["clean"]),
+    "sintel-final": lambda root: datasets.MpiSintel(root, passes=["final"]),
+    "middlebury": datasets.Middlebury,
+    "chairs": lambda root: datasets.FlyingChairs(root, split="all"),
+    "kitti15": datasets.Kitti2015,
+}
+POOLED = {"sintel-clean", "sintel-final"}
+
+
+def dis_flow(img1: np.ndarray, img2: np.ndarray) -> np.ndarray:
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+    grey1, grey2 = (cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) for img in (img1, img2))
+    return dis.calc(grey1, grey2, None)
+
+
+def evaluate(name: str, root: str) -> dict:
+    ds = READERS[name](root)
+    errors, outliers, per_sample = [], [], []
+    for index in range(len(ds)):
+        sample = ds.load(index)
+        start = time.time()
+        flow = dis_flow(sample["img1"], sample["img2"])
+        seconds = time.time() - start
+        gt, valid = sample["flow"], sample["valid"].astype(bool)
+        epe = np.hypot(*(flow - gt).transpose(2, 0, 1))[valid]
+        magnitude = np.hypot(gt[..., 0], gt[..., 1])[valid]
+        outlier = (epe > 3.0) & (epe > 0.05 * magnitude)
+        errors.append(epe)
+        outliers.append(outlier)
+        per_sample.append({"index": index, "epe": float(epe.mean()), "fl_all": float(outlier.mean()), "valid_pixels": int(valid.sum()), "seconds": round(seconds, 3)})
+    if not per_sample:
+        raise SystemExit(f"dis_eval: {name} at {root} has no samples")
+    if name in POOLED:
+        epe = float(np.concatenate(errors).mean())
+    else:
+        epe = float(np.mean([s["epe"] for s in per_sample]))
+    return {"dataset": name, "root": root, "epe": epe, "fl_all": float(np.concatenate(outliers).mean()), "samples": len(per_sample), "per_sample": per_sample}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--dataset", nargs=2, action="append", required=True, metavar=("NAME", "ROOT"))
+    parser.add_argument("--json")
+    parser.add_argument("--label", default="DIS medium")
+    args = parser.parse_args()
+    results = []
+    for name, root in args.dataset:
+        if name not in READERS:
+            print(f"dis_eval: unknown dataset {name!r}; expected one of {sorted(READERS)}", file=sys.stderr)
+            return 2
+        result = evaluate(name, root)
+        result["weights_label"] = args.label
+        results.append(result)
+        print(f"{args.label}  {name:13s} EPE {result['epe']:.3f}  Fl-all {100 * result['fl_all']:.2f} %  ({result['samples']} pairs)")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"results": results}, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
