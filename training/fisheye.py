@@ -270,3 +270,84 @@ def convert_pair(img1, img2, flow, valid, pinhole: PinholeCamera, camera, occlus
     if occlusion is not None:
         occ = np.asarray(occlusion, bool)[np.round(y).astype(np.int64), np.round(x).astype(np.int64)] & seen
     return ConvertedPair(sample_image(img1), sample_image(img2), out_flow, known, seen, occ)
+
+
+def rotation_matrix(yaw_deg: float, pitch_deg: float, roll_deg: float = 0.0) -> np.ndarray:
+    """Camera rotation: yaw about y (down), pitch about x (right), roll about z (forward)."""
+    a, b, c = (math.radians(v) for v in (yaw_deg, pitch_deg, roll_deg))
+    yaw = np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+    pitch = np.array([[1, 0, 0], [0, math.cos(b), -math.sin(b)], [0, math.sin(b), math.cos(b)]])
+    roll = np.array([[math.cos(c), -math.sin(c), 0], [math.sin(c), math.cos(c), 0], [0, 0, 1]])
+    return yaw @ pitch @ roll
+
+
+def _warp_rays(camera, rotation: np.ndarray, us: np.ndarray, vs: np.ndarray):
+    x, y, z, ok = camera.unproject(us, vs)
+    rx, ry, rz = np.einsum("ij,jhw->ihw", rotation, np.stack([x, y, z]))
+    pu, pv, ok2 = camera.project(rx, ry, rz)
+    return pu, pv, ok & ok2
+
+
+def rotated_view(img: np.ndarray, camera, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A second frame of a fisheye image as the same camera, turned by `rotation`, sees the
+    (distant) scene, and the exact flow frame 1 → frame 2: frame 2 at p shows frame 1 at
+    project(R·unproject(p)), so frame 1's pixel q moves to project(Rᵀ·unproject(q)).
+    Returns (frame 2, flow, valid); frame 2 is bilinear and black where it leaves frame 1."""
+    height, width = img.shape[:2]
+    if (width, height) != (camera.width, camera.height):
+        raise ValueError(f"image is {width}x{height}, the camera {camera.width}x{camera.height}")
+    us, vs = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    su, sv, seen = _warp_rays(camera, rotation, us, vs)
+    seen &= (su >= 0) & (su <= width - 1) & (sv >= 0) & (sv <= height - 1)
+    su, sv = np.where(seen, su, 0.0), np.where(seen, sv, 0.0)
+    acc = sum(w[..., None] * img[yy, xx].astype(np.float64) for yy, xx, w in _neighbours(su, sv, width, height))
+    frame2 = np.clip(np.floor(acc + 0.5), 0, 255).astype(np.uint8)
+    frame2[~seen] = 0
+    tu, tv, valid = _warp_rays(camera, rotation.T, us, vs)
+    valid &= (tu >= 0) & (tu <= width - 1) & (tv >= 0) & (tv <= height - 1)
+    flow = np.stack([np.where(valid, tu - us, 0.0), np.where(valid, tv - vs, 0.0)], axis=-1).astype(np.float32)
+    return frame2, flow, valid
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import sys
+
+    import cv2
+
+    from . import flow_io
+
+    parser = argparse.ArgumentParser(prog="python3 -m training.fisheye", description="Makes a fisheye pair with exact flow from one fisheye image by turning the camera (rotated_view).")
+    parser.add_argument("image")
+    parser.add_argument("--camera", required=True, help="calibration JSON of the image's camera")
+    parser.add_argument("--yaw", type=float, default=2.0, help="degrees")
+    parser.add_argument("--pitch", type=float, default=1.0, help="degrees")
+    parser.add_argument("--roll", type=float, default=0.0, help="degrees")
+    parser.add_argument("-o", "--out", required=True, help="output folder: frame_1.png, frame_2.png, flow.flo")
+    args = parser.parse_args(argv)
+    img = cv2.imread(args.image, cv2.IMREAD_COLOR)
+    if img is None:
+        print(f"fisheye: error: cannot read image {args.image}", file=sys.stderr)
+        return 2
+    try:
+        camera = load_camera(args.camera)
+        if (img.shape[1], img.shape[0]) != (camera.width, camera.height):
+            camera = camera.resized(img.shape[1], img.shape[0])
+        frame2, flow, valid = rotated_view(img, camera, rotation_matrix(args.yaw, args.pitch, args.roll))
+    except (OSError, ValueError, KeyError) as err:
+        print(f"fisheye: error: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out / "frame_1.png"), img)
+    cv2.imwrite(str(out / "frame_2.png"), frame2)
+    flow[~valid] = 1e10
+    flow_io.write_flo(out / "flow.flo", flow)
+    print(f"fisheye: wrote {out}/frame_1.png, frame_2.png, flow.flo ({valid.mean():.1%} of pixels with flow)")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -100,16 +100,9 @@ def test_zero_flow_stays_zero():
     assert np.abs(out.flow).max() < 1e-9
 
 
-def rotation(yaw_deg, pitch_deg):
-    a, b = math.radians(yaw_deg), math.radians(pitch_deg)
-    yaw = np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
-    pitch = np.array([[1, 0, 0], [0, math.cos(b), -math.sin(b)], [0, math.sin(b), math.cos(b)]])
-    return yaw @ pitch
-
-
 def test_camera_rotation_gives_the_analytic_fisheye_flow():
     pinhole, camera, img = small_setup()
-    r = rotation(3.0, -2.0)
+    r = fisheye.rotation_matrix(3.0, -2.0)
     ys, xs = np.mgrid[0 : pinhole.height, 0 : pinhole.width].astype(np.float64)
     rays = np.stack([(xs - pinhole.cx) / pinhole.fx, (ys - pinhole.cy) / pinhole.fy, np.ones_like(xs)])
     moved = np.einsum("ij,jhw->ihw", r, rays)
@@ -209,3 +202,21 @@ def test_python_twin_matches_vkflow_fisheye_convert(tmp_path, calibration, size,
         theirs = cv2.cvtColor(cv2.imread(str(out / name)), cv2.COLOR_BGR2RGB).astype(int)
         difference = np.abs(theirs - img.astype(int))
         assert difference.max() <= 1 and np.mean(difference > 0) < 1e-3  # ±1 only at exact .5 ties
+
+
+def test_rotated_view_has_exact_flow():
+    camera = fisheye.default_camera(96, 128)
+    rng = np.random.default_rng(1)
+    img = cv2.GaussianBlur((rng.random((96, 128, 3)) * 255).astype(np.float32), (0, 0), 3).astype(np.uint8)
+    same, zero, valid = fisheye.rotated_view(img, camera, np.eye(3))
+    assert valid.mean() > 0.6
+    assert np.abs(zero).max() < 1e-9
+    np.testing.assert_array_equal(same[valid], img[valid])
+    frame2, flow, valid = fisheye.rotated_view(img, camera, fisheye.rotation_matrix(4.0, -2.0, 1.0))
+    xs, ys = np.meshgrid(np.arange(128, dtype=np.float32), np.arange(96, dtype=np.float32))
+    warped = cv2.remap(frame2.astype(np.float32), xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR)
+    keep = valid & cv2.erode((frame2.sum(axis=2) > 0).astype(np.uint8), np.ones((3, 3)))[np.clip(np.round(ys + flow[..., 1]).astype(int), 0, 95), np.clip(np.round(xs + flow[..., 0]).astype(int), 0, 127)].astype(bool)
+    error = np.abs(warped - img).mean(axis=2)[keep].mean()
+    unmoved = np.abs(frame2.astype(np.float32) - img).mean(axis=2)[keep].mean()
+    # Two bilinear resamplings of a smooth (σ = 3 px) 8-bit image: well under a level.
+    assert error < 0.6 and unmoved > 4 * error, (error, unmoved)
