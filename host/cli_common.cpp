@@ -52,6 +52,7 @@ std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
   EngineOptions options;
   options.device = request.device;
   options.validation = request.validation;
+  options.device_memory_budget = request.memory_budget_bytes;
   options.expected_architecture = request.architecture;
   auto engine = Engine::create(request.weights, options);
   if (engine.ok()) return std::move(engine).value();

@@ -34,6 +34,7 @@ struct EngineRequest {
   std::optional<Architecture> architecture;
   std::string device;
   bool validation = false;
+  uint64_t memory_budget_bytes = 0;  // 0 = the device's own limit
 };
 std::shared_ptr<Engine> open_engine(const EngineRequest& request);
 

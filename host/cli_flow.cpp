@@ -17,13 +17,13 @@ namespace fs = std::filesystem;
 namespace {
 
 const OptionSpec kFlowOptions[] = {
-    {"--output", OptionKind::kValue, "-o"},  {"--kitti-png", OptionKind::kValue, ""},
-    {"--viz", OptionKind::kValue, ""},       {"--figure", OptionKind::kValue, ""},
-    {"--weights", OptionKind::kValue, ""},   {"--model", OptionKind::kValue, ""},
-    {"--iters", OptionKind::kValue, ""},     {"--corr", OptionKind::kValue, ""},
-    {"--kitti", OptionKind::kFlag, ""},      {"--device", OptionKind::kValue, ""},
-    {"--timing", OptionKind::kFlag, ""},     {"--warmup", OptionKind::kFlag, ""},
-    {"--validation", OptionKind::kFlag, ""},
+    {"--output", OptionKind::kValue, "-o"},      {"--kitti-png", OptionKind::kValue, ""},
+    {"--viz", OptionKind::kValue, ""},           {"--figure", OptionKind::kValue, ""},
+    {"--weights", OptionKind::kValue, ""},       {"--model", OptionKind::kValue, ""},
+    {"--iters", OptionKind::kValue, ""},         {"--corr", OptionKind::kValue, ""},
+    {"--kitti", OptionKind::kFlag, ""},          {"--device", OptionKind::kValue, ""},
+    {"--timing", OptionKind::kFlag, ""},         {"--warmup", OptionKind::kFlag, ""},
+    {"--memory-budget", OptionKind::kValue, ""}, {"--validation", OptionKind::kFlag, ""},
 };
 
 constexpr std::string_view kModels[] = {"large", "small"};
@@ -94,6 +94,8 @@ int run_flow(std::span<const std::string> arg_list) {
     request.architecture = parse_architecture(*model);
   request.device = args.value("--device").value_or("");
   request.validation = args.has("--validation");
+  if (const auto mib = args.integer("--memory-budget", 1, 1 << 20))
+    request.memory_budget_bytes = uint64_t(*mib) << 20;
 
   // Inputs first: a bad image should not wait for the device.
   const fs::path path1 = args.positionals[0], path2 = args.positionals[1];

@@ -48,6 +48,9 @@ options:
                         $VKFLOW_DEVICE overrides)
   --timing              print per-stage GPU milliseconds and the total
   --warmup              run once before the timed run (pipeline compilation excluded)
+  --memory-budget MIB   refuse device allocations past MIB mebibytes in all (weights
+                        included): an error naming the budget instead of exhausting the
+                        device
   --validation          enable the Vulkan validation layer
 )";
 

@@ -207,6 +207,23 @@ TEST_F(CliTest, VolumeTooLargeForTheDeviceSuggestsOnTheFly) {
   expect_failure(r, 1, {"--corr onthefly"});
 }
 
+TEST_F(CliTest, MemoryBudgetIsEnforcedAndNamed) {
+  const std::string a = noise_png("a.png", 128, 160).string();
+  const std::vector<std::string> base = {
+      "flow",    a,  a, "-o", path("x.flo").string(), "--weights", small_weights().string(),
+      "--iters", "1"};
+  auto with = [&](const std::string& mib) {
+    auto args = base;
+    args.insert(args.end(), {"--memory-budget", mib});
+    return run(args);
+  };
+  // RAFT-small's weights alone take ~4 MiB as F32 on the device: 1 MiB cannot hold them.
+  expect_failure(with("1"), 1, {"memory budget"});
+  const CliRun fits = with("256");
+  EXPECT_EQ(fits.status, 0) << fits.err;
+  expect_failure(with("0"), 2, {"--memory-budget"});
+}
+
 TEST_F(CliTest, UnknownDeviceIsAnError) {
   const std::string a = noise_png("a.png", 128, 128).string();
   expect_failure(
