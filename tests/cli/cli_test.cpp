@@ -13,6 +13,7 @@
 
 #include "raft/safetensors.hpp"
 #include "support/test_support.hpp"
+#include "tool_runner.hpp"
 #include "vkflow/io/flow_io.hpp"
 #include "vkflow/io/image_io.hpp"
 
@@ -21,23 +22,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CliRun {
-  int status = -1;  // exit status; -1 when killed by a signal (a crash)
-  std::string out, err;
-};
-
-std::string quoted(const std::string& s) {
-  std::string q = "'";
-  for (const char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
-std::string slurp(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
+using CliRun = testing::ToolResult;
+using testing::file_text;
+using testing::shell_quoted;
 
 fs::path golden_dir() {
   return testing::binary_dir() / "golden";
@@ -46,31 +33,8 @@ fs::path small_weights() {
   return golden_dir() / "raft_small_weights.safetensors";
 }
 
-class CliTest : public ::testing::Test {
+class CliTest : public testing::ToolTest {
  protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = testing::binary_dir() / "test_outputs" / "cli" / info->name();
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-
-  fs::path path(const std::string& name) const { return dir_ / name; }
-
-  // Runs the tool with `args` (each quoted); `env` is prepended verbatim (e.g. "env -u X").
-  CliRun run(const std::vector<std::string>& args, const std::string& env = "") const {
-    std::string cmd = env + " " + quoted(VKFLOW_CLI);
-    for (const auto& a : args) cmd.append(" ").append(quoted(a));
-    cmd.append(" >").append(quoted(path("stdout.txt").string()));
-    cmd.append(" 2>").append(quoted(path("stderr.txt").string()));
-    const int raw = std::system(cmd.c_str());
-    CliRun r;
-    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-    r.out = slurp(path("stdout.txt"));
-    r.err = slurp(path("stderr.txt"));
-    return r;
-  }
-
   // A noise image (every pixel different, so RAFT has something to match).
   fs::path noise_png(const std::string& name, int width, int height, uint32_t seed = 1) const {
     host::Image image = host::make_image(width, height);
@@ -79,16 +43,7 @@ class CliTest : public ::testing::Test {
     EXPECT_TRUE(host::write_png(path(name), image).ok());
     return path(name);
   }
-
-  fs::path dir_;
 };
-
-// Expects a failure with `status`, a message on stderr containing every piece, and no crash.
-void expect_failure(const CliRun& r, int status, const std::vector<std::string>& pieces) {
-  EXPECT_EQ(r.status, status) << "stderr: " << r.err;
-  for (const auto& piece : pieces)
-    EXPECT_NE(r.err.find(piece), std::string::npos) << "'" << piece << "' not in: " << r.err;
-}
 
 TEST_F(CliTest, VersionAndHelp) {
   const CliRun version = run({"--version"});
@@ -169,7 +124,7 @@ TEST_F(CliTest, BadWeightsAreReported) {
       {"cannot use weights", "garbage.safetensors"});
 
   // The first half of a valid file: the data section is cut short.
-  const std::string whole = slurp(small_weights());
+  const std::string whole = file_text(small_weights());
   std::ofstream(path("truncated.safetensors"), std::ios::binary)
       << whole.substr(0, whole.size() / 2);
   expect_failure(
@@ -194,7 +149,7 @@ TEST_F(CliTest, MissingDefaultWeightsExplainTheConversion) {
                  {"no default model", "python3 -m weights.convert", "--weights"});
   // $VKFLOW_WEIGHTS is used when set, and named when it is wrong.
   expect_failure(run({"flow", a, a, "-o", "x.flo"},
-                     "env VKFLOW_WEIGHTS=" + quoted(path("nope.safetensors").string())),
+                     "env VKFLOW_WEIGHTS=" + shell_quoted(path("nope.safetensors").string())),
                  1, {"nope.safetensors"});
 }
 
@@ -324,7 +279,7 @@ TEST_F(CliTest, GoldenRecordThenCheckAndTamperedRecordingsFail) {
 
   // A different weights file is refused before anything runs.
   const fs::path weights = fs::path(dir) / "weights.safetensors";
-  std::string bytes = slurp(weights);
+  std::string bytes = file_text(weights);
   bytes[bytes.size() - 5] ^= 0x40;
   std::ofstream(weights, std::ios::binary | std::ios::trunc) << bytes;
   expect_failure(run({"golden", "check", dir}), 1, {"checksum"});
@@ -341,7 +296,7 @@ TEST_F(CliTest, GoldenRecordOfGivenInputsChecksWithOnTheFlyCorrelation) {
   const CliRun record = run({"golden", "record", dir, "--weights", small_weights().string(),
                              "--inputs", a, b, "--iters", "2", "--corr", "onthefly"});
   ASSERT_EQ(record.status, 0) << record.err;
-  const std::string manifest = slurp(fs::path(dir) / "manifest.json");
+  const std::string manifest = file_text(fs::path(dir) / "manifest.json");
   EXPECT_NE(manifest.find("\"onthefly\""), std::string::npos) << manifest;
   EXPECT_NE(manifest.find("\"a.png\""), std::string::npos) << manifest;
   const CliRun check = run({"golden", "check", dir});

@@ -47,8 +47,9 @@ class ToolTest : public ::testing::Test {
 
   std::filesystem::path path(const std::string& name) const { return dir_ / name; }
 
-  ToolResult run(const std::vector<std::string>& args) const {
-    std::string cmd = shell_quoted(VKFLOW_CLI);
+  // `env` is prepended verbatim (e.g. "env -u VKFLOW_WEIGHTS").
+  ToolResult run(const std::vector<std::string>& args, const std::string& env = "") const {
+    std::string cmd = env + " " + shell_quoted(VKFLOW_CLI);
     for (const auto& a : args) cmd.append(" ").append(shell_quoted(a));
     cmd += " >" + shell_quoted(path("stdout.txt").string()) + " 2>" +
            shell_quoted(path("stderr.txt").string());

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "support/test_support.hpp"
+#include "tool_runner.hpp"
 #include "vkflow/io/datasets.hpp"
 #include "vkflow/io/flow_io.hpp"
 #include "vkflow/io/metrics.hpp"
@@ -23,50 +24,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct ToolRun {
-  int status = -1;  // -1 when killed by a signal
-  std::string out, err;
-};
-
-std::string slurp(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
+using ToolRun = testing::ToolResult;
+using testing::file_text;
 
 std::string quoted(const std::string& s) {
-  std::string q = "'";
-  for (const char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
+  return testing::shell_quoted(s);
 }
 
-class VideoEvalTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = testing::binary_dir() / "test_outputs" / "cli_video_eval" / info->name();
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-
-  fs::path path(const std::string& name) const { return dir_ / name; }
-
-  // stderr is a file here, so the tools write plain log lines, not a progress bar.
-  ToolRun run(const std::vector<std::string>& args) const {
-    std::string cmd = quoted(VKFLOW_CLI);
-    for (const auto& a : args) cmd.append(" ").append(quoted(a));
-    cmd += " >" + quoted(path("stdout.txt").string()) + " 2>" + quoted(path("stderr.txt").string());
-    const int raw = std::system(cmd.c_str());
-    ToolRun r;
-    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-    r.out = slurp(path("stdout.txt"));
-    r.err = slurp(path("stderr.txt"));
-    return r;
-  }
-
-  fs::path dir_;
-};
+class VideoEvalTest : public testing::ToolTest {};
 
 fs::path golden_weights() {
   return testing::binary_dir() / "golden/raft_small_weights.safetensors";
@@ -143,7 +108,7 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
     const std::string cmd = "/usr/bin/script -qc " + quoted(inner) + " /dev/null >" +
                             quoted(path("tty.txt").string()) + " 2>&1";
     ASSERT_EQ(std::system(cmd.c_str()), 0);
-    const std::string shown = slurp(path("tty.txt"));
+    const std::string shown = file_text(path("tty.txt"));
     EXPECT_NE(shown.find("3/3 pairs"), std::string::npos) << shown;
     EXPECT_NE(shown.find("frames/s  ETA"), std::string::npos) << shown;
     EXPECT_EQ(shown.find("pair 1/3 "), std::string::npos) << "no log lines on a terminal";
@@ -252,7 +217,7 @@ TEST_F(VideoEvalTest, EvalMatchesFlowPlusMetrics) {
   EXPECT_NE(r.err.find("[2/2]"), std::string::npos) << "progress over pairs: " << r.err;
 
   // CSV: header, then one line per (weights, dataset).
-  std::istringstream csv(slurp(path("t.csv")));
+  std::istringstream csv(file_text(path("t.csv")));
   std::string line;
   std::getline(csv, line);
   EXPECT_EQ(line, "weights,dataset,samples,epe,px1,px3,px5,fl_all");
@@ -267,7 +232,7 @@ TEST_F(VideoEvalTest, EvalMatchesFlowPlusMetrics) {
     epe_by_dataset[cells[1]] = std::stod(cells[3]);
   }
   ASSERT_EQ(epe_by_dataset.size(), 2u);
-  const auto json = nlohmann::json::parse(slurp(path("t.json")));
+  const auto json = nlohmann::json::parse(file_text(path("t.json")));
   ASSERT_EQ(json["results"].size(), 2u);
   EXPECT_EQ(json["results"][1]["per_sample"][0]["name"], "Venus");
 
