@@ -170,7 +170,10 @@ class EncoderRecorder {
            std::to_string(w);
   }
 
-  DeviceTensor& run(const Encoder& e, const DeviceTensor& image, const std::string& prefix) {
+  // `output` names the result; the temporaries are named by `prefix`, so two runs of one
+  // encoder (one image each) share them.
+  DeviceTensor& run(const Encoder& e, const DeviceTensor& image, const std::string& prefix,
+                    const std::string& output) {
     const DeviceTensor* x = &conv_norm(e, e.stem, image, prefix + ".stem", true);
     for (size_t b = 0; b < e.blocks.size(); ++b) {
       const ResidualBlock& block = e.blocks[b];
@@ -190,7 +193,7 @@ class EncoderRecorder {
       add_relu(ctx_, seq_, *skip, *y, out);
       x = &out;
     }
-    DeviceTensor& out = tensor_(prefix + ".out", x->n, e.output.out_c, x->h, x->w);
+    DeviceTensor& out = tensor_(output, x->n, e.output.out_c, x->h, x->w);
     conv2d(ctx_, seq_, e.output, {all_of(*x)}, all_of(out));
     return out;
   }
@@ -227,23 +230,26 @@ void Estimator::record(const RecordKey& key, CorrMode mode) {
     for (const auto* link : {&ws.image_bytes[0], &ws.image_bytes[1]}) copy_in(seq, *link);
   for (const auto* link : {&ws.init_coords, &ws.init_flow}) copy_in(seq, *link);
 
-  // Feature encoder on both images as one batch; context encoder on image 1.
+  // The feature encoder runs once per image rather than on a batch of two: the two runs share
+  // their temporaries, which halves the encoder's memory and keeps every buffer under the
+  // binding limit at full HD fisheye sizes (RAFT-large's stem output at 1280×966 is 151 MiB
+  // for two images, past lavapipe's 128 MiB). The context encoder runs on image 1.
   seq.begin_label("encoders");
-  DeviceTensor& images = tensor("images", 2, 3, ws.padded_h, ws.padded_w);
-  DeviceTensor& image1 = tensor("image1", 1, 3, ws.padded_h, ws.padded_w);
+  std::array<DeviceTensor*, 2> images{};
   for (int i = 0; i < 2; ++i) {
+    images[i] = &tensor("image" + std::to_string(i + 1), 1, 3, ws.padded_h, ws.padded_w);
     ImageUpload up{&ws.image_bytes[i].device.buffer,
                    uint32_t(ws.height),
                    uint32_t(ws.width),
                    uint32_t(ws.width * 3),
                    0,
                    key.device_source && key.bgr[i]};
-    prepare_image(ctx, seq, up, ws.pad, images, i);
-    if (i == 0) prepare_image(ctx, seq, up, ws.pad, image1, 0);
+    prepare_image(ctx, seq, up, ws.pad, *images[i], 0);
   }
   EncoderRecorder encoders(ctx, seq, tensor);
-  DeviceTensor& fmaps = encoders.run(model_->feature_encoder(), images, "fnet");
-  DeviceTensor& ctx_out = encoders.run(model_->context_encoder(), image1, "cnet");
+  DeviceTensor& fmap1 = encoders.run(model_->feature_encoder(), *images[0], "fnet", "fmap1");
+  DeviceTensor& fmap2 = encoders.run(model_->feature_encoder(), *images[1], "fnet", "fmap2");
+  DeviceTensor& ctx_out = encoders.run(model_->context_encoder(), *images[0], "cnet", "cnet.out");
   seq.end_label();
 
   // hidden = tanh(first hidden_dim channels), context = relu(the rest).
@@ -252,14 +258,9 @@ void Estimator::record(const RecordKey& key, CorrMode mode) {
   tanh_of(ctx, seq, {&ctx_out, 0}, {&hidden, 0}, cfg.hidden_dim * plane8);
   relu_of(ctx, seq, {&ctx_out, cfg.hidden_dim * plane8}, {&context, 0}, cfg.context_dim * plane8);
 
-  // Correlation: split the feature batch, then the volume pyramid or the pooled fmap2.
+  // Correlation: the volume pyramid, or the pooled fmap2 for on-the-fly lookups.
   seq.begin_label("correlation");
   const int fdim = cfg.feature_dim;
-  DeviceTensor& fmap1 = tensor("fmap1", 1, fdim, h8, w8);
-  DeviceTensor& fmap2 = tensor("fmap2", 1, fdim, h8, w8);
-  const uint64_t fbytes = uint64_t(fdim) * plane8 * sizeof(float);
-  seq.copy(fmaps.buffer, fmap1.buffer, fbytes, 0, 0);
-  seq.copy(fmaps.buffer, fmap2.buffer, fbytes, fbytes, 0);
   std::array<const DeviceTensor*, 4> pyramid{};
   if (mode == CorrMode::kVolume) {
     DeviceTensor* level = &tensor("corr0", int(plane8), 1, h8, w8);

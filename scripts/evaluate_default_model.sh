@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The accuracy table of weights/README.md: the default model, optionally the official
-# RAFT-small, and OpenCV's DIS (medium) on the real pairs of the shared data and on generated
+# RAFT-small, OpenCV's DIS (medium) and zero flow on the real pairs of the shared data and on generated
 # fisheye and low-light test sets, all measured in this one run.
 #
 #   scripts/evaluate_default_model.sh [OUTDIR] [EXTRA_WEIGHTS ...]
@@ -35,12 +35,17 @@ done
 
 dis_args=()
 for i in "${!real[@]}"; do dis_args+=(--dataset "${real[$i]}" "${roots[$i]}"); done
-"$py" tests/accuracy/dis_eval.py "${dis_args[@]}" --json "$out/dis_real.json"
-for variant in fisheye lowlight; do
-  "$py" tests/accuracy/dis_eval.py --dataset chairs "$out/$variant" --json "$out/dis_$variant.json"
+for baseline in dis zero; do
+  flag=$([ $baseline = zero ] && echo --zero || true)
+  "$py" tests/accuracy/dis_eval.py "${dis_args[@]}" $flag --json "$out/${baseline}_real.json"
+  for variant in fisheye lowlight; do
+    "$py" tests/accuracy/dis_eval.py --dataset chairs "$out/$variant" $flag --json "$out/${baseline}_$variant.json"
+  done
 done
 
-"$py" tests/accuracy/accuracy_table.py "$out/real.json" "$out/dis_real.json" \
+"$py" tests/accuracy/accuracy_table.py "$out/real.json" "$out/dis_real.json" "$out/zero_real.json" \
   "fisheye (generated)=$out/fisheye.json" "fisheye (generated)=$out/dis_fisheye.json" \
-  "low-light (generated)=$out/lowlight.json" "low-light (generated)=$out/dis_lowlight.json" |
+  "fisheye (generated)=$out/zero_fisheye.json" \
+  "low-light (generated)=$out/lowlight.json" "low-light (generated)=$out/dis_lowlight.json" \
+  "low-light (generated)=$out/zero_lowlight.json" |
   tee "$out/table.md"

@@ -6,7 +6,7 @@
 # For each camera image (WoodScape front, SynWoodScape front and left) a second frame is made
 # by turning the camera 2 deg in yaw and 1 deg in pitch (training.fisheye: exact flow), then
 # every weights file estimates the flow at full resolution with on-the-fly correlation inside
-# a 1 GiB device-memory budget (--memory-budget 1024), writing the flow, a 2x2 figure and the
+# a 1.5 GiB device-memory budget (--memory-budget 1536; RAFT-small peaks at 1.2 GiB), writing the
 # EPE against the exact flow. OUTDIR defaults to build/fisheye_native.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
@@ -31,7 +31,7 @@ for entry in "${cameras[@]}"; do
   for weights in "$@"; do
     label=$(basename "${weights%.safetensors}")
     "$vkflow" flow "$pair/frame_1.png" "$pair/frame_2.png" --weights "$weights" --iters 12 \
-      --corr onthefly --memory-budget 1024 -o "$pair/$label.flo" --figure "$pair/${label}_figure.png" \
+      --corr onthefly --memory-budget 1536 -o "$pair/$label.flo" --figure "$pair/${label}_figure.png" \
       --timing | tail -1
     "$py" - "$pair/flow.flo" "$pair/$label.flo" "$name" "$label" <<'PY'
 import sys

@@ -1,8 +1,9 @@
 """OpenCV's DIS optical flow (medium preset) on the datasets `vkflow eval` reads, averaged the
-same way, as the classical baseline next to the learned models.
+same way, as the classical baseline next to the learned models (``--zero``: the zero-flow
+baseline instead, the EPE of doing nothing).
 
     /usr/bin/python3 tests/accuracy/dis_eval.py --dataset NAME ROOT [--dataset NAME ROOT ...]
-        [--json OUT.json] [--label LABEL]
+        [--json OUT.json] [--label LABEL] [--zero]
 
 NAME: sintel-clean, sintel-final, middlebury, chairs, kitti15 (the readers of
 training/datasets.py). Sintel pools all valid pixels; KITTI averages per-image EPE and pools
@@ -40,13 +41,14 @@ def dis_flow(img1: np.ndarray, img2: np.ndarray) -> np.ndarray:
     return dis.calc(grey1, grey2, None)
 
 
-def evaluate(name: str, root: str) -> dict:
+def evaluate(name: str, root: str, method=None) -> dict:
+    method = method or dis_flow
     ds = READERS[name](root)
     errors, outliers, per_sample = [], [], []
     for index in range(len(ds)):
         sample = ds.load(index)
         start = time.time()
-        flow = dis_flow(sample["img1"], sample["img2"])
+        flow = method(sample["img1"], sample["img2"])
         seconds = time.time() - start
         gt, valid = sample["flow"], sample["valid"].astype(bool)
         epe = np.hypot(*(flow - gt).transpose(2, 0, 1))[valid]
@@ -68,17 +70,20 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", nargs=2, action="append", required=True, metavar=("NAME", "ROOT"))
     parser.add_argument("--json")
-    parser.add_argument("--label", default="DIS medium")
+    parser.add_argument("--label")
+    parser.add_argument("--zero", action="store_true", help="evaluate zero flow instead of DIS")
     args = parser.parse_args()
+    label = args.label or ("zero flow" if args.zero else "DIS medium")
+    method = (lambda img1, img2: np.zeros(img1.shape[:2] + (2,), np.float32)) if args.zero else dis_flow
     results = []
     for name, root in args.dataset:
         if name not in READERS:
             print(f"dis_eval: unknown dataset {name!r}; expected one of {sorted(READERS)}", file=sys.stderr)
             return 2
-        result = evaluate(name, root)
-        result["weights_label"] = args.label
+        result = evaluate(name, root, method)
+        result["weights_label"] = label
         results.append(result)
-        print(f"{args.label}  {name:13s} EPE {result['epe']:.3f}  Fl-all {100 * result['fl_all']:.2f} %  ({result['samples']} pairs)")
+        print(f"{label}  {name:13s} EPE {result['epe']:.3f}  Fl-all {100 * result['fl_all']:.2f} %  ({result['samples']} pairs)")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"results": results}, f, indent=2)
