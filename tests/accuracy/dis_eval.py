@@ -19,11 +19,12 @@ import time
 
 import cv2
 import numpy as np
+import torch
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, REPO)
 
-from training import datasets  # noqa: E402
+from training import datasets, losses  # noqa: E402
 
 READERS = {
     "sintel-clean": lambda root: datasets.MpiSintel(root, passes=["clean"]),
@@ -44,26 +45,28 @@ def dis_flow(img1: np.ndarray, img2: np.ndarray) -> np.ndarray:
 def evaluate(name: str, root: str, method=None) -> dict:
     method = method or dis_flow
     ds = READERS[name](root)
-    errors, outliers, per_sample = [], [], []
+    per_sample = []
     for index in range(len(ds)):
         sample = ds.load(index)
         start = time.time()
         flow = method(sample["img1"], sample["img2"])
         seconds = time.time() - start
-        gt, valid = sample["flow"], sample["valid"].astype(bool)
-        epe = np.hypot(*(flow - gt).transpose(2, 0, 1))[valid]
-        magnitude = np.hypot(gt[..., 0], gt[..., 1])[valid]
-        outlier = (epe > 3.0) & (epe > 0.05 * magnitude)
-        errors.append(epe)
-        outliers.append(outlier)
-        per_sample.append({"index": index, "epe": float(epe.mean()), "fl_all": float(outlier.mean()), "valid_pixels": int(valid.sum()), "seconds": round(seconds, 3)})
+
+        def tensor(a):
+            return torch.from_numpy(np.ascontiguousarray(a, np.float32)).permute(2, 0, 1)[None]
+
+        valid = torch.from_numpy(sample["valid"].astype(np.float32))[None]
+        metrics = losses.flow_metrics(tensor(flow), tensor(sample["flow"]), valid)
+        per_sample.append({"index": index, "epe": metrics["epe"], "fl_all": metrics["fl_all"], "valid_pixels": metrics["pixels"], "seconds": round(seconds, 3)})
     if not per_sample:
         raise SystemExit(f"dis_eval: {name} at {root} has no samples")
-    if name in POOLED:
-        epe = float(np.concatenate(errors).mean())
-    else:
-        epe = float(np.mean([s["epe"] for s in per_sample]))
-    return {"dataset": name, "root": root, "epe": epe, "fl_all": float(np.concatenate(outliers).mean()), "samples": len(per_sample), "per_sample": per_sample}
+    pixels = np.array([s["valid_pixels"] for s in per_sample], np.float64)
+
+    def pooled(key):
+        return float(np.dot([s[key] for s in per_sample], pixels) / pixels.sum())
+
+    epe = pooled("epe") if name in POOLED else float(np.mean([s["epe"] for s in per_sample]))
+    return {"dataset": name, "root": root, "epe": epe, "fl_all": pooled("fl_all"), "samples": len(per_sample), "per_sample": per_sample}
 
 
 def main() -> int:
