@@ -111,7 +111,8 @@ one row per weights file, per dataset the EPE (KITTI: also Fl-all, in %).
 
 datasets: sintel-clean, sintel-final, kitti15 (flow_occ), kitti15-noc, chairs (all samples;
   chairs-val / chairs-train with FlyingChairs_train_val.txt), things-clean, things-final,
-  hd1k, synwoodscape, middlebury. One --root per dataset, or one for all.
+  hd1k, synwoodscape, middlebury, fisheye-converted (the output of `vkflow fisheye-convert`).
+  One --root per dataset, or one for all.
 averaging: sintel pools all valid pixels of the set; kitti15 averages per-image EPE and
   pools Fl-all over valid pixels; the others average per-image EPE.
 

@@ -310,10 +310,35 @@ Result<std::vector<FlowSample>> middlebury_samples(const fs::path& root) {
   });
 }
 
+Result<std::vector<FlowSample>> converted_samples(const fs::path& root) {
+  return capture([&] {
+    require_dir(root, "fisheye-converted set");
+    std::vector<FlowSample> samples;
+    std::error_code ec;
+    const auto add = [&](const fs::path& dir) {
+      if (!path_exists(dir / "img1.png") || !path_exists(dir / "img2.png") ||
+          !path_exists(dir / "flow.flo"))
+        return;
+      FlowSample s;
+      s.name = dir == root ? dir.filename().string() : fs::relative(dir, root, ec).generic_string();
+      s.image1 = dir / "img1.png";
+      s.image2 = dir / "img2.png";
+      s.flow = dir / "flow.flo";
+      s.valid_mask = if_exists(dir / "valid.png");
+      samples.push_back(std::move(s));
+    };
+    add(root);
+    for (const auto& entry : fs::recursive_directory_iterator(root, ec))
+      if (entry.is_directory(ec)) add(entry.path());
+    return sorted_nonempty(std::move(samples), "fisheye-converted set", root);
+  });
+}
+
 const std::vector<std::string>& dataset_names() {
   static const std::vector<std::string> kNames = {
-      "sintel-clean", "sintel-final", "kitti15",      "kitti15-noc", "chairs",       "chairs-train",
-      "chairs-val",   "things-clean", "things-final", "hd1k",        "synwoodscape", "middlebury"};
+      "sintel-clean", "sintel-final", "kitti15",          "kitti15-noc",  "chairs",
+      "chairs-train", "chairs-val",   "things-clean",     "things-final", "hd1k",
+      "synwoodscape", "middlebury",   "fisheye-converted"};
   return kNames;
 }
 
@@ -333,6 +358,7 @@ Result<std::vector<FlowSample>> dataset_samples(const std::string& name, const f
   if (name == "hd1k") return hd1k_samples(root);
   if (name == "synwoodscape") return synwoodscape_samples(root, true);
   if (name == "middlebury") return middlebury_samples(root);
+  if (name == "fisheye-converted") return converted_samples(root);
   std::string known;
   for (const auto& n : dataset_names()) known += (known.empty() ? "" : ", ") + n;
   return Error{ErrorCode::kInvalidArgument,

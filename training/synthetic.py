@@ -453,18 +453,28 @@ def degrade_lowlight(img1: np.ndarray, img2: np.ndarray, seed: int, index: int) 
 
 class SyntheticFlow(FlowDataset):
     """The generator as a training set: sample i is scene (seed, i) of `variant`. `count`
-    only bounds the indices the mixture draws from."""
+    only bounds the indices the mixture draws from. `cameras` (fisheye variant): calibration
+    files (``fisheye.load_camera``), resized to `size`; scene i is seen by camera i mod their
+    number. Without them every scene uses ``fisheye.default_camera``."""
 
-    def __init__(self, root=None, count: int = 1_000_000, size: tuple[int, int] = (384, 512), variant: str = "pinhole", scene_seed: int = 0, scene: dict | None = None, transform=None, seed: int = 0):
+    def __init__(self, root=None, count: int = 1_000_000, size: tuple[int, int] = (384, 512), variant: str = "pinhole", scene_seed: int = 0, scene: dict | None = None, cameras: list[str] | None = None, transform=None, seed: int = 0):
         super().__init__(transform, seed)
         if variant not in VARIANTS:
             raise ValueError(f"unknown variant {variant!r}; expected one of {VARIANTS}")
         self.variant, self.scene_seed = variant, scene_seed
         self.cfg = SceneConfig(**{**(scene or {}), "height": int(size[0]), "width": int(size[1])})
         self.entries = [None] * int(count)  # type: ignore[list-item]
+        self.cameras = []
+        if cameras:
+            if variant != "fisheye":
+                raise ValueError("cameras apply to the fisheye variant only")
+            from . import fisheye
+
+            self.cameras = [fisheye.load_camera(path, self.cfg.width, self.cfg.height) for path in cameras]
 
     def load(self, index: int) -> FlowSample:
-        return generate(self.scene_seed, index, self.cfg, self.variant)
+        camera = self.cameras[index % len(self.cameras)] if self.cameras else None
+        return generate(self.scene_seed, index, self.cfg, self.variant, fisheye_camera=camera)
 
 
 DATASETS["synthetic"] = SyntheticFlow

@@ -241,6 +241,31 @@ TEST(Datasets, MiddleburyOfficialAndFlatLayouts) {
             static_cast<long>(gt->valid.size()));
 }
 
+TEST(Datasets, FisheyeConvertedSetsAreFoldersWithTheirValidMask) {
+  ScratchDir dir;
+  for (const char* sample : {"clean/alley_1/frame_0002", "clean/alley_1/frame_0001", "Venus"}) {
+    touch(dir / "set" / sample / "img1.png");
+    touch(dir / "set" / sample / "img2.png");
+    write_field(dir / "set" / sample / "flow.flo", make_flow_field(3, 3));
+  }
+  write_mask(dir / "set/Venus/valid.png", 3, 3, {0, 4, 8});
+  touch(dir / "set/half/img1.png");  // no second frame, no flow: not a sample
+  const auto samples = dataset_samples("fisheye-converted", dir / "set");
+  ASSERT_TRUE(samples.ok()) << samples.error().message;
+  EXPECT_EQ(names_of(*samples), (std::vector<std::string>{"Venus", "clean/alley_1/frame_0001",
+                                                          "clean/alley_1/frame_0002"}));
+  const auto gt = read_ground_truth((*samples)[0]);
+  ASSERT_TRUE(gt.ok()) << gt.error().message;
+  EXPECT_EQ(gt->valid, (std::vector<uint8_t>{1, 0, 0, 0, 1, 0, 0, 0, 1}));
+  EXPECT_TRUE((*samples)[1].valid_mask.empty());
+
+  // A single converted pair is its own set.
+  const auto single = converted_samples(dir / "set/Venus");
+  ASSERT_TRUE(single.ok()) << single.error().message;
+  EXPECT_EQ(names_of(*single), (std::vector<std::string>{"Venus"}));
+  EXPECT_EQ(converted_samples(dir / "set/half").error().code, ErrorCode::kFormat);
+}
+
 TEST(Datasets, NamesDispatchToTheReaders) {
   ScratchDir dir;
   touch(dir / "a/frame10.png");

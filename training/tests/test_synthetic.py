@@ -4,7 +4,9 @@ import cv2
 import numpy as np
 import pytest
 
-from training import flow_io, synthetic
+from training import fisheye, flow_io, synthetic
+
+from .conftest import require_shared
 
 
 def warp_error(scene, flow):
@@ -141,3 +143,19 @@ def test_dataset_feeds_the_trainer():
     item = ds[(3, 17)]
     assert item["img1"].shape == (3, 64, 96) and item["flow"].shape == (2, 64, 96)
     assert float(item["valid"].mean()) == 1.0
+
+
+def test_dataset_cameras_take_turns_for_the_fisheye_variant():
+    calibrations = [str(require_shared(f"data/fisheye/synwoodscape/{c}.json")) for c in ("FV", "MVL")]
+    ds = synthetic.SyntheticFlow(count=4, size=(96, 128), variant="fisheye", scene_seed=2, cameras=calibrations)
+    cfg = synthetic.SceneConfig(height=96, width=128)
+    for index, calib in ((0, calibrations[0]), (1, calibrations[1]), (2, calibrations[0])):
+        expected = synthetic.generate(2, index, cfg, "fisheye", fisheye_camera=fisheye.load_camera(calib, 128, 96))
+        sample = ds.load(index)
+        np.testing.assert_array_equal(sample["img1"], expected["img1"])
+        np.testing.assert_array_equal(sample["valid"], expected["valid"])
+    # The SynWoodScape lenses are not the generic one: the image circles differ.
+    generic = synthetic.generate(2, 0, cfg, "fisheye")
+    assert (generic["valid"] != ds.load(0)["valid"]).mean() > 0.01
+    with pytest.raises(ValueError):
+        synthetic.SyntheticFlow(variant="pinhole", cameras=calibrations)

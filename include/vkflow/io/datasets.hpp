@@ -73,8 +73,14 @@ Result<std::vector<FlowSample>> synwoodscape_samples(const std::filesystem::path
 // flow10.flo, or everything in ROOT/SCENE/.
 Result<std::vector<FlowSample>> middlebury_samples(const std::filesystem::path& root);
 
+// The output of `vkflow fisheye-convert`: every folder at or below ROOT holding img1.png,
+// img2.png and flow.flo (valid.png, 255 = valid flow, applied when present) is a sample named
+// by its path below ROOT.
+Result<std::vector<FlowSample>> converted_samples(const std::filesystem::path& root);
+
 // The names the tools use: sintel-clean, sintel-final, kitti15, kitti15-noc, chairs,
-// chairs-train, chairs-val, things-clean, things-final, hd1k, synwoodscape, middlebury.
+// chairs-train, chairs-val, things-clean, things-final, hd1k, synwoodscape, middlebury,
+// fisheye-converted.
 // kInvalidArgument for an unknown name.
 Result<std::vector<FlowSample>> dataset_samples(const std::string& name,
                                                 const std::filesystem::path& root);
