@@ -32,7 +32,7 @@ import torch
 from .. import fisheye, flow_io, losses
 from ..config import deep_merge, load_config
 from ..train import train
-from .raft_dark import flow_to_colour
+from .raft_dark import flow_to_colour, label_panel
 
 REPO = Path(__file__).resolve().parents[2]
 SHARED = Path(os.environ.get("VKFLOW_SHARED", REPO.parent / "shared"))
@@ -195,16 +195,21 @@ def table2(results: dict, names: list[str]) -> str:
 
 
 def do_figures(out: Path) -> list[Path]:
-    """Per real fisheye pair: frame 1 | official | finetune | joint, one colour scale (the
-    exact flow's largest motion), pixels without exact flow dimmed, EPE in each label."""
+    """Per real fisheye pair, and for the converted KITTI pair (the largest motion): frame 1 |
+    official | finetune | joint, one colour scale (the exact flow's largest motion), pixels
+    the camera does not see dimmed, EPE in each label."""
     weights = do_export(out)
+    pairs = [(name, out / "real_fisheye" / name) for name, _, _ in REAL_FISHEYE]
+    pairs += [(f"kitti15_{cam}", out / "converted" / cam / "kitti15" / "000000") for cam in TEST_CAMERAS]
     written = []
-    for name, _, _ in REAL_FISHEYE:
-        pair = out / "real_fisheye" / name
+    for name, pair in pairs:
         gt = flow_io.read_flo(pair / "flow.flo")
         valid = flow_io.flo_valid(gt)
         gt[~valid] = 0.0
         radius = float(np.linalg.norm(gt[valid], axis=1).max())
+        # Dim what the camera does not see (the converted pairs' mask.png; KITTI's ground
+        # truth is sparse inside it), else the pixels without exact flow.
+        seen = cv2.imread(str(pair / "mask.png"), cv2.IMREAD_GRAYSCALE) > 127 if (pair / "mask.png").exists() else valid
         panels = [cv2.imread(str(pair / "img1.png"))[:, :, ::-1].copy()]
         labels = [f"{name} (max |flow| {radius:.1f} px)"]
         stats = {}
@@ -218,12 +223,11 @@ def do_figures(out: Path) -> list[Path]:
             metrics = losses.flow_metrics(tensor(flow), tensor(gt), torch.from_numpy(valid.astype(np.float32))[None])
             stats[model] = metrics
             colour = flow_to_colour(flow, radius)
-            colour[~valid] = colour[~valid] // 3
+            colour[~seen] = colour[~seen] // 3
             panels.append(colour)
             labels.append(f"{model}: EPE {metrics['epe']:.2f} px")
         for panel, label in zip(panels, labels):
-            cv2.putText(panel, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 4)
-            cv2.putText(panel, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2)
+            label_panel(panel, label, 0.6)
         grid = np.concatenate([np.concatenate(panels[:2], 1), np.concatenate(panels[2:4], 1)], 0)
         path = out / "figures" / f"{name}.png"
         cv2.imwrite(str(path), grid[:, :, ::-1])

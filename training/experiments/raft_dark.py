@@ -195,6 +195,12 @@ def flow_to_colour(flow: np.ndarray, max_radius: float | None = None) -> np.ndar
     return (colour * 255).astype(np.uint8)
 
 
+def label_panel(panel: np.ndarray, label: str, scale: float = 0.7) -> None:
+    # Dark outline first: the labels must read on white (zero-flow) panels too.
+    cv2.putText(panel, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 4)
+    cv2.putText(panel, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 2)
+
+
 def save_image(path: Path, img: torch.Tensor) -> None:
     rgb = (img.permute(1, 2, 0).clamp(0, 1).numpy() * 255).astype(np.uint8)
     cv2.imwrite(str(path), rgb[:, :, ::-1])
@@ -220,9 +226,7 @@ def do_figures(out: Path, width: int = 640) -> list[Path]:
         panels = [imgs[0]] + [flow_to_colour(f, shared_radius) for f in flows.values()]
         labels = ["frame " + frames[0].stem] + list(flows)
         for panel, label in zip(panels, labels):
-            # Dark outline first: the labels must read on white (zero-flow) panels too.
-            cv2.putText(panel, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 4)
-            cv2.putText(panel, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2)
+            label_panel(panel, label)
         grid = np.concatenate([np.concatenate(panels[:2], 1), np.concatenate(panels[2:4] if len(panels) >= 4 else panels[2:] + [np.zeros_like(imgs[0])], 1)], 0)
         path = out / f"night_{folder}.png"
         cv2.imwrite(str(path), grid[:, :, ::-1])
