@@ -127,8 +127,11 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
 // difference from the reference over pairs 2-4: cold 12 iterations 0.062 px, cold 4
 // 0.156 px, warm 4 0.153 px. So on this clip warm start improves 4 iterations only slightly
 // and does NOT reach 12 cold iterations: the motion is small (< 4 px, under half a
-// 1/8-resolution pixel), so zero is already a good start. The test pins what holds: the first
-// pair is a cold start (identical to cold 4), later pairs change and are no worse than cold 4.
+// 1/8-resolution pixel), so zero is already a good start. At full 1024x436 (6 frames, against
+// cold 32) it is the same: cold 12 0.087, cold 8 0.120, warm 8 0.124, cold 6 0.152, warm 6
+// 0.148 px; with --step 2 (mean motion 6.2 px) cold 8 0.232, warm 8 0.247. The test pins what
+// holds: the first pair is a cold start (identical to cold 4), later pairs change and are no worse
+// than cold 4.
 TEST_F(VideoEvalTest, WarmStartOnSintelDemoAgainstColdStart) {
   VKFLOW_REQUIRE_SHARED("data/sintel_demo/frame_0020.png");
   VKFLOW_REQUIRE_SHARED("weights/raft-small.pth");
