@@ -36,14 +36,12 @@ for entry in "${cameras[@]}"; do
     "$py" - "$pair/flow.flo" "$pair/$label.flo" "$name" "$label" <<'PY'
 import sys
 import numpy as np
-import torch
 sys.path.insert(0, ".")
 from training import flow_io, losses
 gt, est = flow_io.read_flo(sys.argv[1]), flow_io.read_flo(sys.argv[2])
 valid = flow_io.flo_valid(gt)
 gt[~valid] = 0
-t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(2, 0, 1)[None]
-m = losses.flow_metrics(t(est), t(gt), torch.from_numpy(valid.astype(np.float32))[None])
+m = losses.flow_metrics_hw(est, gt, valid)
 print(f"{sys.argv[3]} {sys.argv[4]}: EPE {m['epe']:.3f} px over {valid.mean():.1%} of the pixels, |gt| mean {np.hypot(*gt[valid].T).mean():.2f} px")
 PY
   done

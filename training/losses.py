@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import numpy as np
 import torch
 
 MAX_FLOW = 400.0
@@ -48,3 +49,12 @@ def flow_metrics(flow: torch.Tensor, flow_gt: torch.Tensor, valid: torch.Tensor,
         "fl_all": float(outlier.float().mean()),
         "pixels": int(e.numel()),
     }
+
+
+def flow_metrics_hw(flow, flow_gt, valid) -> dict[str, float]:
+    """flow_metrics for one H×W×2 numpy flow against H×W×2 ground truth and an H×W mask."""
+
+    def tensor(a):
+        return torch.from_numpy(np.ascontiguousarray(a, np.float32)).permute(2, 0, 1)[None]
+
+    return flow_metrics(tensor(flow), tensor(flow_gt), torch.from_numpy(np.asarray(valid, np.float32))[None])

@@ -19,7 +19,6 @@ import time
 
 import cv2
 import numpy as np
-import torch
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, REPO)
@@ -51,12 +50,7 @@ def evaluate(name: str, root: str, method=None) -> dict:
         start = time.time()
         flow = method(sample["img1"], sample["img2"])
         seconds = time.time() - start
-
-        def tensor(a):
-            return torch.from_numpy(np.ascontiguousarray(a, np.float32)).permute(2, 0, 1)[None]
-
-        valid = torch.from_numpy(sample["valid"].astype(np.float32))[None]
-        metrics = losses.flow_metrics(tensor(flow), tensor(sample["flow"]), valid)
+        metrics = losses.flow_metrics_hw(flow, sample["flow"], sample["valid"])
         per_sample.append({"index": index, "epe": metrics["epe"], "fl_all": metrics["fl_all"], "valid_pixels": metrics["pixels"], "seconds": round(seconds, 3)})
     if not per_sample:
         raise SystemExit(f"dis_eval: {name} at {root} has no samples")

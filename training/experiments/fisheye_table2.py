@@ -131,14 +131,13 @@ def do_export(out: Path) -> dict[str, Path]:
     """vkflow weight files (float32) of the untouched checkpoint and of each trained model."""
     from ..export import export
 
-    files = {"official": out / "weights" / "official.safetensors"}
-    files["official"].parent.mkdir(parents=True, exist_ok=True)
-    if not files["official"].exists():
-        run(["/usr/bin/python3", REPO / "weights" / "convert.py", CHECKPOINT, "-o", files["official"]])
-    for name in MODELS:
+    (out / "weights").mkdir(parents=True, exist_ok=True)
+    sources = {"official": CHECKPOINT, **{name: out / name / "final.pt" for name in MODELS}}
+    files = {}
+    for name, source in sources.items():
         files[name] = out / "weights" / f"{name}.safetensors"
         if not files[name].exists():
-            export(out / name / "final.pt", files[name])
+            export(source, files[name])
     return files
 
 
@@ -219,8 +218,7 @@ def do_figures(out: Path) -> list[Path]:
             if not estimate.exists():
                 run([VKFLOW, "flow", pair / "img1.png", pair / "img2.png", "--weights", path, "--iters", 24, "-o", estimate])
             flow = flow_io.read_flo(estimate)
-            tensor = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(2, 0, 1)[None]
-            metrics = losses.flow_metrics(tensor(flow), tensor(gt), torch.from_numpy(valid.astype(np.float32))[None])
+            metrics = losses.flow_metrics_hw(flow, gt, valid)
             stats[model] = metrics
             colour = flow_to_colour(flow, radius)
             colour[~seen] = colour[~seen] // 3
@@ -258,7 +256,7 @@ def main(argv=None) -> int:
             do_train(out, name, args.steps, args.seed, args.resume)
     if args.stage in ("convert", "eval", "figures", "all"):
         do_convert(out)
-    if args.stage in ("export", "eval", "all"):
+    if args.stage == "export":
         do_export(out)
     if args.stage in ("eval", "all"):
         do_eval(out)
