@@ -31,8 +31,11 @@ def main(argv) -> int:
         torch.manual_seed(seed)
         model = build_torchvision(arch).eval()
         path = os.path.join(outdir, f"raft_{arch}.safetensors")
-        convert(model.state_dict(), path,
-                source=f"torchvision raft_{arch}, random initialisation (seed {seed})")
+        convert(
+            model.state_dict(),
+            path,
+            source=f"torchvision raft_{arch}, random initialisation (seed {seed})",
+        )
         print(f"wrote {path}")
     return 0
 

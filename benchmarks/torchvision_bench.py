@@ -63,8 +63,11 @@ def main():
     image1, crop = to_input(load_rgb(os.path.join(a.pair_dir, "image1.png")))
     image2, _ = to_input(load_rgb(os.path.join(a.pair_dir, "image2.png")))
     top, left, h, w = crop
-    print(f"torchvision {torch.__version__} RAFT-{arch}, {w}x{h}, {a.iters} iterations, "
-          f"{threads} threads, {a.repeats} timed runs", flush=True)
+    print(
+        f"torchvision {torch.__version__} RAFT-{arch}, {w}x{h}, {a.iters} iterations, "
+        f"{threads} threads, {a.repeats} timed runs",
+        flush=True,
+    )
 
     wall_ms = []
     with torch.no_grad():
@@ -76,14 +79,27 @@ def main():
             print(f"{label}: {elapsed:.1f} ms", flush=True)
             if run > 0:
                 wall_ms.append(elapsed)
-    flow = flow[0, :, top:top + h, left:left + w]
+    flow = flow[0, :, top : top + h, left : left + w]
     mean_flow = [float(flow[0].mean()), float(flow[1].mean())]
     median = statistics.median(wall_ms)
     print(f"median: {median:.1f} ms per frame ({threads} threads)")
-    print(json.dumps({"bench": "torchvision", "model": f"raft_{arch}", "torch": torch.__version__,
-                      "threads": threads, "height": h, "width": w, "iterations": a.iters,
-                      "repeats": a.repeats, "wall_ms": median, "runs_ms": wall_ms,
-                      "mean_flow": mean_flow}))
+    print(
+        json.dumps(
+            {
+                "bench": "torchvision",
+                "model": f"raft_{arch}",
+                "torch": torch.__version__,
+                "threads": threads,
+                "height": h,
+                "width": w,
+                "iterations": a.iters,
+                "repeats": a.repeats,
+                "wall_ms": median,
+                "runs_ms": wall_ms,
+                "mean_flow": mean_flow,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -32,8 +32,13 @@ def texture(rng, height, width, octaves=5):
         if rng.random() < 0.5:
             cv2.circle(out, (x, y), int(rng.integers(4, 24)), colour, -1)
         else:
-            cv2.rectangle(out, (x, y), (x + int(rng.integers(6, 40)), y + int(rng.integers(6, 40))),
-                          colour, -1)
+            cv2.rectangle(
+                out,
+                (x, y),
+                (x + int(rng.integers(6, 40)), y + int(rng.integers(6, 40))),
+                colour,
+                -1,
+            )
     return out
 
 
@@ -45,8 +50,13 @@ def similarity(angle_deg, scale, tx, ty, cx, cy):
 
 
 def main():
-    out_dir = sys.argv[1] if len(sys.argv) > 1 else os.path.join(
-        os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "assets", "example_pair")
+    out_dir = (
+        sys.argv[1]
+        if len(sys.argv) > 1
+        else os.path.join(
+            os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "assets", "example_pair"
+        )
+    )
     os.makedirs(out_dir, exist_ok=True)
     rng = np.random.default_rng(20261212)
     background = texture(rng, HEIGHT + 64, WIDTH + 64)
@@ -74,7 +84,10 @@ def main():
     frame2, fg2 = render(cv2.invertAffineTransform(bg_motion), cv2.invertAffineTransform(fg_motion))
 
     def moved(m):
-        return m[0, 0] * xs + m[0, 1] * ys + m[0, 2] - xs, m[1, 0] * xs + m[1, 1] * ys + m[1, 2] - ys
+        return (
+            m[0, 0] * xs + m[0, 1] * ys + m[0, 2] - xs,
+            m[1, 0] * xs + m[1, 1] * ys + m[1, 2] - ys,
+        )
 
     bu, bv = moved(bg_motion)
     fu, fv = moved(fg_motion)

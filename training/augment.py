@@ -126,15 +126,27 @@ class FlowAugmentor:
         return self.crop(img1, img2, flow, valid, rng)
 
     def resize_flow(self, flow, valid, size, sx, sy):
-        flow = cv2.resize(flow, size, interpolation=cv2.INTER_LINEAR) * np.array([sx, sy], np.float32)
+        flow = cv2.resize(flow, size, interpolation=cv2.INTER_LINEAR) * np.array(
+            [sx, sy], np.float32
+        )
         valid = cv2.resize(valid.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
         return flow, valid
 
     def flip(self, img1, img2, flow, valid, rng):
         if rng.random() < self.spatial.hflip_prob:
-            img1, img2, flow, valid = img1[:, ::-1], img2[:, ::-1], flow[:, ::-1] * np.array([-1, 1], np.float32), valid[:, ::-1]
+            img1, img2, flow, valid = (
+                img1[:, ::-1],
+                img2[:, ::-1],
+                flow[:, ::-1] * np.array([-1, 1], np.float32),
+                valid[:, ::-1],
+            )
         if rng.random() < self.spatial.vflip_prob:
-            img1, img2, flow, valid = img1[::-1], img2[::-1], flow[::-1] * np.array([1, -1], np.float32), valid[::-1]
+            img1, img2, flow, valid = (
+                img1[::-1],
+                img2[::-1],
+                flow[::-1] * np.array([1, -1], np.float32),
+                valid[::-1],
+            )
         return img1, img2, flow, valid
 
     def crop(self, img1, img2, flow, valid, rng):
@@ -183,6 +195,8 @@ def augmentor_for(sparse: bool, crop: tuple[int, int], **overrides) -> FlowAugme
         base = SpatialConfig(crop=tuple(crop), min_scale=-0.2, max_scale=0.4)
         for k, v in spatial.items():
             setattr(base, k, v)
-        aug = SparseFlowAugmentor(base, JitterConfig(**{"hue": 0.3 / np.pi, "asymmetric_prob": 0.0, **jitter}))
+        aug = SparseFlowAugmentor(
+            base, JitterConfig(**{"hue": 0.3 / np.pi, "asymmetric_prob": 0.0, **jitter})
+        )
         return aug
     return FlowAugmentor(SpatialConfig(**{**spatial, "crop": tuple(crop)}), JitterConfig(**jitter))

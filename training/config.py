@@ -1,8 +1,8 @@
 """Run configuration: JSON files merged over DEFAULTS, ``${VAR}`` expanded in strings,
 ``--set key.sub=value`` overrides (values parsed as JSON, else kept as strings).
 
-Environment defaults: VKFLOW_SHARED (``<repo>/../shared``), VKFLOW_RUNS (``<repo>/../runs``) and VKFLOW_DATASETS
-(``<repo>/datasets``), so the schedules can name dataset roots portably.
+Environment defaults: VKFLOW_SHARED (``<repo>/../shared``), VKFLOW_RUNS (``<repo>/../runs``)
+and VKFLOW_DATASETS (``<repo>/datasets``), so the schedules can name dataset roots portably.
 """
 
 from __future__ import annotations
@@ -44,7 +44,11 @@ DEFAULTS: dict = {
     },
     "loss": {"gamma": 0.8, "iters": 12, "max_flow": 400.0},
     "lowlight": {"enabled": False},
-    "validation": {"every": 5000, "iters": 24, "sets": []},  # sets: like data.mixture entries, plus "max_samples"
+    "validation": {
+        "every": 5000,
+        "iters": 24,
+        "sets": [],
+    },  # sets: like data.mixture entries, plus "max_samples"
     "checkpoint_every": 5000,
     "log_every": 50,
     "stop_after": None,  # stop (checkpointed) after this many steps, as if interrupted

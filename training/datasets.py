@@ -65,7 +65,9 @@ class FlowDataset(Dataset):
         index, draw = key if isinstance(key, tuple) else (key, None)
         sample = self.load(index)
         if self.transform is not None:
-            rng = np.random.default_rng([self.seed, self.epoch, index] if draw is None else [self.seed, draw, index])
+            rng = np.random.default_rng(
+                [self.seed, self.epoch, index] if draw is None else [self.seed, draw, index]
+            )
             sample = self.transform(sample, rng)
         return to_tensors(sample)
 
@@ -76,7 +78,9 @@ def to_tensors(sample: FlowSample) -> dict[str, torch.Tensor]:
         scale = 255.0 if img.dtype == np.uint8 else 1.0
         return torch.from_numpy(img.astype(np.float32) / scale).permute(2, 0, 1).contiguous()
 
-    flow = np.nan_to_num(np.ascontiguousarray(sample["flow"], np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    flow = np.nan_to_num(
+        np.ascontiguousarray(sample["flow"], np.float32), nan=0.0, posinf=0.0, neginf=0.0
+    )
     valid = np.asarray(sample["valid"], bool) & (np.abs(flow) < MAX_FLOW).all(axis=2)
     flow[~valid] = 0.0
     return {
@@ -114,7 +118,17 @@ class FlyingChairs(DenseFloDataset):
         for flow_path in sorted(data.glob("*-gt.flo")):
             stem = flow_path.name[: -len("-gt.flo")]
             pairs.append((data / f"{stem}-img0.ppm", data / f"{stem}-img1.ppm", flow_path))
-        split_file = next((p for p in (root / "FlyingChairs_train_val.txt", data.parent / "FlyingChairs_train_val.txt") if p.exists()), None)
+        split_file = next(
+            (
+                p
+                for p in (
+                    root / "FlyingChairs_train_val.txt",
+                    data.parent / "FlyingChairs_train_val.txt",
+                )
+                if p.exists()
+            ),
+            None,
+        )
         if split_file is not None and split != "all":
             labels = np.loadtxt(split_file, dtype=np.int32).reshape(-1)
             if labels.size != len(pairs):
@@ -128,7 +142,14 @@ class MpiSintel(DenseFloDataset):
     """MPI-Sintel: training/{clean,final}/<scene>/frame_NNNN.png, training/flow/<scene>/
     frame_NNNN.flo (flow from NNNN to NNNN+1). Pairs without a flow file are skipped."""
 
-    def __init__(self, root, split: str = "training", passes: Sequence[str] = ("clean", "final"), transform=None, seed: int = 0):
+    def __init__(
+        self,
+        root,
+        split: str = "training",
+        passes: Sequence[str] = ("clean", "final"),
+        transform=None,
+        seed: int = 0,
+    ):
         super().__init__(transform, seed)
         base = _split_root(Path(root), split)
         for pass_name in passes:
@@ -147,7 +168,16 @@ class FlyingThings3D(FlowDataset):
     <left|right>/OpticalFlowIntoFuture_NNNN_<L|R>.pfm (into_past likewise). Both directions
     are used, as in RAFT's training."""
 
-    def __init__(self, root, split: str = "TRAIN", passes: Sequence[str] = ("frames_cleanpass", "frames_finalpass"), cameras: Sequence[str] = ("left",), directions: Sequence[str] = ("into_future", "into_past"), transform=None, seed: int = 0):
+    def __init__(
+        self,
+        root,
+        split: str = "TRAIN",
+        passes: Sequence[str] = ("frames_cleanpass", "frames_finalpass"),
+        cameras: Sequence[str] = ("left",),
+        directions: Sequence[str] = ("into_future", "into_past"),
+        transform=None,
+        seed: int = 0,
+    ):
         super().__init__(transform, seed)
         root = Path(root)
         for pass_name in passes:
@@ -158,7 +188,9 @@ class FlyingThings3D(FlowDataset):
                     frames = sorted(seq.glob("*.png"))
                     numbers = {int(f.stem): f for f in frames}
                     for direction in directions:
-                        step, tag = (1, "IntoFuture") if direction == "into_future" else (-1, "IntoPast")
+                        step, tag = (
+                            (1, "IntoFuture") if direction == "into_future" else (-1, "IntoPast")
+                        )
                         flow_dir = root / "optical_flow" / split / rel / direction / cam
                         for n, frame in numbers.items():
                             other = numbers.get(n + step)
@@ -182,7 +214,14 @@ class SparsePngDataset(FlowDataset):
 class Kitti2015(SparsePngDataset):
     """KITTI 2015: training/image_2/NNNNNN_10.png, _11.png, training/flow_occ/NNNNNN_10.png."""
 
-    def __init__(self, root, split: str = "training", flow_dir: str = "flow_occ", transform=None, seed: int = 0):
+    def __init__(
+        self,
+        root,
+        split: str = "training",
+        flow_dir: str = "flow_occ",
+        transform=None,
+        seed: int = 0,
+    ):
         super().__init__(transform, seed)
         base = _split_root(Path(root), split)
         for img1 in sorted((base / "image_2").glob("*_10.png")):
@@ -217,7 +256,14 @@ class SynWoodScape(DenseFloDataset):
     .flo. The GT direction is undocumented upstream (DESIGN.md section 6): ``backward=True``
     swaps the frames for flow that maps frame NNNNN+1 to NNNNN."""
 
-    def __init__(self, root, cameras: Sequence[str] = ("FV", "MVL", "MVR", "RV"), backward: bool = False, transform=None, seed: int = 0):
+    def __init__(
+        self,
+        root,
+        cameras: Sequence[str] = ("FV", "MVL", "MVR", "RV"),
+        backward: bool = False,
+        transform=None,
+        seed: int = 0,
+    ):
         super().__init__(transform, seed)
         root = Path(root)
         for flow in sorted((root / "optical_flow").glob("*.flo")):
@@ -238,7 +284,9 @@ class Middlebury(DenseFloDataset):
         super().__init__(transform, seed)
         for scene in sorted(p for p in Path(root).iterdir() if p.is_dir()):
             if (scene / "flow10.flo").exists():
-                self.entries.append((scene / "frame10.png", scene / "frame11.png", scene / "flow10.flo"))
+                self.entries.append(
+                    (scene / "frame10.png", scene / "frame11.png", scene / "flow10.flo")
+                )
 
 
 DATASETS: dict[str, type[FlowDataset]] = {
@@ -290,7 +338,14 @@ class MixtureSampler(Sampler[int]):
     then a uniform sample of it. Deterministic in (seed, epoch); in a distributed run every
     rank takes a disjoint stride of the same sequence."""
 
-    def __init__(self, mixture: Mixture, samples_per_epoch: int, seed: int = 0, rank: int = 0, world_size: int = 1):
+    def __init__(
+        self,
+        mixture: Mixture,
+        samples_per_epoch: int,
+        seed: int = 0,
+        rank: int = 0,
+        world_size: int = 1,
+    ):
         self.mixture = mixture
         self.samples_per_epoch = samples_per_epoch
         self.seed, self.rank, self.world_size = seed, rank, world_size
@@ -313,7 +368,16 @@ class StepBatchSampler(Sampler[list]):
     (seed, s) alone, so a resumed run continues exactly where an uninterrupted one would be,
     and each of world_size ranks takes its own slice of one global batch."""
 
-    def __init__(self, mixture: Mixture, batch_size: int, start: int, stop: int, seed: int = 0, rank: int = 0, world_size: int = 1):
+    def __init__(
+        self,
+        mixture: Mixture,
+        batch_size: int,
+        start: int,
+        stop: int,
+        seed: int = 0,
+        rank: int = 0,
+        world_size: int = 1,
+    ):
         self.mixture, self.batch_size = mixture, batch_size
         self.start, self.stop = start, stop
         self.seed, self.rank, self.world_size = seed, rank, world_size
@@ -326,18 +390,37 @@ class StepBatchSampler(Sampler[list]):
         for step in range(self.start, self.stop):
             indices = self.mixture.draw(np.random.default_rng([self.seed, step]), global_batch)
             first = self.rank * self.batch_size
-            yield [(indices[j], step * global_batch + j) for j in range(first, first + self.batch_size)]
+            yield [
+                (indices[j], step * global_batch + j) for j in range(first, first + self.batch_size)
+            ]
 
 
 class GeneratedShifts(FlowDataset):
     """A tiny generated set for tests and smoke runs: smooth random textures (periodic) and
     the same texture translated by an integer (u, v), so the GT flow is exact everywhere."""
 
-    def __init__(self, root=None, count: int = 16, size: tuple[int, int] = (64, 64), max_shift: int = 3, blur_sigma: float = 2.0, content_seed: int | None = None, seed: int = 0, transform=None):
+    def __init__(
+        self,
+        root=None,
+        count: int = 16,
+        size: tuple[int, int] = (64, 64),
+        max_shift: int = 3,
+        blur_sigma: float = 2.0,
+        content_seed: int | None = None,
+        seed: int = 0,
+        transform=None,
+    ):
         super().__init__(transform, seed)
-        self.count, self.size, self.max_shift, self.blur_sigma = count, tuple(size), max_shift, blur_sigma
+        self.count, self.size, self.max_shift, self.blur_sigma = (
+            count,
+            tuple(size),
+            max_shift,
+            blur_sigma,
+        )
         self.content_seed = seed if content_seed is None else content_seed
-        self.entries = [(Path(f"generated/{i}"), Path(f"generated/{i}"), None) for i in range(count)]
+        self.entries = [
+            (Path(f"generated/{i}"), Path(f"generated/{i}"), None) for i in range(count)
+        ]
 
     def load(self, index: int) -> FlowSample:
         rng = np.random.default_rng([self.content_seed, 99, index])
@@ -346,13 +429,20 @@ class GeneratedShifts(FlowDataset):
         spectrum = np.fft.fft2(noise, axes=(0, 1))
         fy = np.fft.fftfreq(height)[:, None, None]
         fx = np.fft.fftfreq(width)[None, :, None]
-        texture = np.real(np.fft.ifft2(spectrum * np.exp(-2 * np.pi**2 * self.blur_sigma**2 * (fx**2 + fy**2)), axes=(0, 1)))
+        texture = np.real(
+            np.fft.ifft2(
+                spectrum * np.exp(-2 * np.pi**2 * self.blur_sigma**2 * (fx**2 + fy**2)),
+                axes=(0, 1),
+            )
+        )
         texture = (texture - texture.min()) / (np.ptp(texture) + 1e-9)
         img1 = (texture * 255).astype(np.uint8)
         u, v = (int(s) for s in rng.integers(-self.max_shift, self.max_shift + 1, size=2))
         img2 = np.roll(img1, shift=(v, u), axis=(0, 1))  # img2(x + f) = img1(x)
         flow = np.broadcast_to(np.array([u, v], np.float32), (height, width, 2)).copy()
-        return FlowSample(img1=img1, img2=img2, flow=flow, valid=np.ones((height, width), bool), sparse=False)
+        return FlowSample(
+            img1=img1, img2=img2, flow=flow, valid=np.ones((height, width), bool), sparse=False
+        )
 
 
 DATASETS["generated"] = GeneratedShifts

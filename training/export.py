@@ -35,14 +35,26 @@ def export(checkpoint: str | Path, output: str | Path, fp16: bool = False) -> st
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python3 -m training.export", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python3 -m training.export",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("checkpoint")
     parser.add_argument("-o", "--output", required=True)
     parser.add_argument("--fp16", action="store_true", help="store half-precision tensors")
     args = parser.parse_args(argv)
     try:
         arch = export(args.checkpoint, args.output, args.fp16)
-    except (OSError, ValueError, KeyError, ImportError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
+    except (
+        OSError,
+        ValueError,
+        KeyError,
+        ImportError,
+        RuntimeError,
+        EOFError,
+        pickle.UnpicklingError,
+    ) as err:
         print(f"export: error: {err}", file=sys.stderr)
         return 2
     print(f"wrote {args.output} (RAFT {arch})")

@@ -58,13 +58,30 @@ class RadialPolyCamera:
 
     def __post_init__(self):
         if not self.k[0] > 0:
-            raise ValueError(f"radial_poly: k1 must be positive (the polynomial must increase at 0), got {self.k[0]}")
+            raise ValueError(
+                "radial_poly: k1 must be positive (the polynomial must increase at 0), "
+                f"got {self.k[0]}"
+            )
         self.theta_max = self._theta_max()
         self.rho_max = self.rho(self.theta_max)
 
     @staticmethod
     def from_intrinsics(intrinsic: dict) -> "RadialPolyCamera":
-        missing = [key for key in ("k1", "k2", "k3", "k4", "cx_offset", "cy_offset", "aspect_ratio", "width", "height") if key not in intrinsic]
+        missing = [
+            key
+            for key in (
+                "k1",
+                "k2",
+                "k3",
+                "k4",
+                "cx_offset",
+                "cy_offset",
+                "aspect_ratio",
+                "width",
+                "height",
+            )
+            if key not in intrinsic
+        ]
         if missing:
             raise ValueError(f"radial_poly calibration lacks {', '.join(missing)}")
         if intrinsic.get("model", "radial_poly") != "radial_poly":
@@ -81,7 +98,14 @@ class RadialPolyCamera:
 
     def resized(self, width: int, height: int) -> "RadialPolyCamera":
         sx, sy = width / self.width, height / self.height
-        return RadialPolyCamera(tuple(k * sx for k in self.k), self.cx * sx, self.cy * sy, self.aspect * sy / sx, width, height)
+        return RadialPolyCamera(
+            tuple(k * sx for k in self.k),
+            self.cx * sx,
+            self.cy * sy,
+            self.aspect * sy / sx,
+            width,
+            height,
+        )
 
     def rho(self, theta):
         k1, k2, k3, k4 = self.k
@@ -95,7 +119,9 @@ class RadialPolyCamera:
         """The first θ in (0, π] where ρ stops increasing, else π."""
         k1, k2, k3, k4 = self.k
         roots = np.roots([4 * k4, 3 * k3, 2 * k2, k1]) if any((k2, k3, k4)) else np.array([])
-        real = [r.real for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and 0 < r.real <= math.pi]
+        real = [
+            r.real for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and 0 < r.real <= math.pi
+        ]
         return min(real) if real else math.pi
 
     def project(self, x, y, z):
@@ -117,7 +143,9 @@ class RadialPolyCamera:
         target = np.where(valid, rho, 0.0)
         theta = target / self.k[0]
         for _ in range(30):
-            theta = np.clip(theta - (self.rho(theta) - target) / self._drho(theta), 0.0, self.theta_max)
+            theta = np.clip(
+                theta - (self.rho(theta) - target) / self._drho(theta), 0.0, self.theta_max
+            )
         valid &= np.abs(self.rho(theta) - target) <= 1e-9 * np.maximum(1.0, target)
         s = np.sin(theta)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -142,7 +170,19 @@ class MeiCamera:
 
     def resized(self, width: int, height: int) -> "MeiCamera":
         sx, sy = width / self.width, height / self.height
-        return MeiCamera(self.xi, self.k1, self.k2, self.p1, self.p2, self.gamma1 * sx, self.gamma2 * sy, self.u0 * sx, self.v0 * sy, width, height)
+        return MeiCamera(
+            self.xi,
+            self.k1,
+            self.k2,
+            self.p1,
+            self.p2,
+            self.gamma1 * sx,
+            self.gamma2 * sy,
+            self.u0 * sx,
+            self.v0 * sy,
+            width,
+            height,
+        )
 
     def _distort(self, x, y):
         r2 = x * x + y * y
@@ -198,9 +238,23 @@ def load_camera(path: str | Path, width: int | None = None, height: int | None =
         p = data["cam_params"]
         if p.get("camera_model", "MEI") != "MEI":
             raise ValueError(f"{path}: unsupported camera model {p.get('camera_model')!r}")
-        camera = MeiCamera(p["xi"], p["k1"], p["k2"], p["p1"], p["p2"], p["fx"], p["fy"], p["cx"], p["cy"], int(data.get("image_width", 1400)), int(data.get("image_height", 1400)))
+        camera = MeiCamera(
+            p["xi"],
+            p["k1"],
+            p["k2"],
+            p["p1"],
+            p["p2"],
+            p["fx"],
+            p["fy"],
+            p["cx"],
+            p["cy"],
+            int(data.get("image_width", 1400)),
+            int(data.get("image_height", 1400)),
+        )
     else:
-        raise ValueError(f"{path}: neither a radial_poly ('intrinsic') nor a MEI ('cam_params') calibration")
+        raise ValueError(
+            f"{path}: neither a radial_poly ('intrinsic') nor a MEI ('cam_params') calibration"
+        )
     if width is not None and height is not None:
         camera = camera.resized(width, height)
     return camera
@@ -210,7 +264,9 @@ def default_camera(height: int, width: int) -> RadialPolyCamera:
     """A generic surround-view lens for generated data: equidistant-like with a mild
     cubic term, 180° across the width, centred."""
     f = width / math.pi
-    return RadialPolyCamera((f, 0.0, 0.02 * f, 0.0), (width - 1) / 2.0, (height - 1) / 2.0, 1.0, width, height)
+    return RadialPolyCamera(
+        (f, 0.0, 0.02 * f, 0.0), (width - 1) / 2.0, (height - 1) / 2.0, 1.0, width, height
+    )
 
 
 @dataclass
@@ -229,13 +285,22 @@ def _neighbours(x: np.ndarray, y: np.ndarray, width: int, height: int):
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     a, b = x - x0, y - y0
     x1, y1 = np.minimum(x0 + 1, width - 1), np.minimum(y0 + 1, height - 1)
-    return [(y0, x0, (1 - a) * (1 - b)), (y0, x1, a * (1 - b)), (y1, x0, (1 - a) * b), (y1, x1, a * b)]
+    return [
+        (y0, x0, (1 - a) * (1 - b)),
+        (y0, x1, a * (1 - b)),
+        (y1, x0, (1 - a) * b),
+        (y1, x1, a * b),
+    ]
 
 
-def convert_pair(img1, img2, flow, valid, pinhole: PinholeCamera, camera, occlusion=None) -> ConvertedPair:
+def convert_pair(
+    img1, img2, flow, valid, pinhole: PinholeCamera, camera, occlusion=None
+) -> ConvertedPair:
     height_in, width_in = flow.shape[:2]
     if img1.shape[:2] != (height_in, width_in) or img2.shape[:2] != (height_in, width_in):
-        raise ValueError(f"images {img1.shape[:2]} / {img2.shape[:2]} and flow {flow.shape[:2]} differ in size")
+        raise ValueError(
+            f"images {img1.shape[:2]} / {img2.shape[:2]} and flow {flow.shape[:2]} differ in size"
+        )
     width, height = camera.width, camera.height
     us, vs = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     rx, ry, rz, seen = camera.unproject(us, vs)
@@ -261,14 +326,19 @@ def convert_pair(img1, img2, flow, valid, pinhole: PinholeCamera, camera, occlus
     known = seen & (weight > 0.5)
     with np.errstate(invalid="ignore", divide="ignore"):
         x2, y2 = x + fu / weight, y + fv / weight
-    pu, pv, projected = camera.project((x2 - pinhole.cx) / pinhole.fx, (y2 - pinhole.cy) / pinhole.fy, np.ones_like(x2))
+    pu, pv, projected = camera.project(
+        (x2 - pinhole.cx) / pinhole.fx, (y2 - pinhole.cy) / pinhole.fy, np.ones_like(x2)
+    )
     known &= projected & np.isfinite(pu) & np.isfinite(pv)
     out_flow = np.zeros((height, width, 2), np.float32)
     out_flow[..., 0] = np.where(known, pu - us, 0.0)
     out_flow[..., 1] = np.where(known, pv - vs, 0.0)
     occ = None
     if occlusion is not None:
-        occ = np.asarray(occlusion, bool)[np.round(y).astype(np.int64), np.round(x).astype(np.int64)] & seen
+        occ = (
+            np.asarray(occlusion, bool)[np.round(y).astype(np.int64), np.round(x).astype(np.int64)]
+            & seen
+        )
     return ConvertedPair(sample_image(img1), sample_image(img2), out_flow, known, seen, occ)
 
 
@@ -288,7 +358,9 @@ def _warp_rays(camera, rotation: np.ndarray, us: np.ndarray, vs: np.ndarray):
     return pu, pv, ok & ok2
 
 
-def rotated_view(img: np.ndarray, camera, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rotated_view(
+    img: np.ndarray, camera, rotation: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A second frame of a fisheye image as the same camera, turned by `rotation`, sees the
     (distant) scene, and the exact flow frame 1 → frame 2: frame 2 at p shows frame 1 at
     project(R·unproject(p)), so frame 1's pixel q moves to project(Rᵀ·unproject(q)).
@@ -300,12 +372,17 @@ def rotated_view(img: np.ndarray, camera, rotation: np.ndarray) -> tuple[np.ndar
     su, sv, seen = _warp_rays(camera, rotation, us, vs)
     seen &= (su >= 0) & (su <= width - 1) & (sv >= 0) & (sv <= height - 1)
     su, sv = np.where(seen, su, 0.0), np.where(seen, sv, 0.0)
-    acc = sum(w[..., None] * img[yy, xx].astype(np.float64) for yy, xx, w in _neighbours(su, sv, width, height))
+    acc = sum(
+        w[..., None] * img[yy, xx].astype(np.float64)
+        for yy, xx, w in _neighbours(su, sv, width, height)
+    )
     frame2 = np.clip(np.floor(acc + 0.5), 0, 255).astype(np.uint8)
     frame2[~seen] = 0
     tu, tv, valid = _warp_rays(camera, rotation.T, us, vs)
     valid &= (tu >= 0) & (tu <= width - 1) & (tv >= 0) & (tv <= height - 1)
-    flow = np.stack([np.where(valid, tu - us, 0.0), np.where(valid, tv - vs, 0.0)], axis=-1).astype(np.float32)
+    flow = np.stack([np.where(valid, tu - us, 0.0), np.where(valid, tv - vs, 0.0)], axis=-1).astype(
+        np.float32
+    )
     return frame2, flow, valid
 
 
@@ -317,13 +394,19 @@ def main(argv: list[str] | None = None) -> int:
 
     from . import flow_io
 
-    parser = argparse.ArgumentParser(prog="python3 -m training.fisheye", description="Makes a fisheye pair with exact flow from one fisheye image by turning the camera (rotated_view).")
+    parser = argparse.ArgumentParser(
+        prog="python3 -m training.fisheye",
+        description="Makes a fisheye pair with exact flow from one fisheye image by turning the "
+        "camera (rotated_view).",
+    )
     parser.add_argument("image")
     parser.add_argument("--camera", required=True, help="calibration JSON of the image's camera")
     parser.add_argument("--yaw", type=float, default=2.0, help="degrees")
     parser.add_argument("--pitch", type=float, default=1.0, help="degrees")
     parser.add_argument("--roll", type=float, default=0.0, help="degrees")
-    parser.add_argument("-o", "--out", required=True, help="output folder: frame_1.png, frame_2.png, flow.flo")
+    parser.add_argument(
+        "-o", "--out", required=True, help="output folder: frame_1.png, frame_2.png, flow.flo"
+    )
     args = parser.parse_args(argv)
     img = cv2.imread(args.image, cv2.IMREAD_COLOR)
     if img is None:
@@ -333,7 +416,9 @@ def main(argv: list[str] | None = None) -> int:
         camera = load_camera(args.camera)
         if (img.shape[1], img.shape[0]) != (camera.width, camera.height):
             camera = camera.resized(img.shape[1], img.shape[0])
-        frame2, flow, valid = rotated_view(img, camera, rotation_matrix(args.yaw, args.pitch, args.roll))
+        frame2, flow, valid = rotated_view(
+            img, camera, rotation_matrix(args.yaw, args.pitch, args.roll)
+        )
     except (OSError, ValueError, KeyError) as err:
         print(f"fisheye: error: {err}", file=sys.stderr)
         return 2
@@ -343,7 +428,10 @@ def main(argv: list[str] | None = None) -> int:
     cv2.imwrite(str(out / "frame_2.png"), frame2)
     flow[~valid] = 1e10
     flow_io.write_flo(out / "flow.flo", flow)
-    print(f"fisheye: wrote {out}/frame_1.png, frame_2.png, flow.flo ({valid.mean():.1%} of pixels with flow)")
+    print(
+        f"fisheye: wrote {out}/frame_1.png, frame_2.png, flow.flo "
+        f"({valid.mean():.1%} of pixels with flow)"
+    )
     return 0
 
 

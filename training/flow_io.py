@@ -55,7 +55,9 @@ def read_kitti_png(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 def write_kitti_png(path: str | Path, flow: np.ndarray, valid: np.ndarray | None = None) -> None:
     if valid is None:
         valid = np.ones(flow.shape[:2], bool)
-    encoded = np.clip(np.round(np.asarray(flow, np.float64) * 64.0 + 2.0**15), 0, 2**16 - 1).astype(np.uint16)
+    encoded = np.clip(
+        np.round(np.asarray(flow, np.float64) * 64.0 + 2.0**15), 0, 2**16 - 1
+    ).astype(np.uint16)
     rgb = np.dstack([encoded, valid.astype(np.uint16)])
     cv2.imwrite(str(path), rgb[:, :, ::-1])
 

@@ -19,7 +19,9 @@ import torch
 import torch.nn.functional as F
 
 
-def uniform(n: int, low: float, high: float, generator: torch.Generator, device=None) -> torch.Tensor:
+def uniform(
+    n: int, low: float, high: float, generator: torch.Generator, device=None
+) -> torch.Tensor:
     return low + (high - low) * torch.rand(n, generator=generator, device=device)
 
 
@@ -30,7 +32,9 @@ def srgb_to_linear(img: torch.Tensor) -> torch.Tensor:
 
 def linear_to_srgb(img: torch.Tensor) -> torch.Tensor:
     img = img.clamp(0, 1)
-    return torch.where(img <= 0.0031308, img * 12.92, 1.055 * img.clamp(min=0.0031308) ** (1 / 2.4) - 0.055)
+    return torch.where(
+        img <= 0.0031308, img * 12.92, 1.055 * img.clamp(min=0.0031308) ** (1 / 2.4) - 0.055
+    )
 
 
 # --- heteroscedastic noise ------------------------------------------------------------
@@ -47,18 +51,32 @@ class NoiseConfig:
     clip: bool = True
 
 
-def sample_noise_params(n: int, cfg: NoiseConfig, generator: torch.Generator, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+def sample_noise_params(
+    n: int, cfg: NoiseConfig, generator: torch.Generator, device=None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(a, b) per sample: a·x + b is the variance at linear intensity x."""
     log_a = uniform(n, *cfg.log_a_range, generator, device)
-    log_b = cfg.log_b_slope * log_a + cfg.log_b_intercept + cfg.log_b_sigma * torch.randn(n, generator=generator, device=device)
+    log_b = (
+        cfg.log_b_slope * log_a
+        + cfg.log_b_intercept
+        + cfg.log_b_sigma * torch.randn(n, generator=generator, device=device)
+    )
     return log_a.exp(), log_b.exp()
 
 
-def add_heteroscedastic_noise(img: torch.Tensor, a: torch.Tensor, b: torch.Tensor, generator: torch.Generator, clip: bool = True) -> torch.Tensor:
+def add_heteroscedastic_noise(
+    img: torch.Tensor,
+    a: torch.Tensor,
+    b: torch.Tensor,
+    generator: torch.Generator,
+    clip: bool = True,
+) -> torch.Tensor:
     """I ~ N(x, a·x + b), independent per pixel and channel; a, b have one entry per image."""
     shape = (-1,) + (1,) * (img.dim() - 1)
     variance = (a.view(shape) * img + b.view(shape)).clamp(min=0)
-    noisy = img + variance.sqrt() * torch.randn(img.shape, generator=generator, device=img.device, dtype=img.dtype)
+    noisy = img + variance.sqrt() * torch.randn(
+        img.shape, generator=generator, device=img.device, dtype=img.dtype
+    )
     return noisy.clamp(0, 1) if clip else noisy
 
 
@@ -74,7 +92,9 @@ class BlurConfig:
     trajectory_points: int = 64
 
 
-def trajectory_psf(size: int, intensity: float, generator: torch.Generator, points: int = 64) -> torch.Tensor:
+def trajectory_psf(
+    size: int, intensity: float, generator: torch.Generator, points: int = 64
+) -> torch.Tensor:
     """A random camera-shake trajectory rasterised into a size×size PSF that sums to 1.
 
     A particle moves with a velocity that turns by Gaussian angles whose spread grows with
@@ -93,7 +113,9 @@ def trajectory_psf(size: int, intensity: float, generator: torch.Generator, poin
         angle += turn_sigma * float(torch.randn(1, generator=generator))
         if float(torch.rand(1, generator=generator)) < jerk_prob:
             angle += math.pi * (float(torch.rand(1, generator=generator)) - 0.5)
-        position[t] = position[t - 1] + torch.tensor([math.cos(angle), math.sin(angle)], dtype=torch.float64)
+        position[t] = position[t - 1] + torch.tensor(
+            [math.cos(angle), math.sin(angle)], dtype=torch.float64
+        )
     position -= position.mean(dim=0)
     extent = float((position.max(dim=0).values - position.min(dim=0).values).max().clamp(min=1e-9))
     reach = float(position.abs().max().clamp(min=1e-9))
@@ -152,7 +174,9 @@ class CowMaskConfig:
     exact_fraction: bool = True
 
 
-def cow_masks(n: int, height: int, width: int, cfg: CowMaskConfig, generator: torch.Generator, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+def cow_masks(
+    n: int, height: int, width: int, cfg: CowMaskConfig, generator: torch.Generator, device=None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """n boolean masks (n×1×H×W) and their drawn on-fractions p ~ U(fraction_range).
 
     White noise is smoothed by a Gaussian (in the Fourier domain, periodic), standardised
@@ -213,7 +237,12 @@ class LowLightConfig:
     @staticmethod
     def from_dict(values: dict | None) -> "LowLightConfig":
         values = dict(values or {})
-        parts = {"noise": NoiseConfig, "blur": BlurConfig, "cow": CowMaskConfig, "darken": DarkenConfig}
+        parts = {
+            "noise": NoiseConfig,
+            "blur": BlurConfig,
+            "cow": CowMaskConfig,
+            "darken": DarkenConfig,
+        }
         kwargs = {}
         for key, value in values.items():
             if key in parts:
@@ -223,7 +252,9 @@ class LowLightConfig:
                 kwargs[key] = value
         cfg = LowLightConfig(**kwargs)
         if cfg.supervise not in ("both", "clean", "degraded"):
-            raise ValueError(f"lowlight.supervise must be both, clean or degraded, not {cfg.supervise!r}")
+            raise ValueError(
+                f"lowlight.supervise must be both, clean or degraded, not {cfg.supervise!r}"
+            )
         return cfg
 
     def to_dict(self) -> dict:
@@ -236,7 +267,9 @@ class LowLightDegrader:
     def __init__(self, cfg: LowLightConfig | None = None):
         self.cfg = cfg or LowLightConfig()
 
-    def __call__(self, img1: torch.Tensor, img2: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    def __call__(
+        self, img1: torch.Tensor, img2: torch.Tensor, generator: torch.Generator
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         cfg = self.cfg
         n, _, height, width = img1.shape
         device = img1.device
@@ -250,14 +283,18 @@ class LowLightDegrader:
             pair = srgb_to_linear(pair)
 
         dark = chance(cfg.darken.prob)
-        k = torch.exp(uniform(n, math.log(cfg.darken.k_range[0]), math.log(cfg.darken.k_range[1]), generator))
+        k = torch.exp(
+            uniform(n, math.log(cfg.darken.k_range[0]), math.log(cfg.darken.k_range[1]), generator)
+        )
         k = torch.where(dark, k, torch.ones_like(k)).to(device)
         pair = pair * k.repeat(2).view(-1, 1, 1, 1)
 
         lit = chance(cfg.cow.prob).to(device)
         masks, _ = cow_masks(n, height, width, cfg.cow, generator)
         true_region = chance(cfg.cow.bright_true_prob).to(device).view(-1, 1, 1, 1)
-        region = torch.where(true_region, masks.to(device), ~masks.to(device)) & lit.view(-1, 1, 1, 1)
+        region = torch.where(true_region, masks.to(device), ~masks.to(device)) & lit.view(
+            -1, 1, 1, 1
+        )
         gain = uniform(n, *cfg.cow.gain_range, generator).to(device)
         pair = brighten(pair, region.repeat(2, 1, 1, 1), gain.repeat(2))
 
@@ -273,7 +310,13 @@ class LowLightDegrader:
 
         noisy = chance(cfg.noise.prob).to(device)
         a, b = sample_noise_params(n, cfg.noise, generator)
-        noised = add_heteroscedastic_noise(pair, a.repeat(2).to(device), b.repeat(2).to(device), _draw_generator(generator, device), cfg.noise.clip)
+        noised = add_heteroscedastic_noise(
+            pair,
+            a.repeat(2).to(device),
+            b.repeat(2).to(device),
+            _draw_generator(generator, device),
+            cfg.noise.clip,
+        )
         pair = torch.where(noisy.repeat(2).view(-1, 1, 1, 1), noised, pair)
 
         if cfg.darken.reamplify:

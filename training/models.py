@@ -29,7 +29,9 @@ def _converter():
     try:
         from weights import convert
     except ImportError as err:  # pragma: no cover - depends on the repository state
-        raise ImportError("weights/convert.py (the checkpoint converter) is required for this initialisation") from err
+        raise ImportError(
+            "weights/convert.py (the checkpoint converter) is required for this initialisation"
+        ) from err
     return convert
 
 
@@ -64,7 +66,11 @@ def build_model(cfg: dict) -> nn.Module:
     init = cfg.get("init") or {}
     if len(init) > 1:
         raise ValueError("model.init takes one source")
-    loaders = {"authors": load_authors_checkpoint, "safetensors": load_safetensors, "checkpoint": load_training_checkpoint}
+    loaders = {
+        "authors": load_authors_checkpoint,
+        "safetensors": load_safetensors,
+        "checkpoint": load_training_checkpoint,
+    }
     for kind, path in init.items():
         if kind not in loaders:
             raise ValueError(f"unknown model.init source {kind!r}")
@@ -111,7 +117,9 @@ class Padder:
 
 
 @torch.no_grad()
-def estimate(model: nn.Module, img1: torch.Tensor, img2: torch.Tensor, iters: int, bottom_only: bool = False) -> torch.Tensor:
+def estimate(
+    model: nn.Module, img1: torch.Tensor, img2: torch.Tensor, iters: int, bottom_only: bool = False
+) -> torch.Tensor:
     """Final flow for B×3×H×W images in [0, 1] of any size (padded, then cropped back)."""
     padder = Padder(img1.shape[-2], img1.shape[-1], bottom_only)
     flows = model(normalize(padder(img1)), normalize(padder(img2)), iters)

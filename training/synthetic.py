@@ -112,7 +112,9 @@ class Layer:
         x, y = px - self.c1[0], py - self.c1[1]
         return inv[0, 0] * x + inv[0, 1] * y, inv[1, 0] * x + inv[1, 1] * y
 
-    def to_texture_frame2(self, px: np.ndarray, py: np.ndarray, tolerance: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    def to_texture_frame2(
+        self, px: np.ndarray, py: np.ndarray, tolerance: float = 1e-6
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Solves A_2·(q + d(q)) + c_2 = p by q ← A_2⁻¹(p − c_2) − d(q): a contraction, since
         |∇d| < 1."""
         inv = np.linalg.inv(self.a2)
@@ -124,7 +126,9 @@ class Layer:
         for _ in range(60):
             dx, dy = self.deformation(qx, qy)
             nx, ny = base_x - dx, base_y - dy
-            step = max(float(np.abs(nx - qx).max(initial=0.0)), float(np.abs(ny - qy).max(initial=0.0)))
+            step = max(
+                float(np.abs(nx - qx).max(initial=0.0)), float(np.abs(ny - qy).max(initial=0.0))
+            )
             qx, qy = nx, ny
             if step < tolerance:
                 break
@@ -209,7 +213,9 @@ def _pattern(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
     if kind == 2:  # warped checkerboard
         v = (-xs * np.sin(angle) + ys * np.cos(angle)) * 2 * np.pi / period + warp
         checks = (np.sin(u) * np.sin(v) > 0).astype(np.float32)
-        return _palette(rng, cv2.GaussianBlur(checks, (0, 0), 0.7) * 0.8 + 0.2 * _fractal(rng, height, width))
+        return _palette(
+            rng, cv2.GaussianBlur(checks, (0, 0), 0.7) * 0.8 + 0.2 * _fractal(rng, height, width)
+        )
     # A colour gradient with fractal detail.
     ramp = (xs * np.cos(angle) + ys * np.sin(angle)) / max(height, width)
     ramp = (ramp - ramp.min()) / max(float(np.ptp(ramp)), 1e-6)
@@ -229,16 +235,33 @@ def _draw_shapes(rng: np.random.Generator, img: np.ndarray) -> None:
             cv2.circle(img, centre, size, colour, thickness, cv2.LINE_AA)
         elif kind == 1:
             axes = (size, int(size * rng.uniform(0.2, 1.0)) + 1)
-            cv2.ellipse(img, centre, axes, float(rng.uniform(0, 180)), 0, 360, colour, thickness, cv2.LINE_AA)
+            cv2.ellipse(
+                img,
+                centre,
+                axes,
+                float(rng.uniform(0, 180)),
+                0,
+                360,
+                colour,
+                thickness,
+                cv2.LINE_AA,
+            )
         elif kind == 2:
-            corner = (centre[0] + int(rng.integers(1, size + 2)), centre[1] + int(rng.integers(1, size + 2)))
+            corner = (
+                centre[0] + int(rng.integers(1, size + 2)),
+                centre[1] + int(rng.integers(1, size + 2)),
+            )
             cv2.rectangle(img, centre, corner, colour, thickness, cv2.LINE_AA)
         else:
-            points = (np.array(centre) + rng.integers(-size, size + 1, (int(rng.integers(3, 7)), 2))).astype(np.int32)
+            points = (
+                np.array(centre) + rng.integers(-size, size + 1, (int(rng.integers(3, 7)), 2))
+            ).astype(np.int32)
             cv2.polylines(img, [points], True, colour, max(thickness, 1), cv2.LINE_AA)
 
 
-def make_texture(rng: np.random.Generator, height: int, width: int, grain: float, blur: float = 0.0) -> np.ndarray:
+def make_texture(
+    rng: np.random.Generator, height: int, width: int, grain: float, blur: float = 0.0
+) -> np.ndarray:
     """A rich random texture: pattern, optional second pattern blended through a mask,
     drawn shapes, low-frequency shading and fine grain."""
     img = _pattern(rng, height, width)
@@ -281,23 +304,37 @@ def _deformation(rng: np.random.Generator, cfg: SceneConfig, size: float) -> Def
     count = int(rng.integers(1, 4))
     wavelengths = size * 2 ** rng.uniform(-1, 1.5, count)
     directions = rng.uniform(0, 2 * np.pi, count)
-    omega = (2 * np.pi / wavelengths)[:, None] * np.stack([np.cos(directions), np.sin(directions)], axis=1)
+    omega = (2 * np.pi / wavelengths)[:, None] * np.stack(
+        [np.cos(directions), np.sin(directions)], axis=1
+    )
     # Share the gradient budget: Σ_k |a_k|·|ω_k| ≤ max_gradient.
     share = rng.dirichlet(np.ones(count)) * cfg.nonrigid_max_gradient * rng.uniform(0.3, 1.0)
     magnitude = share / (2 * np.pi / wavelengths)
     angles = rng.uniform(0, 2 * np.pi, count)
-    amplitudes = magnitude[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1) / math.sqrt(2)
+    amplitudes = (
+        magnitude[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1) / math.sqrt(2)
+    )
     return Deformation(amplitudes, omega, rng.uniform(0, 2 * np.pi, count))
 
 
 def _shape(rng: np.random.Generator, radius: float) -> tuple[dict, float]:
     if rng.random() < 0.55:
         harmonics = rng.dirichlet(np.ones(4)) * rng.uniform(0, 0.5)
-        shape = {"kind": "blob", "radius": radius, "harmonics": harmonics, "phases": rng.uniform(0, 2 * np.pi, 4)}
+        shape = {
+            "kind": "blob",
+            "radius": radius,
+            "harmonics": harmonics,
+            "phases": rng.uniform(0, 2 * np.pi, 4),
+        }
         return shape, radius * (1 + float(harmonics.sum()))
     aspect = 2 ** rng.uniform(-1.2, 1.2)
     half_width, half_height = radius * math.sqrt(aspect), radius / math.sqrt(aspect)
-    shape = {"kind": "superellipse", "half_width": half_width, "half_height": half_height, "power": float(2 ** rng.uniform(0, 3))}
+    shape = {
+        "kind": "superellipse",
+        "half_width": half_width,
+        "half_height": half_height,
+        "power": float(2 ** rng.uniform(0, 3)),
+    }
     return shape, math.hypot(half_width, half_height)
 
 
@@ -306,8 +343,14 @@ def make_scene(rng: np.random.Generator, cfg: SceneConfig) -> list[Layer]:
     centre = np.array([(width - 1) / 2, (height - 1) / 2])
     # Background: the camera's motion, with an optional smooth parallax-like deformation.
     th, tw = int(height * 1.6) + 16, int(width * 1.6) + 16
-    a2 = _rotation(math.radians(rng.uniform(-1, 1) * cfg.camera_rotation_deg)) * (2 ** (rng.uniform(-1, 1) * cfg.camera_scale_log2))
-    deformation = _deformation(rng, cfg, float(max(height, width))) if rng.random() < cfg.nonrigid_camera_prob else Deformation()
+    a2 = _rotation(math.radians(rng.uniform(-1, 1) * cfg.camera_rotation_deg)) * (
+        2 ** (rng.uniform(-1, 1) * cfg.camera_scale_log2)
+    )
+    deformation = (
+        _deformation(rng, cfg, float(max(height, width)))
+        if rng.random() < cfg.nonrigid_camera_prob
+        else Deformation()
+    )
     layers = [
         Layer(
             texture=make_texture(rng, th, tw, cfg.grain, cfg.texture_blur),
@@ -325,9 +368,15 @@ def make_scene(rng: np.random.Generator, cfg: SceneConfig) -> list[Layer]:
         shape, bound = _shape(rng, radius)
         side = int(2 * bound) + 8
         a1 = _rotation(rng.uniform(0, 2 * np.pi))
-        motion = _rotation(math.radians(rng.uniform(-1, 1) * cfg.object_rotation_deg)) * (2 ** (rng.uniform(-1, 1) * cfg.object_scale_log2))
+        motion = _rotation(math.radians(rng.uniform(-1, 1) * cfg.object_rotation_deg)) * (
+            2 ** (rng.uniform(-1, 1) * cfg.object_scale_log2)
+        )
         c1 = np.array([rng.uniform(-0.1, 1.1) * width, rng.uniform(-0.1, 1.1) * height])
-        deformation = _deformation(rng, cfg, radius) if rng.random() < cfg.nonrigid_object_prob else Deformation()
+        deformation = (
+            _deformation(rng, cfg, radius)
+            if rng.random() < cfg.nonrigid_object_prob
+            else Deformation()
+        )
         layers.append(
             Layer(
                 texture=make_texture(rng, side, side, cfg.grain, cfg.texture_blur),
@@ -406,7 +455,13 @@ def scene_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), 7, int(index)])
 
 
-def generate(seed: int, index: int, cfg: SceneConfig | None = None, variant: str = "pinhole", fisheye_camera=None) -> FlowSample:
+def generate(
+    seed: int,
+    index: int,
+    cfg: SceneConfig | None = None,
+    variant: str = "pinhole",
+    fisheye_camera=None,
+) -> FlowSample:
     """One sample: img1, img2 (uint8), flow, valid, occlusion (H×W bool)."""
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; expected one of {VARIANTS}")
@@ -417,20 +472,47 @@ def generate(seed: int, index: int, cfg: SceneConfig | None = None, variant: str
 
         camera = fisheye_camera or fisheye.default_camera(cfg.height, cfg.width)
         # Render the pinhole scene larger than the output so the fisheye sees detail.
-        pinhole_cfg = SceneConfig(**{**cfg.__dict__, "height": int(cfg.height * 1.25) // 8 * 8, "width": int(cfg.width * 1.25) // 8 * 8})
+        pinhole_cfg = SceneConfig(
+            **{
+                **cfg.__dict__,
+                "height": int(cfg.height * 1.25) // 8 * 8,
+                "width": int(cfg.width * 1.25) // 8 * 8,
+            }
+        )
         scene = render(make_scene(rng, pinhole_cfg), pinhole_cfg.height, pinhole_cfg.width)
-        pinhole = fisheye.PinholeCamera.from_fov(pinhole_cfg.width, pinhole_cfg.height, fisheye.DEFAULT_PINHOLE_FOV)
-        out = fisheye.convert_pair(scene.img1, scene.img2, scene.flow, np.ones(scene.flow.shape[:2], bool), pinhole, camera, occlusion=scene.occlusion)
-        return FlowSample(img1=out.img1, img2=out.img2, flow=out.flow, valid=out.valid, occlusion=out.occlusion, sparse=False)
+        pinhole = fisheye.PinholeCamera.from_fov(
+            pinhole_cfg.width, pinhole_cfg.height, fisheye.DEFAULT_PINHOLE_FOV
+        )
+        out = fisheye.convert_pair(
+            scene.img1,
+            scene.img2,
+            scene.flow,
+            np.ones(scene.flow.shape[:2], bool),
+            pinhole,
+            camera,
+            occlusion=scene.occlusion,
+        )
+        return FlowSample(
+            img1=out.img1,
+            img2=out.img2,
+            flow=out.flow,
+            valid=out.valid,
+            occlusion=out.occlusion,
+            sparse=False,
+        )
     scene = render(make_scene(rng, cfg), cfg.height, cfg.width)
     img1, img2 = scene.img1, scene.img2
     if variant == "lowlight":
         img1, img2 = degrade_lowlight(img1, img2, seed, index)
     valid = np.ones(scene.flow.shape[:2], bool)
-    return FlowSample(img1=img1, img2=img2, flow=scene.flow, valid=valid, occlusion=scene.occlusion, sparse=False)
+    return FlowSample(
+        img1=img1, img2=img2, flow=scene.flow, valid=valid, occlusion=scene.occlusion, sparse=False
+    )
 
 
-def degrade_lowlight(img1: np.ndarray, img2: np.ndarray, seed: int, index: int) -> tuple[np.ndarray, np.ndarray]:
+def degrade_lowlight(
+    img1: np.ndarray, img2: np.ndarray, seed: int, index: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Both frames through the framework's low-light chain with darkening and noise always
     on (then re-amplified, as a camera's gain would), seeded by (seed, index)."""
     import torch
@@ -438,7 +520,9 @@ def degrade_lowlight(img1: np.ndarray, img2: np.ndarray, seed: int, index: int) 
     from . import lowlight
 
     cfg = lowlight.LowLightConfig.from_dict({"darken": {"prob": 1.0}, "noise": {"prob": 1.0}})
-    generator = torch.Generator().manual_seed(int(np.random.default_rng([int(seed), 11, int(index)]).integers(2**62)))
+    generator = torch.Generator().manual_seed(
+        int(np.random.default_rng([int(seed), 11, int(index)]).integers(2**62))
+    )
 
     def tensor(img):
         return torch.from_numpy(img.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
@@ -457,7 +541,18 @@ class SyntheticFlow(FlowDataset):
     files (``fisheye.load_camera``), resized to `size`; scene i is seen by camera i mod their
     number. Without them every scene uses ``fisheye.default_camera``."""
 
-    def __init__(self, root=None, count: int = 1_000_000, size: tuple[int, int] = (384, 512), variant: str = "pinhole", scene_seed: int = 0, scene: dict | None = None, cameras: list[str] | None = None, transform=None, seed: int = 0):
+    def __init__(
+        self,
+        root=None,
+        count: int = 1_000_000,
+        size: tuple[int, int] = (384, 512),
+        variant: str = "pinhole",
+        scene_seed: int = 0,
+        scene: dict | None = None,
+        cameras: list[str] | None = None,
+        transform=None,
+        seed: int = 0,
+    ):
         super().__init__(transform, seed)
         if variant not in VARIANTS:
             raise ValueError(f"unknown variant {variant!r}; expected one of {VARIANTS}")
@@ -470,7 +565,9 @@ class SyntheticFlow(FlowDataset):
                 raise ValueError("cameras apply to the fisheye variant only")
             from . import fisheye
 
-            self.cameras = [fisheye.load_camera(path, self.cfg.width, self.cfg.height) for path in cameras]
+            self.cameras = [
+                fisheye.load_camera(path, self.cfg.width, self.cfg.height) for path in cameras
+            ]
 
     def load(self, index: int) -> FlowSample:
         camera = self.cameras[index % len(self.cameras)] if self.cameras else None
@@ -493,7 +590,10 @@ def write_sample(out: Path, index: int, sample: FlowSample) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python3 -m training.synthetic", description="Writes generated flow scenes (FlyingChairs naming).")
+    parser = argparse.ArgumentParser(
+        prog="python3 -m training.synthetic",
+        description="Writes generated flow scenes (FlyingChairs naming).",
+    )
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--count", type=int, default=16)
     parser.add_argument("--first", type=int, default=0, help="index of the first scene")
@@ -507,7 +607,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"synthetic: error: --size must be HxW, got {args.size!r}", file=sys.stderr)
         return 2
     if height < 16 or width < 16 or args.count < 0:
-        print("synthetic: error: --size must be at least 16x16 and --count non-negative", file=sys.stderr)
+        print(
+            "synthetic: error: --size must be at least 16x16 and --count non-negative",
+            file=sys.stderr,
+        )
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     cfg = SceneConfig(height=height, width=width)

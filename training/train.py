@@ -24,7 +24,8 @@ import torch.distributed as dist
 from torch import nn
 from torch.utils.data import DataLoader
 
-from . import augment, datasets, losses, lowlight, models, synthetic  # synthetic: registers "synthetic"
+# synthetic is imported for its side effect: it registers the "synthetic" dataset.
+from . import augment, datasets, losses, lowlight, models, synthetic  # noqa: F401
 from .config import load_config
 
 LOG_FIELDS = ["step", "loss", "loss_s", "loss_b", "train_epe", "lr", "seconds"]
@@ -70,7 +71,9 @@ def build_estimator(cfg: dict) -> nn.Module:
     arch = cfg["model"]["arch"]
     if ":" in arch:
         module_name, factory = arch.split(":", 1)
-        model = getattr(importlib.import_module(module_name), factory)(**cfg["model"].get("args", {}))
+        model = getattr(importlib.import_module(module_name), factory)(
+            **cfg["model"].get("args", {})
+        )
         init = cfg["model"].get("init") or {}
         if "checkpoint" in init:
             model.load_state_dict(models.load_training_checkpoint(init["checkpoint"]))
@@ -78,14 +81,18 @@ def build_estimator(cfg: dict) -> nn.Module:
     return models.build_model(cfg["model"])
 
 
-def build_dataset(entry: dict, crop, augment_overrides: dict | None, seed: int) -> datasets.FlowDataset:
+def build_dataset(
+    entry: dict, crop, augment_overrides: dict | None, seed: int
+) -> datasets.FlowDataset:
     kind = entry["dataset"]
     if kind not in datasets.DATASETS:
         raise ValueError(f"unknown dataset {kind!r}; expected one of {sorted(datasets.DATASETS)}")
     cls = datasets.DATASETS[kind]
     transform = None
     if crop is not None:
-        transform = augment.augmentor_for(cls.sparse, tuple(crop), **(augment_overrides or {}), **entry.get("augment", {}))
+        transform = augment.augmentor_for(
+            cls.sparse, tuple(crop), **(augment_overrides or {}), **entry.get("augment", {})
+        )
     ds = cls(entry.get("root"), **entry.get("args", {}), transform=transform, seed=seed)
     if len(ds) == 0:
         raise ValueError(f"dataset {kind} at {entry.get('root')} has no samples")
@@ -96,16 +103,28 @@ def build_mixture(cfg: dict) -> datasets.Mixture:
     data = cfg["data"]
     if not data["mixture"]:
         raise ValueError("data.mixture is empty: name at least one dataset")
-    parts = [build_dataset(e, data["crop"], data.get("augment"), cfg["seed"]) for e in data["mixture"]]
+    parts = [
+        build_dataset(e, data["crop"], data.get("augment"), cfg["seed"]) for e in data["mixture"]
+    ]
     return datasets.Mixture(parts, [float(e.get("weight", 1.0)) for e in data["mixture"]])
 
 
 def build_optimizer(cfg: dict, model: nn.Module):
     opt_cfg = cfg["optim"]
-    optimizer = torch.optim.AdamW(model.parameters(), lr=opt_cfg["lr"], weight_decay=opt_cfg["weight_decay"], eps=opt_cfg["eps"])
+    optimizer = torch.optim.AdamW(
+        model.parameters(),
+        lr=opt_cfg["lr"],
+        weight_decay=opt_cfg["weight_decay"],
+        eps=opt_cfg["eps"],
+    )
     # Extra steps past the end keep the one-cycle schedule from reaching exactly zero.
     scheduler = torch.optim.lr_scheduler.OneCycleLR(
-        optimizer, max_lr=opt_cfg["lr"], total_steps=opt_cfg["steps"] + 100, pct_start=opt_cfg["pct_start"], cycle_momentum=False, anneal_strategy=opt_cfg["anneal"]
+        optimizer,
+        max_lr=opt_cfg["lr"],
+        total_steps=opt_cfg["steps"] + 100,
+        pct_start=opt_cfg["pct_start"],
+        cycle_momentum=False,
+        anneal_strategy=opt_cfg["anneal"],
     )
     return optimizer, scheduler
 
@@ -125,7 +144,9 @@ def unwrap(model: nn.Module) -> nn.Module:
 
 
 def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
-    return torch.Generator().manual_seed(int(np.random.default_rng([seed, step, rank, 3]).integers(2**62)))
+    return torch.Generator().manual_seed(
+        int(np.random.default_rng([seed, step, rank, 3]).integers(2**62))
+    )
 
 
 def compute_loss(model, batch, cfg, degrader, generator, autocast_ctx) -> tuple[torch.Tensor, dict]:
@@ -150,7 +171,11 @@ def compute_loss(model, batch, cfg, degrader, generator, autocast_ctx) -> tuple[
         clean = [p[:n] for p in predictions]
         dark = [p[n:] for p in predictions]
         mode = degrader.cfg.supervise
-        loss_s = 0.5 * (seq(clean) + seq(dark)) if mode == "both" else seq(clean if mode == "clean" else dark)
+        loss_s = (
+            0.5 * (seq(clean) + seq(dark))
+            if mode == "both"
+            else seq(clean if mode == "clean" else dark)
+        )
         target = clean[-1].detach() if degrader.cfg.stop_grad_clean else clean[-1]
         loss_b = losses.brightness_loss(target, dark[-1])
         final = clean[-1]
@@ -158,7 +183,12 @@ def compute_loss(model, batch, cfg, degrader, generator, autocast_ctx) -> tuple[
     loss = loss_s + weight * loss_b
     with torch.no_grad():
         epe = losses.flow_metrics(final.detach(), flow_gt, valid)["epe"]
-    return loss, {"loss": float(loss), "loss_s": float(loss_s), "loss_b": float(loss_b), "train_epe": epe}
+    return loss, {
+        "loss": float(loss),
+        "loss_s": float(loss_s),
+        "loss_b": float(loss_b),
+        "train_epe": epe,
+    }
 
 
 # --- validation -----------------------------------------------------------------------
@@ -176,8 +206,16 @@ def validate(model: nn.Module, cfg: dict, device: torch.device) -> dict[str, flo
         epes = []
         for i in range(limit):
             sample = ds[i]
-            flow = models.estimate(model, sample["img1"][None].to(device), sample["img2"][None].to(device), entry.get("iters", cfg["validation"]["iters"]), bottom_only=ds.sparse)
-            epes.append(losses.flow_metrics(flow.cpu(), sample["flow"][None], sample["valid"][None])["epe"])
+            flow = models.estimate(
+                model,
+                sample["img1"][None].to(device),
+                sample["img2"][None].to(device),
+                entry.get("iters", cfg["validation"]["iters"]),
+                bottom_only=ds.sparse,
+            )
+            epes.append(
+                losses.flow_metrics(flow.cpu(), sample["flow"][None], sample["valid"][None])["epe"]
+            )
         results[f"val_{entry.get('name', entry['dataset'])}_epe"] = float(np.nanmean(epes))
     model.train()
     if cfg["freeze_batchnorm"]:
@@ -205,7 +243,11 @@ class Progress:
         eta = (self.total - step) / max(rate, 1e-9)
         width = 30
         filled = int(width * step / max(self.total, 1))
-        line = f"[{'#' * filled}{'.' * (width - filled)}] {step}/{self.total} loss {info['loss']:.4f} epe {info['train_epe']:.3f} {rate:.2f} it/s eta {eta / 60:.1f} min"
+        line = (
+            f"[{'#' * filled}{'.' * (width - filled)}] {step}/{self.total} "
+            f"loss {info['loss']:.4f} epe {info['train_epe']:.3f} {rate:.2f} it/s "
+            f"eta {eta / 60:.1f} min"
+        )
         tenth = int(10 * step / max(self.total, 1))
         if self.tty:
             print("\r" + line, end="", file=sys.stderr, flush=True)
@@ -233,7 +275,9 @@ class CsvLog:
 
     def write(self, row: dict) -> None:
         with open(self.path, "a", newline="") as f:
-            csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore").writerow({k: row.get(k, "") for k in self.fields})
+            csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore").writerow(
+                {k: row.get(k, "") for k in self.fields}
+            )
 
 
 def save_checkpoint(path: Path, model, optimizer, scheduler, scaler, step: int, cfg: dict) -> None:
@@ -256,7 +300,11 @@ def save_checkpoint(path: Path, model, optimizer, scheduler, scaler, step: int, 
 def train(cfg: dict, resume: bool = False) -> dict:
     if cfg.get("threads"):
         torch.set_num_threads(int(cfg["threads"]))
-    device_kind = "cuda" if cfg["device"] == "cuda" or (cfg["device"] == "auto" and torch.cuda.is_available()) else "cpu"
+    device_kind = (
+        "cuda"
+        if cfg["device"] == "cuda" or (cfg["device"] == "auto" and torch.cuda.is_available())
+        else "cpu"
+    )
     ddp = Distributed(device_kind)
     device = pick_device(cfg, ddp.local_rank)
     out = Path(cfg["output"])
@@ -281,28 +329,50 @@ def train(cfg: dict, resume: bool = False) -> dict:
         scaler.load_state_dict(state["scaler"])
         start = int(state["step"])
     if ddp.enabled:
-        model = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+        model = nn.parallel.DistributedDataParallel(
+            model, device_ids=[device.index] if device.type == "cuda" else None
+        )
 
     steps = int(cfg["optim"]["steps"])
     mixture = build_mixture(cfg)
-    sampler = datasets.StepBatchSampler(mixture, int(cfg["optim"]["batch_size"]), start, steps, cfg["seed"], ddp.rank, ddp.world_size)
+    sampler = datasets.StepBatchSampler(
+        mixture,
+        int(cfg["optim"]["batch_size"]),
+        start,
+        steps,
+        cfg["seed"],
+        ddp.rank,
+        ddp.world_size,
+    )
     workers = int(cfg["data"]["num_workers"])
-    loader = DataLoader(mixture, batch_sampler=sampler, num_workers=workers, pin_memory=device.type == "cuda", persistent_workers=False)
+    loader = DataLoader(
+        mixture,
+        batch_sampler=sampler,
+        num_workers=workers,
+        pin_memory=device.type == "cuda",
+        persistent_workers=False,
+    )
 
     degrader = None
     if cfg["lowlight"].get("enabled"):
         degrader = lowlight.LowLightDegrader(lowlight.LowLightConfig.from_dict(cfg["lowlight"]))
 
     if use_amp:
+
         def autocast_ctx():
             return torch.autocast(device_type="cuda", dtype=torch.float16)
+
     else:
         import contextlib
 
         autocast_ctx = contextlib.nullcontext
 
     val_fields = [f"val_{e.get('name', e['dataset'])}_epe" for e in cfg["validation"]["sets"]]
-    log = CsvLog(out / "log.csv", LOG_FIELDS + val_fields, start if resume else None) if ddp.main else None
+    log = (
+        CsvLog(out / "log.csv", LOG_FIELDS + val_fields, start if resume else None)
+        if ddp.main
+        else None
+    )
     if ddp.main:
         with open(out / "config.json", "w") as f:
             json.dump(cfg, f, indent=2)
@@ -343,7 +413,9 @@ def train(cfg: dict, resume: bool = False) -> dict:
             return info
     progress.close()
     if ddp.main:
-        torch.save({"model": unwrap(model).state_dict(), "step": step, "config": cfg}, out / "final.pt")
+        torch.save(
+            {"model": unwrap(model).state_dict(), "step": step, "config": cfg}, out / "final.pt"
+        )
     if cfg.get("save_rank_params"):
         torch.save(unwrap(model).state_dict(), out / f"params_rank{ddp.rank}.pt")
     ddp.close()
@@ -351,10 +423,28 @@ def train(cfg: dict, resume: bool = False) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python3 -m training.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", required=True, help="JSON file, or a name in training/configs (chairs, things, sintel, finetune_w, joint_w)")
-    parser.add_argument("--resume", action="store_true", help="continue from <output>/checkpoint.pt")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a config entry, e.g. optim.steps=100")
+    parser = argparse.ArgumentParser(
+        prog="python3 -m training.train",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--config",
+        required=True,
+        help="JSON file, or a name in training/configs "
+        "(chairs, things, sintel, finetune_w, joint_w)",
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue from <output>/checkpoint.pt"
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config entry, e.g. optim.steps=100",
+    )
     args = parser.parse_args(argv)
     try:
         cfg = load_config(args.config, args.overrides)

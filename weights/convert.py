@@ -19,9 +19,12 @@ import os
 import re
 import struct
 import sys
-from typing import Dict, Mapping, Optional, Tuple
+from typing import TYPE_CHECKING, Dict, Mapping, Optional, Tuple
 
 import numpy as np
+
+if TYPE_CHECKING:  # torch is imported where it is used, so the numpy-only paths run without it
+    import torch
 
 FORMAT_NAME = "vkflow-raft"
 
@@ -41,8 +44,9 @@ _NUMPY_TO_DTYPE = {
 _DTYPE_TO_NUMPY = {name: dtype for dtype, name in _NUMPY_TO_DTYPE.items()}
 
 
-def write_safetensors(path: str, tensors: Mapping[str, np.ndarray],
-                      metadata: Optional[Mapping[str, str]] = None) -> None:
+def write_safetensors(
+    path: str, tensors: Mapping[str, np.ndarray], metadata: Optional[Mapping[str, str]] = None
+) -> None:
     """Write numpy arrays (little-endian, C order) and a string->string metadata map."""
     header = {}
     if metadata:
@@ -79,9 +83,9 @@ def read_safetensors(path: str) -> Tuple[Dict[str, np.ndarray], Dict[str, str]]:
     (header_length,) = struct.unpack("<Q", data[:8])
     if header_length > len(data) - 8:
         raise ValueError(f"{path}: header length {header_length} runs past the end of the file")
-    header = json.loads(data[8:8 + header_length])
+    header = json.loads(data[8 : 8 + header_length])
     metadata = header.pop("__metadata__", {})
-    body = memoryview(data)[8 + header_length:]
+    body = memoryview(data)[8 + header_length :]
     tensors = {}
     for name, entry in header.items():
         begin, end = entry["data_offsets"]
@@ -138,7 +142,7 @@ def authors_to_canonical(state_dict: Mapping[str, "torch.Tensor"]) -> Dict[str, 
     """
     stripped = {}
     for key, value in state_dict.items():
-        stripped[key[len("module."):] if key.startswith("module.") else key] = value
+        stripped[key[len("module.") :] if key.startswith("module.") else key] = value
     canonical = {}
     for key, value in stripped.items():
         if key.endswith("num_batches_tracked"):
@@ -146,7 +150,9 @@ def authors_to_canonical(state_dict: Mapping[str, "torch.Tensor"]) -> Dict[str, 
         if _is_skip_norm_alias(key, stripped):
             twin = re.sub(r"\.norm3\.", ".downsample.1.", key)
             if not _tensors_equal(value, stripped[twin]):
-                raise ValueError(f"{key} and its alias {twin} differ; the checkpoint is inconsistent")
+                raise ValueError(
+                    f"{key} and its alias {twin} differ; the checkpoint is inconsistent"
+                )
             continue
         name = key
         for pattern, replacement in _AUTHORS_RULES:
@@ -165,10 +171,11 @@ def _tensors_equal(a, b) -> bool:
 
 def to_canonical(state_dict: Mapping[str, "torch.Tensor"]) -> Dict[str, "torch.Tensor"]:
     """Authors' or torchvision names -> canonical torchvision names (no num_batches_tracked)."""
-    keys = [k[len("module."):] if k.startswith("module.") else k for k in state_dict]
+    keys = [k[len("module.") :] if k.startswith("module.") else k for k in state_dict]
     if keys and all(k.startswith(_CANONICAL_ROOTS) for k in keys):
-        return {k: v for k, v in zip(keys, state_dict.values())
-                if not k.endswith("num_batches_tracked")}
+        return {
+            k: v for k, v in zip(keys, state_dict.values()) if not k.endswith("num_batches_tracked")
+        }
     return authors_to_canonical(state_dict)
 
 
@@ -185,10 +192,12 @@ def detect_arch(canonical: Mapping[str, "torch.Tensor"]) -> str:
 
 # --- torch side -------------------------------------------------------------------------
 
+
 def load_checkpoint(path: str) -> Dict[str, "torch.Tensor"]:
     """A state dict from a .pth: a plain state dict, a {'state_dict'|'model': ...} wrapper or
     a whole pickled module."""
     import torch
+
     obj = torch.load(path, map_location="cpu")
     if isinstance(obj, torch.nn.Module):
         return obj.state_dict()
@@ -202,6 +211,7 @@ def load_checkpoint(path: str) -> Dict[str, "torch.Tensor"]:
 
 def build_torchvision(arch: str):
     from torchvision.models.optical_flow import raft_large, raft_small
+
     return (raft_large if arch == "large" else raft_small)(weights=None, progress=False)
 
 
@@ -209,10 +219,13 @@ def load_into_torchvision(canonical: Mapping[str, object], arch: Optional[str] =
     """A torchvision RAFT in eval mode holding `canonical` (torch tensors or numpy arrays);
     strict=True, so any missing or unexpected name raises."""
     import torch
+
     arch = arch or detect_arch(canonical)
     model = build_torchvision(arch)
-    state = {k: torch.as_tensor(np.asarray(v)).float() if isinstance(v, np.ndarray) else v.float()
-             for k, v in canonical.items()}
+    state = {
+        k: torch.as_tensor(np.asarray(v)).float() if isinstance(v, np.ndarray) else v.float()
+        for k, v in canonical.items()
+    }
     # torchvision's BN buffers include num_batches_tracked; it is unused in eval mode.
     for key, value in model.state_dict().items():
         if key.endswith("num_batches_tracked"):
@@ -226,8 +239,9 @@ def canonical_arrays(canonical: Mapping[str, "torch.Tensor"], fp16: bool) -> Dic
     return {k: v.detach().cpu().numpy().astype(dtype) for k, v in canonical.items()}
 
 
-def convert(state_dict: Mapping[str, "torch.Tensor"], output: str, source: str,
-            fp16: bool = False) -> str:
+def convert(
+    state_dict: Mapping[str, "torch.Tensor"], output: str, source: str, fp16: bool = False
+) -> str:
     """Write `state_dict` (any accepted naming) as a vkflow weight file; returns the arch."""
     canonical = to_canonical(state_dict)
     arch = detect_arch(canonical)
@@ -247,22 +261,30 @@ def random_image_pair(height: int, width: int, seed: int = 0, shift=(3, 2)):
     (fp16) move the flow by tens of pixels; a smooth texture with a true motion is well posed."""
     import torch
     import torch.nn.functional as F
+
     generator = torch.Generator().manual_seed(seed)
     dx, dy = shift
     coarse = torch.rand(1, 3, height // 8 + 4, width // 8 + 4, generator=generator)
     texture = F.interpolate(coarse, scale_factor=8, mode="bicubic", align_corners=False)
     texture = texture.clamp(0, 1) * 2 - 1
     margin = 8
-    image1 = texture[:, :, margin:margin + height, margin:margin + width]
-    image2 = texture[:, :, margin - dy:margin - dy + height, margin - dx:margin - dx + width]
+    image1 = texture[:, :, margin : margin + height, margin : margin + width]
+    image2 = texture[:, :, margin - dy : margin - dy + height, margin - dx : margin - dx + width]
     return image1.contiguous(), image2.contiguous()
 
 
-def compare_flows(state_dict: Mapping[str, "torch.Tensor"], converted: str, height: int = 128,
-                  width: int = 160, iterations: int = 12, seed: int = 0) -> float:
+def compare_flows(
+    state_dict: Mapping[str, "torch.Tensor"],
+    converted: str,
+    height: int = 128,
+    width: int = 160,
+    iterations: int = 12,
+    seed: int = 0,
+) -> float:
     """Max |flow difference| between torchvision holding the original tensors and holding the
     tensors read back from the converted file, on one random image pair."""
     import torch
+
     canonical = to_canonical(state_dict)
     reference = load_into_torchvision(canonical)
     tensors, _ = read_safetensors(converted)
@@ -278,18 +300,26 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("input", help="RAFT checkpoint (.pth): authors' or torchvision")
     parser.add_argument("output", nargs="?", help="the vkflow .safetensors file to write")
-    parser.add_argument("-o", "--output", dest="output_option", metavar="OUTPUT",
-                        help="the same as the positional OUTPUT")
+    parser.add_argument(
+        "-o",
+        "--output",
+        dest="output_option",
+        metavar="OUTPUT",
+        help="the same as the positional OUTPUT",
+    )
     parser.add_argument("--fp16", action="store_true", help="store tensors as float16")
-    parser.add_argument("--verify", action="store_true",
-                        help="run the original and the converted weights on a random pair and "
-                             "compare the flows")
+    parser.add_argument(
+        "--verify",
+        action="store_true",
+        help="run the original and the converted weights on a random pair and " "compare the flows",
+    )
     args = parser.parse_args(argv)
     args.output = args.output or args.output_option
     if not args.output:
         parser.error("an output file is required (OUTPUT or -o OUTPUT)")
 
     import torch
+
     torch.set_num_threads(1)
     state_dict = load_checkpoint(args.input)
     arch = convert(state_dict, args.output, os.path.basename(args.input), args.fp16)

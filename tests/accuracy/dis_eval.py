@@ -51,7 +51,15 @@ def evaluate(name: str, root: str, method=None) -> dict:
         flow = method(sample["img1"], sample["img2"])
         seconds = time.time() - start
         metrics = losses.flow_metrics_hw(flow, sample["flow"], sample["valid"])
-        per_sample.append({"index": index, "epe": metrics["epe"], "fl_all": metrics["fl_all"], "valid_pixels": metrics["pixels"], "seconds": round(seconds, 3)})
+        per_sample.append(
+            {
+                "index": index,
+                "epe": metrics["epe"],
+                "fl_all": metrics["fl_all"],
+                "valid_pixels": metrics["pixels"],
+                "seconds": round(seconds, 3),
+            }
+        )
     if not per_sample:
         raise SystemExit(f"dis_eval: {name} at {root} has no samples")
     pixels = np.array([s["valid_pixels"] for s in per_sample], np.float64)
@@ -60,27 +68,46 @@ def evaluate(name: str, root: str, method=None) -> dict:
         return float(np.dot([s[key] for s in per_sample], pixels) / pixels.sum())
 
     epe = pooled("epe") if name in POOLED else float(np.mean([s["epe"] for s in per_sample]))
-    return {"dataset": name, "root": root, "epe": epe, "fl_all": pooled("fl_all"), "samples": len(per_sample), "per_sample": per_sample}
+    return {
+        "dataset": name,
+        "root": root,
+        "epe": epe,
+        "fl_all": pooled("fl_all"),
+        "samples": len(per_sample),
+        "per_sample": per_sample,
+    }
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--dataset", nargs=2, action="append", required=True, metavar=("NAME", "ROOT"))
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--dataset", nargs=2, action="append", required=True, metavar=("NAME", "ROOT")
+    )
     parser.add_argument("--json")
     parser.add_argument("--label")
     parser.add_argument("--zero", action="store_true", help="evaluate zero flow instead of DIS")
     args = parser.parse_args()
     label = args.label or ("zero flow" if args.zero else "DIS medium")
-    method = (lambda img1, img2: np.zeros(img1.shape[:2] + (2,), np.float32)) if args.zero else dis_flow
+    method = (
+        (lambda img1, img2: np.zeros(img1.shape[:2] + (2,), np.float32)) if args.zero else dis_flow
+    )
     results = []
     for name, root in args.dataset:
         if name not in READERS:
-            print(f"dis_eval: unknown dataset {name!r}; expected one of {sorted(READERS)}", file=sys.stderr)
+            print(
+                f"dis_eval: unknown dataset {name!r}; expected one of {sorted(READERS)}",
+                file=sys.stderr,
+            )
             return 2
         result = evaluate(name, root, method)
         result["weights_label"] = label
         results.append(result)
-        print(f"{label}  {name:13s} EPE {result['epe']:.3f}  Fl-all {100 * result['fl_all']:.2f} %  ({result['samples']} pairs)")
+        print(
+            f"{label}  {name:13s} EPE {result['epe']:.3f}  "
+            f"Fl-all {100 * result['fl_all']:.2f} %  ({result['samples']} pairs)"
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"results": results}, f, indent=2)

@@ -60,7 +60,9 @@ def main():
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     tensors, _ = read_safetensors(a.weights)
-    model = load_into_torchvision({k: torch.from_numpy(np.asarray(v, np.float32)) for k, v in tensors.items()}).eval()
+    model = load_into_torchvision(
+        {k: torch.from_numpy(np.asarray(v, np.float32)) for k, v in tensors.items()}
+    ).eval()
     i1, i2 = load_rgb(a.image1), load_rgb(a.image2)
     h, w = i1.shape[-2:]
     top, bottom, left, right = padding(h, w, a.kitti)
@@ -70,9 +72,11 @@ def main():
         start = time.perf_counter()
         flow = model(i1, i2, num_flow_updates=a.iters)[-1]
         elapsed = time.perf_counter() - start
-    flow = flow[0, :, top:top + h, left:left + w].permute(1, 2, 0).numpy()
+    flow = flow[0, :, top : top + h, left : left + w].permute(1, 2, 0).numpy()
     write_flo(a.output, flow)
-    print(f"torchvision forward: {elapsed * 1000:.1f} ms ({a.iters} iterations, {a.threads} threads)")
+    print(
+        f"torchvision forward: {elapsed * 1000:.1f} ms ({a.iters} iterations, {a.threads} threads)"
+    )
 
 
 if __name__ == "__main__":

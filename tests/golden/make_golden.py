@@ -70,10 +70,12 @@ def image_pair(height: int, width: int, seed: int):
     canvas = smooth_texture(rng, height + 2 * margin, width + 2 * margin) * 255.0
     dx, dy = SHIFT
     # image2(x + d) = image1(x): the content moves by d.
-    first = canvas[margin:margin + height, margin:margin + width]
-    second = canvas[margin - dy:margin - dy + height, margin - dx:margin - dx + width]
-    noisy = [np.clip(np.rint(img + rng.normal(0.0, 2.0, img.shape)), 0, 255).astype(np.uint8)
-             for img in (first, second)]
+    first = canvas[margin : margin + height, margin : margin + width]
+    second = canvas[margin - dy : margin - dy + height, margin - dx : margin - dx + width]
+    noisy = [
+        np.clip(np.rint(img + rng.normal(0.0, 2.0, img.shape)), 0, 255).astype(np.uint8)
+        for img in (first, second)
+    ]
     return noisy[0], noisy[1]
 
 
@@ -105,22 +107,25 @@ def run_case(model, image1: np.ndarray, image2: np.ndarray, pad):
         captured.setdefault("corr0", corr_features)
         captured["flow_in"].append(flow)
 
-    hooks = [model.feature_encoder.register_forward_hook(on_features),
-             model.context_encoder.register_forward_hook(on_context),
-             model.update_block.register_forward_pre_hook(on_update)]
+    hooks = [
+        model.feature_encoder.register_forward_hook(on_features),
+        model.context_encoder.register_forward_hook(on_context),
+        model.update_block.register_forward_pre_hook(on_update),
+    ]
     try:
         with torch.no_grad():
             # One extra iteration exposes coords1 - coords0 after ITERATIONS updates, exactly as
             # torchvision computes it, as the next iteration's flow input.
-            predictions = model(to_input(image1, pad), to_input(image2, pad),
-                                num_flow_updates=ITERATIONS + 1)
+            predictions = model(
+                to_input(image1, pad), to_input(image2, pad), num_flow_updates=ITERATIONS + 1
+            )
     finally:
         for hook in hooks:
             hook.remove()
 
     top, bottom, left, right = pad
     flow_up = predictions[ITERATIONS - 1]
-    flow_up = flow_up[:, :, top:flow_up.shape[2] - bottom, left:flow_up.shape[3] - right]
+    flow_up = flow_up[:, :, top : flow_up.shape[2] - bottom, left : flow_up.shape[3] - right]
     outputs = {name: captured[name] for name in ("fmap1", "fmap2", "hidden0", "context", "corr0")}
     outputs["flow_low_1"] = captured["flow_in"][1]
     outputs["flow_low"] = captured["flow_in"][ITERATIONS]
@@ -139,8 +144,11 @@ def main(argv) -> int:
         model_seed = SEED + 10 * index
         model = seeded_model(arch, model_seed)
         state = {k: v for k, v in model.state_dict().items()}
-        convert(state, os.path.join(outdir, f"{name}_weights.safetensors"),
-                source=f"torchvision {name}, seeded random weights (seed {model_seed})")
+        convert(
+            state,
+            os.path.join(outdir, f"{name}_weights.safetensors"),
+            source=f"torchvision {name}, seeded random weights (seed {model_seed})",
+        )
         for case_index, (height, width) in enumerate(CASES):
             image_seed = SEED + 100 * (case_index + 1)
             image1, image2 = image_pair(height, width, image_seed)

@@ -41,11 +41,17 @@ def test_case_contents(outdir, model, height, width):
     feature_c, context_c, corr_c = (256, 128, 324) if model == "raft_large" else (128, 64, 196)
     hidden_c = 128 if model == "raft_large" else 96
     expected = {
-        "image1": (height, width, 3), "image2": (height, width, 3),
-        "fmap1": (1, feature_c) + low[2:], "fmap2": (1, feature_c) + low[2:],
-        "hidden0": (1, hidden_c) + low[2:], "context": (1, context_c) + low[2:],
-        "corr0": (1, corr_c) + low[2:], "flow_low_1": low, "flow_low": low,
-        "flow_up": (1, 2, height, width), "pad": (4,),
+        "image1": (height, width, 3),
+        "image2": (height, width, 3),
+        "fmap1": (1, feature_c) + low[2:],
+        "fmap2": (1, feature_c) + low[2:],
+        "hidden0": (1, hidden_c) + low[2:],
+        "context": (1, context_c) + low[2:],
+        "corr0": (1, corr_c) + low[2:],
+        "flow_low_1": low,
+        "flow_low": low,
+        "flow_up": (1, 2, height, width),
+        "pad": (4,),
     }
     assert {k: v.shape for k, v in tensors.items()} == expected
     assert tensors["image1"].dtype == np.uint8 and tensors["pad"].dtype == np.int32
@@ -69,16 +75,22 @@ def test_outputs_match_a_direct_torchvision_run(outdir):
     tensors, _ = load_case(outdir, "raft_small", 130, 197)
     pad = tuple(int(p) for p in tensors["pad"])
     with torch.no_grad():
-        flows = model(mg.to_input(tensors["image1"], pad), mg.to_input(tensors["image2"], pad),
-                      num_flow_updates=12)
+        flows = model(
+            mg.to_input(tensors["image1"], pad),
+            mg.to_input(tensors["image2"], pad),
+            num_flow_updates=12,
+        )
     top, bottom, left, right = pad
-    direct = flows[-1][:, :, top:flows[-1].shape[2] - bottom, left:flows[-1].shape[3] - right]
+    direct = flows[-1][:, :, top : flows[-1].shape[2] - bottom, left : flows[-1].shape[3] - right]
     assert torch.equal(direct, torch.from_numpy(tensors["flow_up"]))
     # RAFT-small upsamples by 8 × bilinear (align_corners=True): flow_up follows from flow_low.
     # The interpolation is recomputed in the same float32 ops, so 1e-5 px covers any reordering.
-    upsampled = 8 * F.interpolate(torch.from_numpy(tensors["flow_low"]), scale_factor=8,
-                                  mode="bilinear", align_corners=True)
-    upsampled = upsampled[:, :, top:upsampled.shape[2] - bottom, left:upsampled.shape[3] - right]
+    upsampled = 8 * F.interpolate(
+        torch.from_numpy(tensors["flow_low"]), scale_factor=8, mode="bilinear", align_corners=True
+    )
+    upsampled = upsampled[
+        :, :, top : upsampled.shape[2] - bottom, left : upsampled.shape[3] - right
+    ]
     assert torch.allclose(upsampled, direct, atol=1e-5)
 
 

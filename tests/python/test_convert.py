@@ -76,8 +76,11 @@ def to_authors_naming(state_dict, arch):
         name = re.sub(r"motion_encoder\.convflow(\d)\.0\.", r"encoder.convf\1.", name)
         name = name.replace("motion_encoder.conv.0.", "encoder.conv.")
         gate_suffix = (lambda n: n) if arch == "large" else (lambda n: "")
-        name = re.sub(r"recurrent_block\.convgru(\d)\.conv([zrq])\.",
-                      lambda m: f"gru.conv{m.group(2)}{gate_suffix(m.group(1))}.", name)
+        name = re.sub(
+            r"recurrent_block\.convgru(\d)\.conv([zrq])\.",
+            lambda m: f"gru.conv{m.group(2)}{gate_suffix(m.group(1))}.",
+            name,
+        )
         name = name.replace("mask_predictor.convrelu.0.", "update_block.mask.0.")
         name = name.replace("mask_predictor.conv.", "update_block.mask.2.")
         authors["module." + name] = value.clone()
@@ -87,6 +90,7 @@ def to_authors_naming(state_dict, arch):
 
 
 # --- safetensors -----------------------------------------------------------------------
+
 
 def test_safetensors_round_trip_and_alignment(tmp_path):
     tensors = {
@@ -109,6 +113,7 @@ def test_safetensors_round_trip_and_alignment(tmp_path):
 
 
 # --- torchvision state dicts -----------------------------------------------------------
+
 
 @pytest.mark.parametrize("arch", ["small", "large"])
 def test_torchvision_round_trip(tmp_path, arch):
@@ -133,7 +138,11 @@ def test_pickled_module_through_the_cli(tmp_path):
     output = tmp_path / "out.safetensors"
     result = subprocess.run(
         [sys.executable, "-m", "weights.convert", str(source), str(output), "--verify"],
-        cwd=REPO, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "max |flow difference| = 0 px" in result.stdout
     tensors, metadata = cv.read_safetensors(str(output))
@@ -142,6 +151,7 @@ def test_pickled_module_through_the_cli(tmp_path):
 
 
 # --- the authors' naming ---------------------------------------------------------------
+
 
 @pytest.mark.parametrize("arch", ["small", "large"])
 def test_authors_naming_gives_the_same_flow(tmp_path, arch):
@@ -173,6 +183,7 @@ def test_unrecognised_tensor_is_rejected():
 
 # --- fp16 --------------------------------------------------------------------------------
 
+
 def test_fp16(tmp_path):
     model = seeded_torchvision("large", seed=5)
     state = model.state_dict()
@@ -191,6 +202,7 @@ def test_fp16(tmp_path):
 
 # --- the official RAFT-small checkpoint ------------------------------------------------
 
+
 def read_flo(path):
     data = np.fromfile(path, dtype=np.float32)
     assert data[0] == np.float32(202021.25)
@@ -200,6 +212,7 @@ def read_flo(path):
 
 def read_image(path):
     import cv2
+
     rgb = cv2.imread(path, cv2.IMREAD_COLOR)[:, :, ::-1].copy()
     return 2.0 * (torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255.0) - 1.0
 
@@ -229,8 +242,20 @@ def test_official_small_checkpoint_cli_fp16_verify(tmp_path):
     require_shared(OFFICIAL_SMALL)
     output = tmp_path / "raft_small_fp16.safetensors"
     result = subprocess.run(
-        [sys.executable, "-m", "weights.convert", OFFICIAL_SMALL, str(output), "--fp16", "--verify"],
-        cwd=REPO, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        [
+            sys.executable,
+            "-m",
+            "weights.convert",
+            OFFICIAL_SMALL,
+            str(output),
+            "--fp16",
+            "--verify",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "RAFT-small fp16" in result.stdout
     _, header = header_of(output)

@@ -38,7 +38,21 @@ def test_readme_command_path_estimates_the_example_motion(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "VKFLOW_WEIGHTS"}
     out = tmp_path / "example.flo"
     # No --weights: the tool must find weights/default.safetensors by itself.
-    subprocess.run([binary, "flow", str(PAIR / "frame_1.png"), str(PAIR / "frame_2.png"), "--iters", "24", "-o", str(out)], check=True, env=env, capture_output=True)
+    subprocess.run(
+        [
+            binary,
+            "flow",
+            str(PAIR / "frame_1.png"),
+            str(PAIR / "frame_2.png"),
+            "--iters",
+            "24",
+            "-o",
+            str(out),
+        ],
+        check=True,
+        env=env,
+        capture_output=True,
+    )
     gt = flow_io.read_flo(PAIR / "flow.flo")
     valid = flow_io.flo_valid(gt)
     epe = float(np.hypot(*(flow_io.read_flo(out) - gt)[valid].T).mean())

@@ -28,21 +28,37 @@ def main(out_dir):
 
     # conv2d: (name, input channel split, n, h, w, out_c, kh, kw, stride, pad_y, pad_x, bias,
     # activation). Covers concatenated inputs, per-axis padding, stride 2 with odd sizes.
-    activations = {"none": lambda t: t, "relu": torch.relu, "sigmoid": torch.sigmoid,
-                   "tanh": torch.tanh}
+    activations = {
+        "none": lambda t: t,
+        "relu": torch.relu,
+        "sigmoid": torch.sigmoid,
+        "tanh": torch.tanh,
+    }
     conv_cases = [
         ("conv_concat_s2", [3, 2], 1, 9, 11, 4, 3, 3, 2, 1, 1, True, "relu"),
         ("conv_1x5", [4], 2, 6, 7, 3, 1, 5, 1, 0, 2, True, "sigmoid"),
         ("conv_stem", [3], 1, 13, 12, 5, 7, 7, 2, 3, 3, False, "tanh"),
         ("conv_5x1_concat", [2, 3, 1], 1, 8, 5, 2, 5, 1, 1, 2, 0, True, "none"),
     ]
-    for (name, splits, n, h, w, out_c, kh, kw, stride, pad_y, pad_x, has_bias,
-         activation) in conv_cases:
+    for (
+        name,
+        splits,
+        n,
+        h,
+        w,
+        out_c,
+        kh,
+        kw,
+        stride,
+        pad_y,
+        pad_x,
+        has_bias,
+        activation,
+    ) in conv_cases:
         parts = [uniform(n, c, h, w) for c in splits]
         weight = uniform(out_c, sum(splits), kh, kw, lo=-0.5, hi=0.5)
         bias = uniform(out_c) if has_bias else None
-        out = F.conv2d(torch.cat(parts, dim=1), weight, bias, stride=stride,
-                       padding=(pad_y, pad_x))
+        out = F.conv2d(torch.cat(parts, dim=1), weight, bias, stride=stride, padding=(pad_y, pad_x))
         for i, part in enumerate(parts):
             save(f"{name}_in{i}", part)
         save(f"{name}_weight", weight)
@@ -59,8 +75,7 @@ def main(out_dir):
     xs[:6] = torch.tensor([0.0, 6.0, -0.5, 6.5, 3.0, -1.0])
     ys[:6] = torch.tensor([0.0, 4.0, 2.0, 1.25, -0.75, 4.5])
     grid = torch.stack([2 * xs / (w - 1) - 1, 2 * ys / (h - 1) - 1], dim=-1).view(1, 1, count, 2)
-    sampled = F.grid_sample(plane, grid, mode="bilinear", padding_mode="zeros",
-                            align_corners=True)
+    sampled = F.grid_sample(plane, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
     save("grid_plane", plane)
     save("grid_x", xs)
     save("grid_y", ys)
@@ -70,10 +85,11 @@ def main(out_dir):
     # offsets added to (x, y), grid_sample per level. Checks the channel order end to end.
     c, h, w, levels, radius = 8, 12, 10, 3, 2
     fmap1, fmap2 = uniform(1, c, h, w), uniform(1, c, h, w)
-    coords = torch.stack(torch.meshgrid(torch.arange(h), torch.arange(w), indexing="ij")[::-1],
-                         dim=0).float()[None]
+    coords = torch.stack(
+        torch.meshgrid(torch.arange(h), torch.arange(w), indexing="ij")[::-1], dim=0
+    ).float()[None]
     coords = coords + uniform(1, 2, h, w, lo=-3.0, hi=3.0)
-    volume = torch.matmul(fmap1.view(c, h * w).t(), fmap2.view(c, h * w)) / c ** 0.5
+    volume = torch.matmul(fmap1.view(c, h * w).t(), fmap2.view(c, h * w)) / c**0.5
     volume = volume.view(h * w, 1, h, w)
     pyramid = [volume]
     for _ in range(levels - 1):
@@ -83,7 +99,7 @@ def main(out_dir):
     centre = coords.permute(0, 2, 3, 1).reshape(h * w, 1, 1, 2)
     looked_up = []
     for level, vol in enumerate(pyramid):
-        points = centre / 2 ** level + delta.view(1, 2 * radius + 1, 2 * radius + 1, 2)
+        points = centre / 2**level + delta.view(1, 2 * radius + 1, 2 * radius + 1, 2)
         lh, lw = vol.shape[-2:]
         px, py = points.split([1, 1], dim=-1)
         norm = torch.cat([2 * px / (lw - 1) - 1, 2 * py / (lh - 1) - 1], dim=-1)

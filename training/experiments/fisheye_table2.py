@@ -40,9 +40,14 @@ CHECKPOINT = SHARED / "weights" / "raft-small.pth"
 FISHEYE = SHARED / "data" / "fisheye"
 VKFLOW = Path(os.environ.get("VKFLOW_BIN", REPO / "build" / "host" / "vkflow"))
 
-TRAIN_CAMERAS = [str(FISHEYE / "synwoodscape" / f"{c}.json") for c in ("FV", "MVL", "MVR", "RV")] + [str(FISHEYE / "woodscape" / "front.json")]
+TRAIN_CAMERAS = [
+    str(FISHEYE / "synwoodscape" / f"{c}.json") for c in ("FV", "MVL", "MVR", "RV")
+] + [str(FISHEYE / "woodscape" / "front.json")]
 # Test cameras: the front camera and a side camera, at half WoodScape's resolution.
-TEST_CAMERAS = {"FV": FISHEYE / "synwoodscape" / "FV.json", "MVL": FISHEYE / "synwoodscape" / "MVL.json"}
+TEST_CAMERAS = {
+    "FV": FISHEYE / "synwoodscape" / "FV.json",
+    "MVL": FISHEYE / "synwoodscape" / "MVL.json",
+}
 TEST_SIZE = (640, 483)
 PINHOLE_FOV = fisheye.DEFAULT_PINHOLE_FOV
 SCENE = {"object_translation": 120.0, "camera_translation": 40.0}
@@ -50,10 +55,31 @@ MODELS = ("finetune", "joint")
 
 
 def run_config(name: str, out: Path, steps: int, seed: int) -> dict:
-    fisheye_part = {"dataset": "synthetic", "weight": 0.65 if name == "joint" else 1.0, "args": {"size": [256, 352], "variant": "fisheye", "scene_seed": 3000, "scene": SCENE, "cameras": TRAIN_CAMERAS}}
+    fisheye_part = {
+        "dataset": "synthetic",
+        "weight": 0.65 if name == "joint" else 1.0,
+        "args": {
+            "size": [256, 352],
+            "variant": "fisheye",
+            "scene_seed": 3000,
+            "scene": SCENE,
+            "cameras": TRAIN_CAMERAS,
+        },
+    }
     mixture = [fisheye_part]
     if name == "joint":
-        mixture.append({"dataset": "synthetic", "weight": 0.35, "args": {"size": [256, 352], "variant": "pinhole", "scene_seed": 4000, "scene": SCENE}})
+        mixture.append(
+            {
+                "dataset": "synthetic",
+                "weight": 0.35,
+                "args": {
+                    "size": [256, 352],
+                    "variant": "pinhole",
+                    "scene_seed": 4000,
+                    "scene": SCENE,
+                },
+            }
+        )
     overrides = {
         "name": name,
         "output": str(out / name),
@@ -61,8 +87,19 @@ def run_config(name: str, out: Path, steps: int, seed: int) -> dict:
         "threads": 1,
         "device": "auto",
         "model": {"arch": "raft_small", "init": {"authors": str(CHECKPOINT)}},
-        "data": {"mixture": mixture, "crop": [192, 256], "augment": {"resize_prob": 0.0, "stretch_prob": 0.0}, "num_workers": 0},
-        "optim": {"lr": 4e-5, "batch_size": 2, "weight_decay": 1e-5, "steps": steps, "pct_start": 0.05},
+        "data": {
+            "mixture": mixture,
+            "crop": [192, 256],
+            "augment": {"resize_prob": 0.0, "stretch_prob": 0.0},
+            "num_workers": 0,
+        },
+        "optim": {
+            "lr": 4e-5,
+            "batch_size": 2,
+            "weight_decay": 1e-5,
+            "steps": steps,
+            "pct_start": 0.05,
+        },
         "loss": {"gamma": 0.8, "iters": 8},
         "lowlight": {"enabled": False},
         "validation": {"every": 0, "sets": []},
@@ -85,9 +122,18 @@ def do_train(out: Path, name: str, steps: int, seed: int, resume: bool) -> None:
 
 # (set name, `vkflow fisheye-convert --dataset` name, root, sample limit): Sintel's first 4
 # samples are its clean pairs with ground truth.
-CONVERTED_SOURCES = [("sintel-clean", "sintel", "sintel", 4), ("middlebury", "middlebury", "middlebury", None), ("chairs", "chairs", "chairs", None), ("kitti15", "kitti", "kitti15", None)]
+CONVERTED_SOURCES = [
+    ("sintel-clean", "sintel", "sintel", 4),
+    ("middlebury", "middlebury", "middlebury", None),
+    ("chairs", "chairs", "chairs", None),
+    ("kitti15", "kitti", "kitti15", None),
+]
 # Real fisheye images for the figures, each turned by a small rotation (exact flow).
-REAL_FISHEYE = [("woodscape_front", "woodscape/front.jpg", "woodscape/front.json"), ("synwoodscape_front", "synwoodscape/front.png", "synwoodscape/FV.json"), ("synwoodscape_left", "synwoodscape/left.png", "synwoodscape/MVL.json")]
+REAL_FISHEYE = [
+    ("woodscape_front", "woodscape/front.jpg", "woodscape/front.json"),
+    ("synwoodscape_front", "synwoodscape/front.png", "synwoodscape/FV.json"),
+    ("synwoodscape_left", "synwoodscape/left.png", "synwoodscape/MVL.json"),
+]
 ROTATION = (4.0, 2.0)  # yaw, pitch in degrees: 3-8 px at 640 px width
 
 
@@ -98,7 +144,9 @@ def run(cmd: list, log: Path | None = None) -> str:
         with open(log, "a") as f:
             f.write(done.stdout + done.stderr)
     if done.returncode != 0:
-        raise RuntimeError(f"{cmd[0]} {cmd[1]} failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
+        raise RuntimeError(
+            f"{cmd[0]} {cmd[1]} failed ({done.returncode}): {done.stderr.strip()[-2000:]}"
+        )
     return done.stdout
 
 
@@ -110,14 +158,32 @@ def do_convert(out: Path) -> None:
             target = out / "converted" / cam / name
             if target.exists():
                 continue
-            cmd = [VKFLOW, "fisheye-convert", "--camera", calib, "--size", f"{width}x{height}", "--pinhole-fov", PINHOLE_FOV, "--dataset", kind, SHARED / "data" / root, "-o", target]
+            cmd = [
+                VKFLOW,
+                "fisheye-convert",
+                "--camera",
+                calib,
+                "--size",
+                f"{width}x{height}",
+                "--pinhole-fov",
+                PINHOLE_FOV,
+                "--dataset",
+                kind,
+                SHARED / "data" / root,
+                "-o",
+                target,
+            ]
             run(cmd + (["--limit", limit] if limit else []), out / "convert.log")
     for name, image, calib in REAL_FISHEYE:
         target = out / "real_fisheye" / name
         if (target / "flow.flo").exists():
             continue
         target.mkdir(parents=True, exist_ok=True)
-        img = cv2.resize(cv2.imread(str(FISHEYE / image), cv2.IMREAD_COLOR), (width, height), interpolation=cv2.INTER_AREA)
+        img = cv2.resize(
+            cv2.imread(str(FISHEYE / image), cv2.IMREAD_COLOR),
+            (width, height),
+            interpolation=cv2.INTER_AREA,
+        )
         camera = fisheye.load_camera(FISHEYE / calib, width, height)
         frame2, flow, valid = fisheye.rotated_view(img, camera, fisheye.rotation_matrix(*ROTATION))
         cv2.imwrite(str(target / "img1.png"), img)
@@ -143,7 +209,14 @@ def do_export(out: Path) -> dict[str, Path]:
 
 # --- evaluation -----------------------------------------------------------------------
 
-COLUMNS = [("fisheye FV (converted)", "fv"), ("fisheye MVL (converted)", "mvl"), ("real fisheye, rotated", "real_fisheye"), ("Sintel clean", "sintel-clean"), ("Sintel final", "sintel-final"), ("KITTI 2015", "kitti15")]
+COLUMNS = [
+    ("fisheye FV (converted)", "fv"),
+    ("fisheye MVL (converted)", "mvl"),
+    ("real fisheye, rotated", "real_fisheye"),
+    ("Sintel clean", "sintel-clean"),
+    ("Sintel final", "sintel-final"),
+    ("KITTI 2015", "kitti15"),
+]
 
 
 def do_eval(out: Path) -> str:
@@ -153,7 +226,10 @@ def do_eval(out: Path) -> str:
         "fv": (["fisheye-converted"], [out / "converted" / "FV"]),
         "mvl": (["fisheye-converted"], [out / "converted" / "MVL"]),
         "real_fisheye": (["fisheye-converted"], [out / "real_fisheye"]),
-        "pinhole": (["sintel-clean", "sintel-final", "kitti15"], [SHARED / "data" / "sintel", SHARED / "data" / "sintel", SHARED / "data" / "kitti15"]),
+        "pinhole": (
+            ["sintel-clean", "sintel-final", "kitti15"],
+            [SHARED / "data" / "sintel", SHARED / "data" / "sintel", SHARED / "data" / "kitti15"],
+        ),
     }
     results = {}
     for job, (sets, roots) in jobs.items():
@@ -161,7 +237,21 @@ def do_eval(out: Path) -> str:
         target.parent.mkdir(parents=True, exist_ok=True)
         if not target.exists():
             began = time.time()
-            run([VKFLOW, "eval", "--weights", *[weights[n] for n in names], "--dataset", *sets, "--root", *roots, "--json", target], out / "eval.log")
+            run(
+                [
+                    VKFLOW,
+                    "eval",
+                    "--weights",
+                    *[weights[n] for n in names],
+                    "--dataset",
+                    *sets,
+                    "--root",
+                    *roots,
+                    "--json",
+                    target,
+                ],
+                out / "eval.log",
+            )
             print(f"eval {job}: {time.time() - began:.0f} s", flush=True)
         for row in json.loads(target.read_text())["results"]:
             key = job if job != "pinhole" else row["dataset"]
@@ -173,7 +263,10 @@ def do_eval(out: Path) -> str:
 
 
 def table2(results: dict, names: list[str]) -> str:
-    lines = ["| model | " + " | ".join(title for title, _ in COLUMNS) + " |", "|---|" + "---:|" * len(COLUMNS)]
+    lines = [
+        "| model | " + " | ".join(title for title, _ in COLUMNS) + " |",
+        "|---|" + "---:|" * len(COLUMNS),
+    ]
     for name in names:
         cells = []
         for _, key in COLUMNS:
@@ -187,7 +280,11 @@ def table2(results: dict, names: list[str]) -> str:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     counts = {key: len(row["per_sample"]) for (_, key), row in results.items()}
     legend = ", ".join(f"{title} {counts.get(key, 0)}" for title, key in COLUMNS)
-    return "\n".join(lines) + f"\n\nEnd-point error in px (KITTI: EPE / Fl-all), `vkflow eval`; pairs per column: {legend}.\n"
+    return (
+        "\n".join(lines)
+        + "\n\nEnd-point error in px (KITTI: EPE / Fl-all), `vkflow eval`; "
+        + f"pairs per column: {legend}.\n"
+    )
 
 
 # --- figures --------------------------------------------------------------------------
@@ -199,7 +296,9 @@ def do_figures(out: Path) -> list[Path]:
     the camera does not see dimmed, EPE in each label."""
     weights = do_export(out)
     pairs = [(name, out / "real_fisheye" / name) for name, _, _ in REAL_FISHEYE]
-    pairs += [(f"kitti15_{cam}", out / "converted" / cam / "kitti15" / "000000") for cam in TEST_CAMERAS]
+    pairs += [
+        (f"kitti15_{cam}", out / "converted" / cam / "kitti15" / "000000") for cam in TEST_CAMERAS
+    ]
     written = []
     for name, pair in pairs:
         gt = flow_io.read_flo(pair / "flow.flo")
@@ -208,7 +307,11 @@ def do_figures(out: Path) -> list[Path]:
         radius = float(np.linalg.norm(gt[valid], axis=1).max())
         # Dim what the camera does not see (the converted pairs' mask.png; KITTI's ground
         # truth is sparse inside it), else the pixels without exact flow.
-        seen = cv2.imread(str(pair / "mask.png"), cv2.IMREAD_GRAYSCALE) > 127 if (pair / "mask.png").exists() else valid
+        seen = (
+            cv2.imread(str(pair / "mask.png"), cv2.IMREAD_GRAYSCALE) > 127
+            if (pair / "mask.png").exists()
+            else valid
+        )
         panels = [cv2.imread(str(pair / "img1.png"))[:, :, ::-1].copy()]
         labels = [f"{name} (max |flow| {radius:.1f} px)"]
         stats = {}
@@ -216,7 +319,20 @@ def do_figures(out: Path) -> list[Path]:
             estimate = out / "figures" / f"{name}_{model}.flo"
             estimate.parent.mkdir(parents=True, exist_ok=True)
             if not estimate.exists():
-                run([VKFLOW, "flow", pair / "img1.png", pair / "img2.png", "--weights", path, "--iters", 24, "-o", estimate])
+                run(
+                    [
+                        VKFLOW,
+                        "flow",
+                        pair / "img1.png",
+                        pair / "img2.png",
+                        "--weights",
+                        path,
+                        "--iters",
+                        24,
+                        "-o",
+                        estimate,
+                    ]
+                )
             flow = flow_io.read_flo(estimate)
             metrics = losses.flow_metrics_hw(flow, gt, valid)
             stats[model] = metrics
@@ -236,18 +352,29 @@ def do_figures(out: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python3 -m training.experiments.fisheye_table2", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python3 -m training.experiments.fisheye_table2",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("stage", choices=["train", "convert", "export", "eval", "figures", "all"])
-    parser.add_argument("--out", default="/tmp/vkflow_fisheye_table2", help="output folder, outside the repository")
+    parser.add_argument(
+        "--out", default="/tmp/vkflow_fisheye_table2", help="output folder, outside the repository"
+    )
     parser.add_argument("--steps", type=int, default=1600)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--model", choices=MODELS, help="train only this model (e.g. one per process)")
+    parser.add_argument(
+        "--model", choices=MODELS, help="train only this model (e.g. one per process)"
+    )
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     for needed in (CHECKPOINT, VKFLOW):
         if not needed.exists():
-            print(f"fisheye_table2: {needed} is missing (the official checkpoint in ../shared/weights; vkflow: build it)")
+            print(
+                f"fisheye_table2: {needed} is missing "
+                "(the official checkpoint in ../shared/weights; vkflow: build it)"
+            )
             return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

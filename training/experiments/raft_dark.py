@@ -29,7 +29,9 @@ from .. import datasets, losses, lowlight, models
 from ..config import load_config
 from ..train import train
 
-SHARED = Path(os.environ.get("VKFLOW_SHARED", Path(__file__).resolve().parents[2].parent / "shared"))
+SHARED = Path(
+    os.environ.get("VKFLOW_SHARED", Path(__file__).resolve().parents[2].parent / "shared")
+)
 CHECKPOINT = SHARED / "weights" / "raft-small.pth"
 
 # Degradation of the evaluation's night versions: darker and always blurred and noisy,
@@ -43,7 +45,10 @@ NIGHT_EVAL = {
 
 # The low-light training pass: the framework's defaults plus a global darkening on half
 # of the pairs, so the second pass also covers under-exposure.
-LOWLIGHT_TRAIN = {"enabled": True, "darken": {"prob": 0.5, "k_range": [0.05, 1.0], "reamplify": False}}
+LOWLIGHT_TRAIN = {
+    "enabled": True,
+    "darken": {"prob": 0.5, "k_range": [0.05, 1.0], "reamplify": False},
+}
 
 
 def run_config(name: str, out: Path, steps: int, lowlight_on: bool, seed: int) -> dict:
@@ -57,12 +62,22 @@ def run_config(name: str, out: Path, steps: int, lowlight_on: bool, seed: int) -
         "data": {
             "mixture": [
                 {"dataset": "chairs", "root": str(SHARED / "data" / "chairs"), "weight": 0.5},
-                {"dataset": "middlebury", "root": str(SHARED / "data" / "middlebury"), "weight": 0.5},
+                {
+                    "dataset": "middlebury",
+                    "root": str(SHARED / "data" / "middlebury"),
+                    "weight": 0.5,
+                },
             ],
             "crop": [192, 256],
             "num_workers": 0,
         },
-        "optim": {"lr": 2e-5, "batch_size": 1, "weight_decay": 1e-5, "steps": steps, "pct_start": 0.05},
+        "optim": {
+            "lr": 2e-5,
+            "batch_size": 1,
+            "weight_decay": 1e-5,
+            "steps": steps,
+            "pct_start": 0.05,
+        },
         "loss": {"gamma": 0.8, "iters": 12},
         "lowlight": LOWLIGHT_TRAIN if lowlight_on else {"enabled": False},
         "validation": {"every": 0, "sets": []},
@@ -95,7 +110,16 @@ def eval_pairs() -> list[tuple[str, str, dict, int, bool, bool]]:
     for pass_name in ("clean", "final"):
         ds = datasets.MpiSintel(data / "sintel", passes=(pass_name,))
         for i, (img1, _, _) in enumerate(ds.entries):
-            pairs.append(("sintel " + pass_name, f"{img1.parent.name} {img1.stem[-1]}", ds[i], 32, False, False))
+            pairs.append(
+                (
+                    "sintel " + pass_name,
+                    f"{img1.parent.name} {img1.stem[-1]}",
+                    ds[i],
+                    32,
+                    False,
+                    False,
+                )
+            )
     kitti = datasets.Kitti2015(data / "kitti15")
     for i, (img1, _, _) in enumerate(kitti.entries):
         pairs.append(("kitti15", img1.stem[:6], kitti[i], 24, True, False))
@@ -108,7 +132,9 @@ def eval_pairs() -> list[tuple[str, str, dict, int, bool, bool]]:
     return pairs
 
 
-def night_version(img1: torch.Tensor, img2: torch.Tensor, key: str) -> tuple[torch.Tensor, torch.Tensor]:
+def night_version(
+    img1: torch.Tensor, img2: torch.Tensor, key: str
+) -> tuple[torch.Tensor, torch.Tensor]:
     """A fixed synthetic night version of a pair: the seed comes from the pair's name."""
     seed = int.from_bytes(hashlib.sha256(key.encode()).digest()[:8], "little") >> 1
     degrader = lowlight.LowLightDegrader(lowlight.LowLightConfig.from_dict(NIGHT_EVAL))
@@ -117,11 +143,15 @@ def night_version(img1: torch.Tensor, img2: torch.Tensor, key: str) -> tuple[tor
 
 
 def load_models(out: Path) -> dict[str, torch.nn.Module]:
-    result = {"official": models.build_model({"arch": "raft_small", "init": {"authors": str(CHECKPOINT)}})}
+    result = {
+        "official": models.build_model({"arch": "raft_small", "init": {"authors": str(CHECKPOINT)}})
+    }
     for name in ("finetune_plain", "finetune_lowlight"):
         path = out / name / "final.pt"
         if path.exists():
-            result[name] = models.build_model({"arch": "raft_small", "init": {"checkpoint": str(path)}})
+            result[name] = models.build_model(
+                {"arch": "raft_small", "init": {"checkpoint": str(path)}}
+            )
     return {k: m.eval() for k, m in result.items()}
 
 
@@ -134,12 +164,27 @@ def do_eval(out: Path) -> dict:
         dark1, dark2 = night_version(sample["img1"], sample["img2"], key)
         if group == "sintel clean" and name == "alley_1 1":
             save_image(out / "night_example.png", dark1)
-        for condition, (i1, i2) in (("clean", (sample["img1"], sample["img2"])), ("night", (dark1, dark2))):
+        for condition, (i1, i2) in (
+            ("clean", (sample["img1"], sample["img2"])),
+            ("night", (dark1, dark2)),
+        ):
             for model_name, net in nets.items():
                 flow = models.estimate(net, i1[None], i2[None], iters, bottom_only=kitti_pad)
                 metrics = losses.flow_metrics(flow, sample["flow"][None], sample["valid"][None])
-                rows.append({"group": group, "pair": name, "seen": seen, "condition": condition, "model": model_name, **metrics})
-                print(f"{key:28s} {condition:5s} {model_name:18s} EPE {metrics['epe']:.3f}", flush=True)
+                rows.append(
+                    {
+                        "group": group,
+                        "pair": name,
+                        "seen": seen,
+                        "condition": condition,
+                        "model": model_name,
+                        **metrics,
+                    }
+                )
+                print(
+                    f"{key:28s} {condition:5s} {model_name:18s} EPE {metrics['epe']:.3f}",
+                    flush=True,
+                )
     (out / "eval_rows.json").write_text(json.dumps(rows, indent=1))
     table = summarise(rows, list(nets))
     (out / "table.md").write_text(table)
@@ -152,7 +197,10 @@ def summarise(rows: list[dict], model_names: list[str]) -> str:
     for r in rows:
         if r["group"] not in groups:
             groups.append(r["group"])
-    lines = ["| set (pairs) | seen in training | condition | " + " | ".join(model_names) + " |", "|---|---|---|" + "---|" * len(model_names)]
+    lines = [
+        "| set (pairs) | seen in training | condition | " + " | ".join(model_names) + " |",
+        "|---|---|---|" + "---|" * len(model_names),
+    ]
     for held_out in (True, False):
         for condition in ("clean", "night"):
             for group in groups:
@@ -164,8 +212,15 @@ def summarise(rows: list[dict], model_names: list[str]) -> str:
                 for m in model_names:
                     epes = [r["epe"] for r in sel if r["model"] == m]
                     cells.append(f"{np.mean(epes):.3f}")
-                lines.append(f"| {group} ({count}) | {'no' if held_out else 'yes'} | {condition} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n\nMean end-point error (px) over the pairs of each set; lower is better.\n"
+                lines.append(
+                    f"| {group} ({count}) | {'no' if held_out else 'yes'} | {condition} | "
+                    + " | ".join(cells)
+                    + " |"
+                )
+    return (
+        "\n".join(lines)
+        + "\n\nMean end-point error (px) over the pairs of each set; lower is better.\n"
+    )
 
 
 # --- figures --------------------------------------------------------------------------
@@ -173,7 +228,14 @@ def summarise(rows: list[dict], model_names: list[str]) -> str:
 
 def flow_to_colour(flow: np.ndarray, max_radius: float | None = None) -> np.ndarray:
     """Middlebury colour wheel (DESIGN.md section 7), uint8 RGB."""
-    segments = [(15, (255, 0, 0), (255, 255, 0)), (6, (255, 255, 0), (0, 255, 0)), (4, (0, 255, 0), (0, 255, 255)), (11, (0, 255, 255), (0, 0, 255)), (13, (0, 0, 255), (255, 0, 255)), (6, (255, 0, 255), (255, 0, 0))]
+    segments = [
+        (15, (255, 0, 0), (255, 255, 0)),
+        (6, (255, 255, 0), (0, 255, 0)),
+        (4, (0, 255, 0), (0, 255, 255)),
+        (11, (0, 255, 255), (0, 0, 255)),
+        (13, (0, 0, 255), (255, 0, 255)),
+        (6, (255, 0, 255), (255, 0, 0)),
+    ]
     wheel = []
     for count, start, end in segments:
         for i in range(count):
@@ -221,16 +283,33 @@ def do_figures(out: Path, width: int = 640) -> list[Path]:
             height = int(round(rgb.shape[0] * width / rgb.shape[1] / 8) * 8)
             imgs.append(cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA))
         t1, t2 = (torch.from_numpy(i.astype(np.float32) / 255).permute(2, 0, 1) for i in imgs)
-        flows = {name: models.estimate(net, t1[None], t2[None], 32)[0].permute(1, 2, 0).numpy() for name, net in nets.items()}
+        flows = {
+            name: models.estimate(net, t1[None], t2[None], 32)[0].permute(1, 2, 0).numpy()
+            for name, net in nets.items()
+        }
         shared_radius = max(float(np.linalg.norm(f, axis=2).max()) for f in flows.values())
         panels = [imgs[0]] + [flow_to_colour(f, shared_radius) for f in flows.values()]
         labels = ["frame " + frames[0].stem] + list(flows)
         for panel, label in zip(panels, labels):
             label_panel(panel, label)
-        grid = np.concatenate([np.concatenate(panels[:2], 1), np.concatenate(panels[2:4] if len(panels) >= 4 else panels[2:] + [np.zeros_like(imgs[0])], 1)], 0)
+        grid = np.concatenate(
+            [
+                np.concatenate(panels[:2], 1),
+                np.concatenate(
+                    panels[2:4] if len(panels) >= 4 else panels[2:] + [np.zeros_like(imgs[0])], 1
+                ),
+            ],
+            0,
+        )
         path = out / f"night_{folder}.png"
         cv2.imwrite(str(path), grid[:, :, ::-1])
-        stats = {name: {"mean_magnitude": float(np.linalg.norm(f, axis=2).mean()), "p99_magnitude": float(np.percentile(np.linalg.norm(f, axis=2), 99))} for name, f in flows.items()}
+        stats = {
+            name: {
+                "mean_magnitude": float(np.linalg.norm(f, axis=2).mean()),
+                "p99_magnitude": float(np.percentile(np.linalg.norm(f, axis=2), 99)),
+            }
+            for name, f in flows.items()
+        }
         (out / f"night_{folder}.json").write_text(json.dumps(stats, indent=1))
         print(path, stats)
         written.append(path)
@@ -238,9 +317,15 @@ def do_figures(out: Path, width: int = 640) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python3 -m training.experiments.raft_dark", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python3 -m training.experiments.raft_dark",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("stage", choices=["train", "eval", "figures", "all"])
-    parser.add_argument("--out", default="/tmp/vkflow_raft_dark", help="output folder, outside the repository")
+    parser.add_argument(
+        "--out", default="/tmp/vkflow_raft_dark", help="output folder, outside the repository"
+    )
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--resume", action="store_true")

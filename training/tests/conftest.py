@@ -33,7 +33,9 @@ def require_shared(relative: str) -> Path:
 
 
 def pytest_configure(config):
-    config.addinivalue_line("markers", "slow: longer than a few seconds per test; skipped when CI=true")
+    config.addinivalue_line(
+        "markers", "slow: longer than a few seconds per test; skipped when CI=true"
+    )
     torch.set_num_threads(1)  # the machine's cores are shared with the C++ build
 
 

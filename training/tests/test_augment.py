@@ -10,7 +10,9 @@ def warp_back(img2: np.ndarray, flow: np.ndarray) -> np.ndarray:
     """img2 sampled at x + flow(x): equals img1 wherever the flow is right."""
     h, w = flow.shape[:2]
     ys, xs = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
-    grid = np.stack([(xs + flow[..., 0]) / (w - 1) * 2 - 1, (ys + flow[..., 1]) / (h - 1) * 2 - 1], axis=-1)
+    grid = np.stack(
+        [(xs + flow[..., 0]) / (w - 1) * 2 - 1, (ys + flow[..., 1]) / (h - 1) * 2 - 1], axis=-1
+    )
     src = torch.from_numpy(np.ascontiguousarray(img2)).permute(2, 0, 1)[None].float()
     out = F.grid_sample(src, torch.from_numpy(grid)[None].float(), align_corners=True)
     return out[0].permute(1, 2, 0).numpy()
@@ -36,7 +38,14 @@ def interior_error(out, margin=12):
 def test_spatial_augmentation_transforms_the_flow_with_the_images(seed):
     # Scale, stretch, flips and crop move pixels; warping frame 2 back with the augmented
     # flow must still reproduce frame 1. Photometric changes are off so images compare.
-    spatial = augment.SpatialConfig(crop=(96, 128), photometric=False, resize_prob=1.0, stretch_prob=1.0, hflip_prob=0.5, vflip_prob=0.5)
+    spatial = augment.SpatialConfig(
+        crop=(96, 128),
+        photometric=False,
+        resize_prob=1.0,
+        stretch_prob=1.0,
+        hflip_prob=0.5,
+        vflip_prob=0.5,
+    )
     aug = augment.FlowAugmentor(spatial)
     out = aug(shifted_pair(seed), np.random.default_rng(seed))
     assert out["img1"].shape == (96, 128, 3) and out["flow"].shape == (96, 128, 2)

@@ -91,8 +91,14 @@ def test_flying_things_official_layout(tmp_path):
     ds = datasets.FlyingThings3D(tmp_path)
     # Per pass: future 6→7, 7→8 and past 7→6, 8→7.
     assert len(ds) == 8
-    pairs = {(p1.parent.parent.parent.parent.parent.name, p1.stem, p2.stem) for p1, p2, _ in ds.entries}
-    assert ("frames_cleanpass", "0006", "0007") in pairs and ("frames_finalpass", "0008", "0007") in pairs
+    pairs = {
+        (p1.parent.parent.parent.parent.parent.name, p1.stem, p2.stem) for p1, p2, _ in ds.entries
+    }
+    assert ("frames_cleanpass", "0006", "0007") in pairs and (
+        "frames_finalpass",
+        "0008",
+        "0007",
+    ) in pairs
     sample = ds[0]
     check_sample(sample)
     assert sample["flow"].shape == (2, 16, 20)
@@ -110,7 +116,9 @@ def test_hd1k_official_layout(tmp_path):
     valid = np.zeros((12, 16), bool)
     valid[::2] = True
     for f in range(2):  # the last frame has no successor, hence no GT
-        flow_io.write_kitti_png(flows / f"000004_{f:04d}.png", np.full((12, 16, 2), 1.5 + f, np.float32), valid)
+        flow_io.write_kitti_png(
+            flows / f"000004_{f:04d}.png", np.full((12, 16, 2), 1.5 + f, np.float32), valid
+        )
     ds = datasets.Hd1k(tmp_path)
     assert len(ds) == 2 and ds.sparse
     assert ds.entries[1][1].name == "000004_0002.png"
@@ -128,7 +136,9 @@ def test_synwoodscape_layout_and_direction(tmp_path):
         for cam in ("FV", "RV"):
             cv2.imwrite(str(tmp_path / "rgb_images" / f"{n:05d}_{cam}.png"), texture(10, 14, n))
     for n in range(2):
-        flow_io.write_flo(tmp_path / "optical_flow" / f"{n:05d}_FV.flo", np.ones((10, 14, 2), np.float32))
+        flow_io.write_flo(
+            tmp_path / "optical_flow" / f"{n:05d}_FV.flo", np.ones((10, 14, 2), np.float32)
+        )
     forward = datasets.SynWoodScape(tmp_path)
     assert len(forward) == 2
     assert [p.name for p in forward.entries[0][:2]] == ["00000_FV.png", "00001_FV.png"]
@@ -166,14 +176,18 @@ class Constant(torch.utils.data.Dataset):
 
 def test_mixture_sampler_draws_the_papers_proportions():
     weights = [0.67, 0.12, 0.13, 0.08]  # S T K H
-    mixture = datasets.Mixture([Constant(k, size) for k, size in enumerate([40, 7, 200, 3])], weights)
+    mixture = datasets.Mixture(
+        [Constant(k, size) for k, size in enumerate([40, 7, 200, 3])], weights
+    )
     sampler = datasets.MixtureSampler(mixture, samples_per_epoch=40000, seed=1)
     which = np.array([mixture[i] for i in sampler])
     freq = np.bincount(which, minlength=4) / which.size
     # 40000 draws: std of each frequency <= 0.0025; 0.01 is 4 of them.
     assert np.allclose(freq, weights, atol=0.01), freq
     # Dataset sizes do not change the proportions, and ranks split one sequence.
-    ranks = [list(datasets.MixtureSampler(mixture, 100, seed=1, rank=r, world_size=2)) for r in (0, 1)]
+    ranks = [
+        list(datasets.MixtureSampler(mixture, 100, seed=1, rank=r, world_size=2)) for r in (0, 1)
+    ]
     whole = list(datasets.MixtureSampler(mixture, 100, seed=1))
     assert ranks[0] == whole[0::2] and ranks[1] == whole[1::2]
 

@@ -1,6 +1,5 @@
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +42,9 @@ def test_export_writes_the_checkpoint_tensors_under_canonical_names(tmp_path):
     for name, array in tensors.items():
         assert np.array_equal(array, state[name].numpy()), name
     # And it loads back into the trainer's estimator as the same network.
-    reloaded = models.build_model({"arch": "raft_small", "init": {"safetensors": str(tmp_path / "w.safetensors")}})
+    reloaded = models.build_model(
+        {"arch": "raft_small", "init": {"safetensors": str(tmp_path / "w.safetensors")}}
+    )
     for name, value in reloaded.state_dict().items():
         assert torch.equal(value, state[name]), name
 
@@ -58,12 +59,24 @@ def test_vkflow_flow_with_exported_weights_matches_torchvision(tmp_path):
     official = require_shared("weights/raft-small.pth")
     chairs = require_shared("data/chairs")
     # A real training checkpoint: two fine-tuning steps from the official weights.
-    cfg = load_config(None, [
-        "name=export", f"output={tmp_path / 'run'}", "threads=1", "device=cpu",
-        f'model={{"arch": "raft_small", "init": {{"authors": "{official}"}}}}',
-        f'data.mixture=[{{"dataset": "chairs", "root": "{chairs}"}}]', "data.crop=[128, 128]", "data.num_workers=0",
-        "optim.steps=2", "optim.batch_size=1", "optim.lr=1e-5", "loss.iters=2", "validation.sets=[]",
-    ])
+    cfg = load_config(
+        None,
+        [
+            "name=export",
+            f"output={tmp_path / 'run'}",
+            "threads=1",
+            "device=cpu",
+            f'model={{"arch": "raft_small", "init": {{"authors": "{official}"}}}}',
+            f'data.mixture=[{{"dataset": "chairs", "root": "{chairs}"}}]',
+            "data.crop=[128, 128]",
+            "data.num_workers=0",
+            "optim.steps=2",
+            "optim.batch_size=1",
+            "optim.lr=1e-5",
+            "loss.iters=2",
+            "validation.sets=[]",
+        ],
+    )
     train(cfg)
     weights = tmp_path / "w.safetensors"
     assert export.main([str(tmp_path / "run" / "final.pt"), "-o", str(weights)]) == 0
@@ -71,16 +84,43 @@ def test_vkflow_flow_with_exported_weights_matches_torchvision(tmp_path):
     img1, img2 = chairs / "0000001-img0.ppm", chairs / "0000001-img1.ppm"
     iters = 12
     out = tmp_path / "out.flo"
-    result = subprocess.run([str(binary), "flow", str(img1), str(img2), "-o", str(out), "--weights", str(weights), "--iters", str(iters)], capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [
+            str(binary),
+            "flow",
+            str(img1),
+            str(img2),
+            "-o",
+            str(out),
+            "--weights",
+            str(weights),
+            "--iters",
+            str(iters),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     engine = flow_io.read_flo(out)
 
-    model = models.build_model({"arch": "raft_small", "init": {"checkpoint": str(tmp_path / "run" / "final.pt")}}).eval()
-    to_tensor = lambda p: torch.from_numpy(flow_io.read_image(p).astype(np.float32) / 255).permute(2, 0, 1)[None]
-    reference = models.estimate(model, to_tensor(img1), to_tensor(img2), iters)[0].permute(1, 2, 0).numpy()
+    model = models.build_model(
+        {"arch": "raft_small", "init": {"checkpoint": str(tmp_path / "run" / "final.pt")}}
+    ).eval()
+
+    def to_tensor(p):
+        image = flow_io.read_image(p).astype(np.float32) / 255
+        return torch.from_numpy(image).permute(2, 0, 1)[None]
+
+    reference = (
+        models.estimate(model, to_tensor(img1), to_tensor(img2), iters)[0].permute(1, 2, 0).numpy()
+    )
     assert engine.shape == reference.shape
     epe = float(np.linalg.norm(engine - reference, axis=2).mean())
     # The engine must reproduce torchvision within 0.01 px EPE with the same weights
     # (the project's accuracy requirement for the Vulkan path).
-    print(f"vkflow vs torchvision: mean EPE {epe:.5f} px, max {float(np.linalg.norm(engine - reference, axis=2).max()):.4f} px")
+    print(
+        f"vkflow vs torchvision: mean EPE {epe:.5f} px, "
+        f"max {float(np.linalg.norm(engine - reference, axis=2).max()):.4f} px"
+    )
     assert epe < 0.01, epe

@@ -17,7 +17,10 @@ CALIBRATIONS = {
     "synwoodscape/MVL.json": (186.94, 109.45),
     "synwoodscape/MVR.json": (188.01, 109.89),
     "synwoodscape/RV.json": (187.83, 110.34),
-    "kitti360/kitti360_sample.json": (198.00, None),  # MEI: the corners lie outside its image circle
+    "kitti360/kitti360_sample.json": (
+        198.00,
+        None,
+    ),  # MEI: the corners lie outside its image circle
 }
 
 
@@ -27,13 +30,19 @@ def ray_angle(camera, u, v):
 
 
 def centre(camera):
-    return (camera.cx, camera.cy) if isinstance(camera, fisheye.RadialPolyCamera) else (camera.u0, camera.v0)
+    return (
+        (camera.cx, camera.cy)
+        if isinstance(camera, fisheye.RadialPolyCamera)
+        else (camera.u0, camera.v0)
+    )
 
 
 @pytest.mark.parametrize("name", sorted(CALIBRATIONS))
 def test_round_trip_over_the_image_and_field_of_view(name):
     camera = fisheye.load_camera(require_shared(f"data/fisheye/{name}"))
-    us, vs = np.meshgrid(np.linspace(0, camera.width - 1, 257), np.linspace(0, camera.height - 1, 203))
+    us, vs = np.meshgrid(
+        np.linspace(0, camera.width - 1, 257), np.linspace(0, camera.height - 1, 203)
+    )
     x, y, z, ok = camera.unproject(us, vs)
     u2, v2, ok2 = camera.project(x, y, z)
     assert ok.mean() > 0.85 and (ok2 | ~ok).all()
@@ -46,7 +55,11 @@ def test_round_trip_over_the_image_and_field_of_view(name):
     (right,), _ = ray_angle(camera, camera.width - 1, cy)
     horizontal, corner = CALIBRATIONS[name]
     assert left + right == pytest.approx(horizontal, abs=0.01)
-    corners, corner_ok = ray_angle(camera, [0, camera.width - 1, 0, camera.width - 1], [0, 0, camera.height - 1, camera.height - 1])
+    corners, corner_ok = ray_angle(
+        camera,
+        [0, camera.width - 1, 0, camera.width - 1],
+        [0, 0, camera.height - 1, camera.height - 1],
+    )
     if corner is None:
         assert not corner_ok.any()
     else:
@@ -59,7 +72,8 @@ def test_invalid_inputs_give_defined_results():
     assert not ok[0] and not ok[1]  # NaN; straight behind the camera (θ = π is beyond the image)
     *_, ok = camera.unproject([np.nan, camera.cx + 1e5], [0.0, camera.cy])
     assert not ok.any()  # NaN; far beyond the image circle
-    # A polynomial that turns back at θ_max: rays past it are invalid, and so are radii past ρ(θ_max).
+    # A polynomial that turns back at θ_max: rays past it are invalid, and so are radii past
+    # ρ(θ_max).
     bent = fisheye.RadialPolyCamera((300.0, 0.0, -60.0, 0.0), 639.5, 482.5, 1.0, 1280, 966)
     assert bent.theta_max == pytest.approx(math.sqrt(300.0 / 180.0))
     angle = bent.theta_max + 0.05
@@ -70,7 +84,18 @@ def test_invalid_inputs_give_defined_results():
     with pytest.raises(ValueError, match="k1"):
         fisheye.RadialPolyCamera((-1.0, 0.0, 0.0, 0.0), 0, 0, 1, 10, 10)
     with pytest.raises(ValueError, match="lacks k4"):
-        fisheye.RadialPolyCamera.from_intrinsics({"k1": 1, "k2": 0, "k3": 0, "cx_offset": 0, "cy_offset": 0, "aspect_ratio": 1, "width": 8, "height": 8})
+        fisheye.RadialPolyCamera.from_intrinsics(
+            {
+                "k1": 1,
+                "k2": 0,
+                "k3": 0,
+                "cx_offset": 0,
+                "cy_offset": 0,
+                "aspect_ratio": 1,
+                "width": 8,
+                "height": 8,
+            }
+        )
 
 
 def test_resize_scales_the_image_of_a_ray():
@@ -87,7 +112,9 @@ def small_setup(width=160, height=120, fov=100.0):
     pinhole = fisheye.PinholeCamera.from_fov(width, height, fov)
     camera = fisheye.default_camera(96, 128)
     rng = np.random.default_rng(0)
-    img = cv2.GaussianBlur((rng.random((height, width, 3)) * 255).astype(np.float32), (0, 0), 2).astype(np.uint8)
+    img = cv2.GaussianBlur(
+        (rng.random((height, width, 3)) * 255).astype(np.float32), (0, 0), 2
+    ).astype(np.uint8)
     return pinhole, camera, img
 
 
@@ -104,11 +131,21 @@ def test_camera_rotation_gives_the_analytic_fisheye_flow():
     pinhole, camera, img = small_setup()
     r = fisheye.rotation_matrix(3.0, -2.0)
     ys, xs = np.mgrid[0 : pinhole.height, 0 : pinhole.width].astype(np.float64)
-    rays = np.stack([(xs - pinhole.cx) / pinhole.fx, (ys - pinhole.cy) / pinhole.fy, np.ones_like(xs)])
+    rays = np.stack(
+        [(xs - pinhole.cx) / pinhole.fx, (ys - pinhole.cy) / pinhole.fy, np.ones_like(xs)]
+    )
     moved = np.einsum("ij,jhw->ihw", r, rays)
-    pinhole_flow = np.stack([pinhole.fx * moved[0] / moved[2] + pinhole.cx - xs, pinhole.fy * moved[1] / moved[2] + pinhole.cy - ys], axis=-1)
+    pinhole_flow = np.stack(
+        [
+            pinhole.fx * moved[0] / moved[2] + pinhole.cx - xs,
+            pinhole.fy * moved[1] / moved[2] + pinhole.cy - ys,
+        ],
+        axis=-1,
+    )
     out = fisheye.convert_pair(img, img, pinhole_flow, np.ones(xs.shape, bool), pinhole, camera)
-    us, vs = np.meshgrid(np.arange(camera.width, dtype=np.float64), np.arange(camera.height, dtype=np.float64))
+    us, vs = np.meshgrid(
+        np.arange(camera.width, dtype=np.float64), np.arange(camera.height, dtype=np.float64)
+    )
     fx, fy, fz, _ = camera.unproject(us, vs)
     rotated = np.einsum("ij,jhw->ihw", r, np.stack([fx, fy, fz]))
     pu, pv, _ = camera.project(*rotated)
@@ -151,7 +188,10 @@ def test_sintel_pair_converted_warps_as_well_as_the_original():
     original = photometric(img1, img2, flow, np.ones((height, width), bool))
     converted = photometric(out.img1, out.img2, out.flow, out.valid & out.mask)
     unmoved = photometric(out.img1, out.img2, np.zeros_like(out.flow), out.valid & out.mask)
-    print(f"Sintel alley_1 1→2 photometric error (8-bit levels): pinhole {original:.2f}, fisheye {converted:.2f}, fisheye without flow {unmoved:.2f}")
+    print(
+        f"Sintel alley_1 1→2 photometric error (8-bit levels): pinhole {original:.2f}, "
+        f"fisheye {converted:.2f}, fisheye without flow {unmoved:.2f}"
+    )
     # Measured 2.61 / 3.64 / 9.68. Both include occlusions; the fisheye frames are resampled
     # (the 90° pinhole is shrunk ~1.5× into the lens's centre, bilinearly, so it aliases),
     # which adds interpolation error on top of the same motion: bound 1.5×. The flow must
@@ -160,7 +200,13 @@ def test_sintel_pair_converted_warps_as_well_as_the_original():
     assert converted < 0.5 * unmoved
 
 
-@pytest.mark.parametrize("calibration,size,fov", [("synwoodscape/FV.json", "320x241", 100.0), ("kitti360/kitti360_sample.json", "300x300", 120.0)])
+@pytest.mark.parametrize(
+    "calibration,size,fov",
+    [
+        ("synwoodscape/FV.json", "320x241", 100.0),
+        ("kitti360/kitti360_sample.json", "300x300", 120.0),
+    ],
+)
 def test_python_twin_matches_vkflow_fisheye_convert(tmp_path, calibration, size, fov):
     """The C++ converter (`vkflow fisheye-convert`) and this module on the same inputs."""
     import os
@@ -182,7 +228,24 @@ def test_python_twin_matches_vkflow_fisheye_convert(tmp_path, calibration, size,
     cv2.imwrite(str(tmp_path / "b.png"), cv2.cvtColor(sample["img2"], cv2.COLOR_RGB2BGR))
     flow_io.write_flo(tmp_path / "f.flo", stored)
     out = tmp_path / "out"
-    subprocess.run([binary, "fisheye-convert", "--camera", str(camera_file), "--size", size, f"--pinhole-fov={fov}", str(tmp_path / "a.png"), str(tmp_path / "b.png"), str(tmp_path / "f.flo"), "-o", str(out)], check=True, capture_output=True)
+    subprocess.run(
+        [
+            binary,
+            "fisheye-convert",
+            "--camera",
+            str(camera_file),
+            "--size",
+            size,
+            f"--pinhole-fov={fov}",
+            str(tmp_path / "a.png"),
+            str(tmp_path / "b.png"),
+            str(tmp_path / "f.flo"),
+            "-o",
+            str(out),
+        ],
+        check=True,
+        capture_output=True,
+    )
 
     width, height = (int(v) for v in size.split("x"))
     camera = fisheye.load_camera(camera_file, width, height)
@@ -207,15 +270,22 @@ def test_python_twin_matches_vkflow_fisheye_convert(tmp_path, calibration, size,
 def test_rotated_view_has_exact_flow():
     camera = fisheye.default_camera(96, 128)
     rng = np.random.default_rng(1)
-    img = cv2.GaussianBlur((rng.random((96, 128, 3)) * 255).astype(np.float32), (0, 0), 3).astype(np.uint8)
+    img = cv2.GaussianBlur((rng.random((96, 128, 3)) * 255).astype(np.float32), (0, 0), 3).astype(
+        np.uint8
+    )
     same, zero, valid = fisheye.rotated_view(img, camera, np.eye(3))
     assert valid.mean() > 0.6
     assert np.abs(zero).max() < 1e-9
     np.testing.assert_array_equal(same[valid], img[valid])
     frame2, flow, valid = fisheye.rotated_view(img, camera, fisheye.rotation_matrix(4.0, -2.0, 1.0))
     xs, ys = np.meshgrid(np.arange(128, dtype=np.float32), np.arange(96, dtype=np.float32))
-    warped = cv2.remap(frame2.astype(np.float32), xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR)
-    keep = valid & cv2.erode((frame2.sum(axis=2) > 0).astype(np.uint8), np.ones((3, 3)))[np.clip(np.round(ys + flow[..., 1]).astype(int), 0, 95), np.clip(np.round(xs + flow[..., 0]).astype(int), 0, 127)].astype(bool)
+    warped = cv2.remap(
+        frame2.astype(np.float32), xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR
+    )
+    keep = valid & cv2.erode((frame2.sum(axis=2) > 0).astype(np.uint8), np.ones((3, 3)))[
+        np.clip(np.round(ys + flow[..., 1]).astype(int), 0, 95),
+        np.clip(np.round(xs + flow[..., 0]).astype(int), 0, 127),
+    ].astype(bool)
     error = np.abs(warped - img).mean(axis=2)[keep].mean()
     unmoved = np.abs(frame2.astype(np.float32) - img).mean(axis=2)[keep].mean()
     # Two bilinear resamplings of a smooth (σ = 3 px) 8-bit image: well under a level.

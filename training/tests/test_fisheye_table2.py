@@ -16,7 +16,10 @@ def test_finetune_and_joint_differ_only_in_their_mixture(tmp_path):
     assert finetune["model"]["init"] == {"authors": str(table2.CHECKPOINT)}
     for cfg in (finetune, joint):
         assert cfg["optim"]["steps"] == 100 and cfg["data"]["crop"] == [192, 256]
-    strip = lambda cfg: {k: v for k, v in cfg.items() if k not in ("name", "output", "data")}
+
+    def strip(cfg):
+        return {k: v for k, v in cfg.items() if k not in ("name", "output", "data")}
+
     assert strip(finetune) == strip(joint)
 
     fisheye_only = train.build_mixture(finetune)
@@ -29,10 +32,16 @@ def test_finetune_and_joint_differ_only_in_their_mixture(tmp_path):
 
 
 def test_table_rows_and_columns():
-    results = {(m, key): {"epe": 1.0 + i, "fl_all": 0.25, "per_sample": [{}] * 3} for i, m in enumerate(("official", "joint")) for _, key in table2.COLUMNS}
+    results = {
+        (m, key): {"epe": 1.0 + i, "fl_all": 0.25, "per_sample": [{}] * 3}
+        for i, m in enumerate(("official", "joint"))
+        for _, key in table2.COLUMNS
+    }
     del results[("joint", "mvl")]
     text = table2.table2(results, ["official", "joint"])
     lines = text.splitlines()
-    assert lines[2].startswith("| official | 1.000 | 1.000 | 1.000 | 1.000 | 1.000 | 1.000 / 25.0 % |")
+    assert lines[2].startswith(
+        "| official | 1.000 | 1.000 | 1.000 | 1.000 | 1.000 | 1.000 / 25.0 % |"
+    )
     assert lines[3] == "| joint | 2.000 | – | 2.000 | 2.000 | 2.000 | 2.000 / 25.0 % |"
     assert "KITTI 2015 3" in text

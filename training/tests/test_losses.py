@@ -18,7 +18,10 @@ def test_metrics_on_known_errors():
     valid = np.ones((2, 4), bool)
     valid[1, 3] = False
     m = losses.flow_metrics_hw(est, gt, valid)
-    close = lambda a, b: math.isclose(a, b, rel_tol=1e-6)  # float32 means
+
+    def close(a, b):
+        return math.isclose(a, b, rel_tol=1e-6)  # float32 means
+
     assert m["pixels"] == 7
     assert close(m["epe"], 6.0 / 7)
     assert close(m["1px"], 5 / 7) and close(m["3px"], 6 / 7) and m["5px"] == 1.0

@@ -1,6 +1,5 @@
 import math
 
-import numpy as np
 import pytest
 import torch
 
@@ -10,7 +9,12 @@ from training.losses import brightness_loss
 
 def only(**parts) -> lowlight.LowLightConfig:
     """A degrader config with every piece off except those given."""
-    off = {"noise": {"prob": 0.0}, "blur": {"prob": 0.0}, "cow": {"prob": 0.0}, "darken": {"prob": 0.0}}
+    off = {
+        "noise": {"prob": 0.0},
+        "blur": {"prob": 0.0},
+        "cow": {"prob": 0.0},
+        "darken": {"prob": 0.0},
+    }
     off.update(parts)
     return lowlight.LowLightConfig.from_dict({**off, "linearize": False})
 
@@ -134,7 +138,9 @@ def test_brightened_region_follows_the_flag_and_is_shared_by_both_frames():
     regions = {}
     for flag in (1.0, 0.0):
         cfg = only(cow={"prob": 1.0, "bright_true_prob": flag})
-        out1, out2 = lowlight.LowLightDegrader(cfg)(flat, flat.clone(), torch.Generator().manual_seed(10))
+        out1, out2 = lowlight.LowLightDegrader(cfg)(
+            flat, flat.clone(), torch.Generator().manual_seed(10)
+        )
         bright1, bright2 = (out1 > 0.2 + 1e-6), (out2 > 0.2 + 1e-6)
         assert torch.equal(bright1, bright2), "one mask for both frames"
         assert torch.all((out1 < 0.2 - 1e-6) == 0), "nothing is darkened"
@@ -172,10 +178,16 @@ def test_brightness_loss_gradient_reaches_every_trainable_parameter():
     gen = torch.Generator().manual_seed(13)
     img1 = torch.rand(1, 3, 128, 128, generator=gen)
     img2 = torch.roll(img1, shifts=(2, 3), dims=(2, 3))
-    dark1, dark2 = lowlight.LowLightDegrader(lowlight.LowLightConfig.from_dict({"noise": {"prob": 1.0}, "blur": {"prob": 1.0}}))(img1, img2, gen)
+    dark1, dark2 = lowlight.LowLightDegrader(
+        lowlight.LowLightConfig.from_dict({"noise": {"prob": 1.0}, "blur": {"prob": 1.0}})
+    )(img1, img2, gen)
     flows = model(torch.cat([img1, dark1]) * 2 - 1, torch.cat([img2, dark2]) * 2 - 1, 2)
     loss = brightness_loss(flows[-1][:1], flows[-1][1:])
     assert float(loss) > 0
     loss.backward()
-    starved = [name for name, p in model.named_parameters() if p.requires_grad and (p.grad is None or float(p.grad.abs().max()) == 0)]
+    starved = [
+        name
+        for name, p in model.named_parameters()
+        if p.requires_grad and (p.grad is None or float(p.grad.abs().max()) == 0)
+    ]
     assert not starved, starved

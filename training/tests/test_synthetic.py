@@ -24,7 +24,9 @@ def warp_error(scene, flow):
         for dx in (0, 1):
             same &= scene.layer2[y0 + dy, x0 + dx] == scene.layer1
     keep = ~scene.occlusion & same
-    return float(np.abs(warped - scene.img1.astype(np.float32) / 255).mean(axis=2)[keep].mean()), float(keep.mean())
+    return float(
+        np.abs(warped - scene.img1.astype(np.float32) / 255).mean(axis=2)[keep].mean()
+    ), float(keep.mean())
 
 
 def render(index, **overrides):
@@ -42,7 +44,9 @@ def test_warping_frame2_by_the_flow_reproduces_frame1():
         shifted, _ = warp_error(scene, scene.flow + np.float32([1.0, 0.0]))
         assert kept > 0.6
         assert error < 0.006, f"scene {index}: warp error {error:.4f}"
-        assert shifted > 2 * error + 0.004, f"scene {index}: a 1 px error is not visible ({shifted:.4f} vs {error:.4f})"
+        assert (
+            shifted > 2 * error + 0.004
+        ), f"scene {index}: a 1 px error is not visible ({shifted:.4f} vs {error:.4f})"
 
 
 def test_warping_the_default_textures():
@@ -128,10 +132,15 @@ def test_variants():
 
 
 def test_cli_writes_chairs_layout(tmp_path):
-    assert synthetic.main(["--out", str(tmp_path), "--count", "2", "--size", "64x96", "--seed", "2"]) == 0
+    assert (
+        synthetic.main(["--out", str(tmp_path), "--count", "2", "--size", "64x96", "--seed", "2"])
+        == 0
+    )
     flow = flow_io.read_flo(tmp_path / "00001_flow.flo")
     assert flow.shape == (64, 96, 2)
-    np.testing.assert_array_equal(flow, synthetic.generate(2, 1, synthetic.SceneConfig(height=64, width=96))["flow"])
+    np.testing.assert_array_equal(
+        flow, synthetic.generate(2, 1, synthetic.SceneConfig(height=64, width=96))["flow"]
+    )
     assert cv2.imread(str(tmp_path / "00000_img1.ppm")).shape == (64, 96, 3)
     assert synthetic.main(["--out", str(tmp_path), "--size", "big"]) == 2
 
@@ -139,18 +148,29 @@ def test_cli_writes_chairs_layout(tmp_path):
 def test_dataset_feeds_the_trainer():
     from training import augment
 
-    ds = synthetic.SyntheticFlow(count=10, size=(96, 128), transform=augment.augmentor_for(False, (64, 96), resize_prob=0.0), seed=1)
+    ds = synthetic.SyntheticFlow(
+        count=10,
+        size=(96, 128),
+        transform=augment.augmentor_for(False, (64, 96), resize_prob=0.0),
+        seed=1,
+    )
     item = ds[(3, 17)]
     assert item["img1"].shape == (3, 64, 96) and item["flow"].shape == (2, 64, 96)
     assert float(item["valid"].mean()) == 1.0
 
 
 def test_dataset_cameras_take_turns_for_the_fisheye_variant():
-    calibrations = [str(require_shared(f"data/fisheye/synwoodscape/{c}.json")) for c in ("FV", "MVL")]
-    ds = synthetic.SyntheticFlow(count=4, size=(96, 128), variant="fisheye", scene_seed=2, cameras=calibrations)
+    calibrations = [
+        str(require_shared(f"data/fisheye/synwoodscape/{c}.json")) for c in ("FV", "MVL")
+    ]
+    ds = synthetic.SyntheticFlow(
+        count=4, size=(96, 128), variant="fisheye", scene_seed=2, cameras=calibrations
+    )
     cfg = synthetic.SceneConfig(height=96, width=128)
     for index, calib in ((0, calibrations[0]), (1, calibrations[1]), (2, calibrations[0])):
-        expected = synthetic.generate(2, index, cfg, "fisheye", fisheye_camera=fisheye.load_camera(calib, 128, 96))
+        expected = synthetic.generate(
+            2, index, cfg, "fisheye", fisheye_camera=fisheye.load_camera(calib, 128, 96)
+        )
         sample = ds.load(index)
         np.testing.assert_array_equal(sample["img1"], expected["img1"])
         np.testing.assert_array_equal(sample["valid"], expected["valid"])

@@ -6,7 +6,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 import torch
 
 from training.config import load_config
@@ -19,9 +18,19 @@ TINY = {
     "threads": 1,
     "model": {"arch": "training.tests.tiny:tiny_flow_net"},
     "data": {
-        "mixture": [{"dataset": "generated", "args": {"count": 8, "size": [48, 48], "max_shift": 2, "blur_sigma": 2.0}}],
+        "mixture": [
+            {
+                "dataset": "generated",
+                "args": {"count": 8, "size": [48, 48], "max_shift": 2, "blur_sigma": 2.0},
+            }
+        ],
         "crop": [40, 40],
-        "augment": {"eraser_prob": 0.0, "photometric": False, "resize_prob": 0.0, "stretch_prob": 0.0},
+        "augment": {
+            "eraser_prob": 0.0,
+            "photometric": False,
+            "resize_prob": 0.0,
+            "stretch_prob": 0.0,
+        },
         "num_workers": 0,
     },
     "optim": {"lr": 2e-3, "batch_size": 4, "steps": 300, "weight_decay": 0.0},
@@ -44,8 +53,15 @@ def read_log(path):
 
 
 def test_a_few_hundred_steps_lower_the_training_loss(tmp_path):
-    held_out = {"name": "gen", "dataset": "generated", "args": {"count": 4, "size": [48, 48], "max_shift": 2, "content_seed": 7}, "iters": 3}
-    cfg = tiny_config(tmp_path, "fit", "validation.every=150", f"validation.sets={json.dumps([held_out])}")
+    held_out = {
+        "name": "gen",
+        "dataset": "generated",
+        "args": {"count": 4, "size": [48, 48], "max_shift": 2, "content_seed": 7},
+        "iters": 3,
+    }
+    cfg = tiny_config(
+        tmp_path, "fit", "validation.every=150", f"validation.sets={json.dumps([held_out])}"
+    )
     train(cfg)
     rows = read_log(tmp_path / "fit" / "log.csv")
     losses = [float(r["loss"]) for r in rows]
@@ -90,12 +106,36 @@ def free_port() -> int:
 
 def test_two_cpu_processes_hold_identical_parameters(tmp_path):
     cfg_path = tmp_path / "ddp.json"
-    cfg_path.write_text(json.dumps({**TINY, "name": "ddp", "output": str(tmp_path / "ddp"), "optim": {**TINY["optim"], "steps": 5, "batch_size": 2}, "save_rank_params": True}))
+    cfg_path.write_text(
+        json.dumps(
+            {
+                **TINY,
+                "name": "ddp",
+                "output": str(tmp_path / "ddp"),
+                "optim": {**TINY["optim"], "steps": 5, "batch_size": 2},
+                "save_rank_params": True,
+            }
+        )
+    )
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
     # torch 1.13's launcher cannot parse its own default "--redirects 0" under Python 3.11
     # (zero-valued IntFlag members are no longer iterated); an explicit non-zero value works
     # on every version.
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={free_port()}", "--redirects=2", "--tee=2", "-m", "training.train", "--config", str(cfg_path), "--set", "device=cpu"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        f"--master_port={free_port()}",
+        "--redirects=2",
+        "--tee=2",
+        "-m",
+        "training.train",
+        "--config",
+        str(cfg_path),
+        "--set",
+        "device=cpu",
+    ]
     result = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
     rank0 = load_trusted(tmp_path / "ddp" / "params_rank0.pt")
@@ -130,13 +170,31 @@ def test_schedules_reproduce_table_1():
     table = {
         "chairs": (4e-4, 6, 1e-4, [368, 496], 0.8, {"chairs": 1.0}),
         "things": (1.2e-4, 3, 1e-4, [400, 720], 0.8, {"things": 1.0}),
-        "sintel": (1.2e-4, 3, 1e-5, [368, 768], 0.85, {"sintel": 0.67, "things": 0.12, "kitti": 0.13, "hd1k": 0.08}),
+        "sintel": (
+            1.2e-4,
+            3,
+            1e-5,
+            [368, 768],
+            0.85,
+            {"sintel": 0.67, "things": 0.12, "kitti": 0.13, "hd1k": 0.08},
+        ),
         "finetune_w": (1e-4, 3, 1e-5, [600, 800], 0.85, {"synwoodscape": 1.0}),
-        "joint_w": (1e-4, 3, 1e-5, [368, 768], 0.85, {"synwoodscape": 0.65, "sintel": 0.17, "things": 0.13, "kitti": 0.03, "hd1k": 0.02}),
+        "joint_w": (
+            1e-4,
+            3,
+            1e-5,
+            [368, 768],
+            0.85,
+            {"synwoodscape": 0.65, "sintel": 0.17, "things": 0.13, "kitti": 0.03, "hd1k": 0.02},
+        ),
     }
     for name, (lr, batch, wd, crop, gamma, mixture) in table.items():
         cfg = load_config(name)
-        assert cfg["optim"]["lr"] == lr and cfg["optim"]["batch_size"] == batch and cfg["optim"]["weight_decay"] == wd, name
+        assert (
+            cfg["optim"]["lr"] == lr
+            and cfg["optim"]["batch_size"] == batch
+            and cfg["optim"]["weight_decay"] == wd
+        ), name
         assert cfg["data"]["crop"] == crop and cfg["loss"]["gamma"] == gamma, name
         assert {e["dataset"]: e["weight"] for e in cfg["data"]["mixture"]} == mixture, name
         assert cfg["optim"]["clip"] == 1.0 and cfg["optim"]["steps"] > 0
@@ -146,5 +204,12 @@ def test_schedules_reproduce_table_1():
 
 def test_command_line_reports_config_errors(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    result = subprocess.run([sys.executable, "-m", "training.train", "--config", str(tmp_path / "missing.json")], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-m", "training.train", "--config", str(tmp_path / "missing.json")],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 2 and "no config" in result.stderr

@@ -10,10 +10,15 @@ class TinyFlowNet(nn.Module):
         super().__init__()
         layers, channels = [], 6
         for dilation in (1, 2, 4):  # receptive field radius 7 px: covers the test shifts
-            layers += [nn.Conv2d(channels, width, 3, padding=dilation, dilation=dilation), nn.ReLU()]
+            layers += [
+                nn.Conv2d(channels, width, 3, padding=dilation, dilation=dilation),
+                nn.ReLU(),
+            ]
             channels = width
         self.encoder = nn.Sequential(*layers)
-        self.update = nn.Sequential(nn.Conv2d(width + 2, width, 3, padding=1), nn.ReLU(), nn.Conv2d(width, 2, 3, padding=1))
+        self.update = nn.Sequential(
+            nn.Conv2d(width + 2, width, 3, padding=1), nn.ReLU(), nn.Conv2d(width, 2, 3, padding=1)
+        )
 
     def forward(self, img1, img2, iters: int = 4):
         features = self.encoder(torch.cat([img1, img2], dim=1))
