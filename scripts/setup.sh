@@ -4,7 +4,7 @@
 set -euo pipefail
 
 packages=(
-  build-essential cmake ninja-build pkg-config clang-format
+  build-essential cmake ninja-build pkg-config clang-format flake8 black
   libvulkan-dev vulkan-tools mesa-vulkan-drivers glslang-tools glslc vulkan-validationlayers
   libopencv-dev libeigen3-dev libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
   python3-torch python3-torchvision python3-numpy python3-opencv python3-pytest python3-scipy
