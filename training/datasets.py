@@ -19,7 +19,7 @@ from torch.utils.data import Dataset, Sampler
 
 from . import flow_io
 
-# |flow| above this is excluded from supervision (DESIGN.md section 5).
+# |flow| above this is excluded from supervision (docs/ARCHITECTURE.md §6).
 MAX_FLOW = 400.0
 
 
@@ -253,7 +253,7 @@ class Hd1k(SparsePngDataset):
 class SynWoodScape(DenseFloDataset):
     """SynWoodScape fisheye: rgb_images/NNNNN_<CAM>.png, optical_flow/NNNNN_<CAM>.flo, with
     the flow from frame NNNNN to NNNNN+1 of the same camera (FV, MVL, MVR, RV) in Middlebury
-    .flo. The GT direction is undocumented upstream (DESIGN.md section 6): ``backward=True``
+    .flo. The GT direction is undocumented upstream (docs/ARCHITECTURE.md §7): ``backward=True``
     swaps the frames for flow that maps frame NNNNN+1 to NNNNN."""
 
     def __init__(

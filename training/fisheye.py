@@ -1,4 +1,4 @@
-"""Fisheye camera models and fisheye versions of pinhole flow data (DESIGN.md section 6).
+"""Fisheye camera models and fisheye versions of pinhole flow data (docs/ARCHITECTURE.md §7).
 
 The numpy twin of vkflow's C++ converter (``vkflow fisheye-convert``): the same models and
 the same per-pixel rules, in float64, so one is tested against the other.

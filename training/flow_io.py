@@ -1,4 +1,4 @@
-"""Flow file formats (DESIGN.md section 7): Middlebury .flo, KITTI 16-bit PNG, PFM."""
+"""Flow file formats (docs/ARCHITECTURE.md §8): Middlebury .flo, KITTI 16-bit PNG, PFM."""
 
 from __future__ import annotations
 

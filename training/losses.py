@@ -1,4 +1,4 @@
-"""Training losses and flow metrics (DESIGN.md sections 5 and 7)."""
+"""Training losses and flow metrics (docs/ARCHITECTURE.md §6 and §8)."""
 
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ the second training pass:
     sRGB → linear → [darken by k] → local brightness (cow mask) → motion blur
          → heteroscedastic noise N(x, a·x + b) → [re-amplify by 1/k] → sRGB
 
-Defaults follow DESIGN.md section 5; all are fields of ``LowLightConfig``.
+Defaults follow docs/ARCHITECTURE.md §6; all are fields of ``LowLightConfig``.
 """
 
 from __future__ import annotations

@@ -227,7 +227,7 @@ def summarise(rows: list[dict], model_names: list[str]) -> str:
 
 
 def flow_to_colour(flow: np.ndarray, max_radius: float | None = None) -> np.ndarray:
-    """Middlebury colour wheel (DESIGN.md section 7), uint8 RGB."""
+    """Middlebury colour wheel (docs/ARCHITECTURE.md §8), uint8 RGB."""
     segments = [
         (15, (255, 0, 0), (255, 255, 0)),
         (6, (255, 255, 0), (0, 255, 0)),

@@ -166,7 +166,7 @@ def test_raft_small_trains_through_the_framework(tmp_path):
 
 
 def test_schedules_reproduce_table_1():
-    # Table 1 of the paper (DESIGN.md section 5): lr, batch, weight decay, crop, γ, mixture.
+    # Table 1 of the paper (docs/ARCHITECTURE.md §6): lr, batch, weight decay, crop, γ, mixture.
     table = {
         "chairs": (4e-4, 6, 1e-4, [368, 496], 0.8, {"chairs": 1.0}),
         "things": (1.2e-4, 3, 1e-4, [400, 720], 0.8, {"things": 1.0}),
