@@ -13,10 +13,12 @@ option(VKFLOW_BUILD_TESTS "Build the test suite" ON)
 option(VKFLOW_BUILD_BENCHMARKS "Build the benchmarks" ON)
 
 find_package(Vulkan REQUIRED COMPONENTS glslc)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
-find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(nlohmann_json REQUIRED)
 find_package(Threads REQUIRED)
+# Only the io library (core, imgproc, imgcodecs; Eigen for the camera models) and the tool
+# (videoio) use these; the core library does not.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(Eigen3 REQUIRED NO_MODULE)
 
 # Warnings for project code only (not for generated SPIR-V arrays).
 add_library(vkflow_warnings INTERFACE)
@@ -28,8 +30,10 @@ include(cmake/shaders.cmake)
 add_subdirectory(shaders)
 add_subdirectory(runtime)
 add_subdirectory(raft)
-add_subdirectory(host)
-add_subdirectory(api)  # the vkflow library (C++ and C API) and its install rules
+include(GNUInstallDirs)
+add_subdirectory(api)  # the core library libvkflow (C++ and C API), its install rules, the package
+add_subdirectory(io)   # libvkflow_io: images, flow files, data sets, cameras (OpenCV)
+add_subdirectory(cli)  # the `vkflow` tool
 
 if(VKFLOW_BUILD_TESTS)
   enable_testing()

@@ -117,9 +117,9 @@ double texture(double x, double y, int channel) {
 }
 
 // image2(p + d) = image1(p) with d = (3, 2) pixels: the content moves right and down.
-std::pair<host::Image, host::Image> synthetic_pair(int width, int height) {
+std::pair<io::Image, io::Image> synthetic_pair(int width, int height) {
   constexpr int kDx = 3, kDy = 2;
-  host::Image first = host::make_image(width, height), second = host::make_image(width, height);
+  io::Image first = io::make_image(width, height), second = io::make_image(width, height);
   for (int y = 0; y < height; ++y)
     for (int x = 0; x < width; ++x)
       for (int c = 0; c < 3; ++c) {
@@ -155,7 +155,7 @@ Status run(const Args& a) {
     std::error_code ec;
     std::filesystem::create_directories(a.save_pair, ec);
     for (const auto& [image, name] : {std::pair{&image1, "image1.png"}, {&image2, "image2.png"}})
-      if (auto s = host::write_png(std::filesystem::path(a.save_pair) / name, *image); !s.ok())
+      if (auto s = io::write_png(std::filesystem::path(a.save_pair) / name, *image); !s.ok())
         return s;
   }
   const raft::HostImage host1{image1.rgb.data(), a.width, a.height};

@@ -14,7 +14,7 @@ data="$shared/data"
 out="${1:-$repo/build/default_model_eval}"
 shift || true
 weights=("${VKFLOW_DEFAULT_WEIGHTS:-$repo/weights/default.safetensors}" "$@")
-vkflow="${VKFLOW_BIN:-$repo/build/host/vkflow}"
+vkflow="${VKFLOW_BIN:-$repo/build/cli/vkflow}"
 py=/usr/bin/python3
 mkdir -p "$out"
 cd "$repo"

@@ -14,7 +14,7 @@ shared="${VKFLOW_SHARED:-$repo/../shared}"
 out="${1:-$repo/build/fisheye_native}"
 shift || true
 [ $# -ge 1 ] || { echo "usage: $0 [OUTDIR] WEIGHTS [WEIGHTS ...]" >&2; exit 2; }
-vkflow="${VKFLOW_BIN:-$repo/build/host/vkflow}"
+vkflow="${VKFLOW_BIN:-$repo/build/cli/vkflow}"
 py=/usr/bin/python3
 cd "$repo"
 mkdir -p "$out"

@@ -26,7 +26,7 @@ if [ $# -ge 1 ]; then
   weights_args=(--weights "$weights")
 fi
 pair=assets/example_pair
-"$build"/host/vkflow flow "$pair/frame_1.png" "$pair/frame_2.png" "${weights_args[@]}" \
+"$build"/cli/vkflow flow "$pair/frame_1.png" "$pair/frame_2.png" "${weights_args[@]}" \
   --iters 24 -o out/example.flo --viz out/example_viz.png --figure out/example_figure.png --timing
 echo "wrote out/example.flo, out/example_viz.png, out/example_figure.png" \
   "(ground truth: $pair/flow.flo)"

@@ -26,14 +26,22 @@ add_test(NAME official_weights
                  ${PROJECT_BINARY_DIR}/official)
 set_tests_properties(official_weights PROPERTIES FIXTURES_SETUP vkflow_data)
 
+# The io library as the tests use it: linked statically, with the OpenCV and Eigen the tests
+# call themselves to make and check their inputs.
+add_library(vkflow_test_io INTERFACE)
+target_link_libraries(vkflow_test_io INTERFACE vkflow_io_static ${OpenCV_LIBS} Eigen3::Eigen)
+target_include_directories(vkflow_test_io INTERFACE ${OpenCV_INCLUDE_DIRS})
+
 # One GoogleTest executable per area: tests/<area>/*_test.cpp.
-foreach(area runtime ops raft host)
+foreach(area runtime ops raft io)
   file(GLOB area_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp)
   if(area_sources)
     add_executable(vkflow_${area}_tests ${area_sources})
     target_link_libraries(vkflow_${area}_tests PRIVATE vkflow_test_support vkflow_raft
-                          vkflow_reference vkflow_host vkflow_runtime GTest::gtest_main
-                          vkflow_warnings)
+                          vkflow_reference vkflow_runtime GTest::gtest_main vkflow_warnings)
+    if(area STREQUAL "io" OR area STREQUAL "raft")  # raft: the official-weights accuracy test
+      target_link_libraries(vkflow_${area}_tests PRIVATE vkflow_test_io)
+    endif()
     gtest_discover_tests(vkflow_${area}_tests DISCOVERY_TIMEOUT 60
                          PROPERTIES ENVIRONMENT VKFLOW_VALIDATION=1 FIXTURES_REQUIRED vkflow_data)
   endif()
@@ -45,7 +53,7 @@ add_test(NAME python_tests
                  tests/python tests/golden training/tests
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(python_tests PROPERTIES ENVIRONMENT
-                     "OMP_NUM_THREADS=1;VKFLOW_BIN=${PROJECT_BINARY_DIR}/host/vkflow"
+                     "OMP_NUM_THREADS=1;VKFLOW_BIN=${PROJECT_BINARY_DIR}/cli/vkflow"
                      TIMEOUT 900)
 
 foreach(area cli api)

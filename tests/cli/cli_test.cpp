@@ -37,10 +37,10 @@ class CliTest : public testing::ToolTest {
  protected:
   // A noise image (every pixel different, so RAFT has something to match).
   fs::path noise_png(const std::string& name, int width, int height, uint32_t seed = 1) const {
-    host::Image image = host::make_image(width, height);
+    io::Image image = io::make_image(width, height);
     std::mt19937 rng(seed);
     for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
-    EXPECT_TRUE(host::write_png(path(name), image).ok());
+    EXPECT_TRUE(io::write_png(path(name), image).ok());
     return path(name);
   }
 };
@@ -201,9 +201,9 @@ TEST_F(CliTest, FlowEqualsTorchvisionAndEveryOutputIsWritten) {
   for (const char* name : {"image1", "image2"}) {
     const st::Tensor* t = fixture->find(name);
     ASSERT_TRUE(t && t->bytes.size() == size_t{height} * width * 3) << name;
-    host::Image image = host::make_image(width, height);
+    io::Image image = io::make_image(width, height);
     image.rgb = t->bytes;
-    ASSERT_TRUE(host::write_png(path(std::string(name) + ".png"), image).ok());
+    ASSERT_TRUE(io::write_png(path(std::string(name) + ".png"), image).ok());
   }
   const CliRun r =
       run({"flow", path("image1.png").string(), path("image2.png").string(), "-o",
@@ -218,13 +218,13 @@ TEST_F(CliTest, FlowEqualsTorchvisionAndEveryOutputIsWritten) {
 
   const auto expected = st::to_float32(*fixture->find("flow_up"), "flow_up");  // 1×2×H×W
   ASSERT_TRUE(expected.ok());
-  const auto flo = host::read_flo(path("out.flo"));
+  const auto flo = io::read_flo(path("out.flo"));
   ASSERT_TRUE(flo.ok()) << flo.error().message;
   ASSERT_EQ(flo->width, width);
   ASSERT_EQ(flo->height, height);
   const size_t plane = size_t{height} * width;
   double max_diff = 0, max_kitti_diff = 0;
-  const auto kitti = host::read_kitti_png(path("out_kitti.png"));
+  const auto kitti = io::read_kitti_png(path("out_kitti.png"));
   ASSERT_TRUE(kitti.ok()) << kitti.error().message;
   for (size_t p = 0; p < plane; ++p)
     for (size_t c = 0; c < 2; ++c) {
@@ -238,11 +238,11 @@ TEST_F(CliTest, FlowEqualsTorchvisionAndEveryOutputIsWritten) {
   // KITTI PNGs store 1/64 px steps: rounding costs at most 1/128 px (+ float slack).
   EXPECT_LE(max_kitti_diff, 1.0 / 128 + 1e-6);
 
-  const auto viz = host::read_image(path("viz.png"));
+  const auto viz = io::read_image(path("viz.png"));
   ASSERT_TRUE(viz.ok());
   EXPECT_EQ(viz->width, width);
   EXPECT_EQ(viz->height, height);
-  const auto figure = host::read_image(path("figure.png"));
+  const auto figure = io::read_image(path("figure.png"));
   ASSERT_TRUE(figure.ok());
   EXPECT_EQ(figure->width, 2 * width);
   EXPECT_EQ(figure->height, 2 * height);
@@ -266,10 +266,10 @@ TEST_F(CliTest, GoldenRecordThenCheckAndTamperedRecordingsFail) {
 
   // Shift one pixel of a recorded full-resolution flow by 0.01 px: over 1e-3, under 0.1.
   const fs::path flo = fs::path(dir) / "case0_flow_full.flo";
-  auto recorded = host::read_flo(flo);
+  auto recorded = io::read_flo(flo);
   ASSERT_TRUE(recorded.ok());
   recorded->uv[2 * 77] += 0.01f;
-  ASSERT_TRUE(host::write_flo(flo, *recorded).ok());
+  ASSERT_TRUE(io::write_flo(flo, *recorded).ok());
   const CliRun tampered = run({"golden", "check", dir});
   EXPECT_EQ(tampered.status, 3) << tampered.out << tampered.err;
   EXPECT_NE(tampered.out.find("FAIL"), std::string::npos) << tampered.out;

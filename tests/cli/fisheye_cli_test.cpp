@@ -29,18 +29,18 @@ class FisheyeCli : public ToolTest {
   // A noise pair and a flow with invalid pixels, written as PNG and .flo.
   void write_pinhole_inputs(int width, int height) {
     for (const uint32_t seed : {1u, 2u}) {
-      host::Image image = host::make_image(width, height);
+      io::Image image = io::make_image(width, height);
       std::mt19937 rng(seed);
       for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
-      ASSERT_TRUE(host::write_png(path("img" + std::to_string(seed) + ".png"), image).ok());
+      ASSERT_TRUE(io::write_png(path("img" + std::to_string(seed) + ".png"), image).ok());
     }
-    host::FlowField flow = host::make_flow_field(width, height);
+    io::FlowField flow = io::make_flow_field(width, height);
     for (size_t i = 0; i < flow.valid.size(); ++i) {
       flow.uv[2 * i] = static_cast<float>(i % 13) * 0.5f - 3;
       flow.uv[2 * i + 1] = static_cast<float>(i % 7) * 0.25f - 1;
       flow.valid[i] = i % 11 == 0 ? 0 : 1;
     }
-    ASSERT_TRUE(host::write_flo(path("flow.flo"), flow).ok());
+    ASSERT_TRUE(io::write_flo(path("flow.flo"), flow).ok());
   }
 
   std::vector<std::string> inputs() const {
@@ -60,20 +60,20 @@ class FisheyeCli : public ToolTest {
   }
 
   // The conversion the library makes of the same inputs.
-  host::FisheyeConversion expected(const fs::path& calibration, int width, int height,
-                                   const host::PinholeCamera& pinhole) const {
-    const auto camera = host::read_fisheye_calibration(calibration)->resized(width, height);
-    return host::convert_to_fisheye(*host::read_image(path("img1.png")),
-                                    *host::read_image(path("img2.png")),
-                                    *host::read_flo(path("flow.flo")), pinhole, *camera)
+  io::FisheyeConversion expected(const fs::path& calibration, int width, int height,
+                                 const io::PinholeCamera& pinhole) const {
+    const auto camera = io::read_fisheye_calibration(calibration)->resized(width, height);
+    return io::convert_to_fisheye(*io::read_image(path("img1.png")),
+                                  *io::read_image(path("img2.png")),
+                                  *io::read_flo(path("flow.flo")), pinhole, *camera)
         .value();
   }
 
   // OUT's five files against the library's conversion.
-  void expect_outputs(const fs::path& out, const host::FisheyeConversion& want) const {
-    const auto img1 = host::read_image(out / "img1.png");
-    const auto img2 = host::read_image(out / "img2.png");
-    const auto flow = host::read_flo(out / "flow.flo");
+  void expect_outputs(const fs::path& out, const io::FisheyeConversion& want) const {
+    const auto img1 = io::read_image(out / "img1.png");
+    const auto img2 = io::read_image(out / "img2.png");
+    const auto flow = io::read_flo(out / "flow.flo");
     ASSERT_TRUE(img1.ok() && img2.ok() && flow.ok());
     EXPECT_EQ(img1->rgb, want.image1.rgb);
     EXPECT_EQ(img2->rgb, want.image2.rgb);
@@ -108,7 +108,7 @@ TEST_F(FisheyeCli, ConvertWritesTheLibrarysConversion) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("radial_poly fisheye 320x241"), std::string::npos) << r.out;
   expect_outputs(path("out"), expected(calibration, 320, 241,
-                                       host::PinholeCamera::from_fov(200, 150, 100).value()));
+                                       io::PinholeCamera::from_fov(200, 150, 100).value()));
 
   // Explicit intrinsics, the MEI camera at a quarter of its size, and the default 90 deg.
   const fs::path kitti = fisheye_data("kitti360/kitti360_sample.json");
@@ -117,11 +117,11 @@ TEST_F(FisheyeCli, ConvertWritesTheLibrarysConversion) {
   ASSERT_EQ(mei.status, 0) << mei.err;
   EXPECT_NE(mei.out.find("MEI fisheye 350x350"), std::string::npos) << mei.out;
   expect_outputs(path("mei"),
-                 expected(kitti, 350, 350, host::PinholeCamera{120, 110.5, 99.5, 70, 200, 150}));
+                 expected(kitti, 350, 350, io::PinholeCamera{120, 110.5, 99.5, 70, 200, 150}));
 
   ASSERT_EQ(run(convert_command({"--camera", calibration.string()}, "full")).status, 0);
   expect_outputs(path("full"), expected(calibration, 1280, 966,
-                                        host::PinholeCamera::from_fov(200, 150, 90).value()));
+                                        io::PinholeCamera::from_fov(200, 150, 90).value()));
 }
 
 TEST_F(FisheyeCli, DatasetsKeepTheirSampleNames) {
@@ -161,7 +161,7 @@ TEST_F(FisheyeCli, BadInputsAreClearErrors) {
   expect_failure(convert(with_camera, {path("nope.png").string(), path("img2.png").string(),
                                        path("flow.flo").string()}),
                  1, {"nope.png"});
-  ASSERT_TRUE(host::write_flo(path("small.flo"), host::make_flow_field(200, 100)).ok());
+  ASSERT_TRUE(io::write_flo(path("small.flo"), io::make_flow_field(200, 100)).ok());
   expect_failure(convert(with_camera, {path("img1.png").string(), path("img2.png").string(),
                                        path("small.flo").string()}),
                  1, {"small.flo is 200x100, the images 200x150"});
@@ -215,11 +215,11 @@ TEST_F(FisheyeCli, FlowDirectionOfARealPair) {
   ASSERT_EQ(backward.status, 0) << backward.err;
   EXPECT_NE(backward.out.find("verdict: backward"), std::string::npos) << backward.out;
   // Zero flow between a frame and itself supports both directions equally.
-  ASSERT_TRUE(host::write_flo(path("zero.flo"), host::make_flow_field(1024, 436)).ok());
+  ASSERT_TRUE(io::write_flo(path("zero.flo"), io::make_flow_field(1024, 436)).ok());
   const auto same = run({"flow-direction", frame1, frame1, path("zero.flo").string()});
   EXPECT_NE(same.out.find("verdict: undecided"), std::string::npos) << same.out;
 
-  ASSERT_TRUE(host::write_flo(path("small.flo"), host::make_flow_field(100, 100)).ok());
+  ASSERT_TRUE(io::write_flo(path("small.flo"), io::make_flow_field(100, 100)).ok());
   expect_failure(run({"flow-direction", frame1, frame2, path("small.flo").string()}), 1,
                  {"small.flo is 100x100"});
   expect_failure(run({"flow-direction", frame1, frame2}), 2, {"missing argument FLOW"});

@@ -58,8 +58,8 @@ fs::path small_sintel_clip(const fs::path& dir, int count) {
 
 // Mean |a - b| over the pixels of two flow files.
 double mean_difference(const fs::path& a, const fs::path& b) {
-  const auto fa = host::read_flo(a);
-  const auto fb = host::read_flo(b);
+  const auto fa = io::read_flo(a);
+  const auto fb = io::read_flo(b);
   EXPECT_TRUE(fa.ok() && fb.ok()) << a << " " << b;
   if (!fa.ok() || !fb.ok() || fa->uv.size() != fb->uv.size()) return 1e9;
   double sum = 0;
@@ -183,9 +183,9 @@ void write_crop(const fs::path& from, const std::array<const char*, 3>& sources,
     ASSERT_FALSE(image.empty()) << sources[i];
     ASSERT_TRUE(cv::imwrite((dir / names[i]).string(), image(cv::Rect(0, 0, kWidth, kHeight))));
   }
-  const auto gt = host::read_flo(from / sources[2]);
+  const auto gt = io::read_flo(from / sources[2]);
   ASSERT_TRUE(gt.ok()) << gt.error().message;
-  host::FlowField crop = host::make_flow_field(kWidth, kHeight);
+  io::FlowField crop = io::make_flow_field(kWidth, kHeight);
   for (int y = 0; y < kHeight; ++y)
     for (int x = 0; x < kWidth; ++x) {
       const size_t src = static_cast<size_t>(y) * gt->width + x,
@@ -194,12 +194,12 @@ void write_crop(const fs::path& from, const std::array<const char*, 3>& sources,
       crop.uv[2 * dst + 1] = gt->uv[2 * src + 1];
       crop.valid[dst] = gt->valid[src];
     }
-  ASSERT_TRUE(host::write_flo(dir / names[2], crop).ok());
+  ASSERT_TRUE(io::write_flo(dir / names[2], crop).ok());
 }
 
 // A tiny tree (one FlyingChairs pair, one Middlebury scene, cropped from ../shared), evaluated
 // with the golden-fixture weights: the CSV and JSON parse, and the EPE equals that of
-// `vkflow flow`'s output for the same pair scored by host::evaluate_flow.
+// `vkflow flow`'s output for the same pair scored by io::evaluate_flow.
 TEST_F(VideoEvalTest, EvalMatchesFlowPlusMetrics) {
   VKFLOW_REQUIRE_SHARED("data/chairs/0000001-gt.flo");
   VKFLOW_REQUIRE_SHARED("data/middlebury/Venus/flow10.flo");
@@ -252,7 +252,7 @@ TEST_F(VideoEvalTest, EvalMatchesFlowPlusMetrics) {
                    "--iters", "2"})
                   .status,
               0);
-    const auto metrics = host::evaluate_flow(*host::read_flo(out), *host::read_flo(gt));
+    const auto metrics = io::evaluate_flow(*io::read_flo(out), *io::read_flo(gt));
     ASSERT_TRUE(metrics.ok()) << metrics.error().message;
     EXPECT_NEAR(epe_by_dataset[dataset], metrics->epe, 1e-5) << dataset;
     EXPECT_NEAR(json["results"][dataset == "chairs" ? 0 : 1]["epe"].get<double>(), metrics->epe,

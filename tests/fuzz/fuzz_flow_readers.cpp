@@ -13,8 +13,8 @@
 
 namespace {
 
-vkflow::Result<vkflow::host::FlowField> decode(std::span<const uint8_t> bytes) {
-  using namespace vkflow::host;
+vkflow::Result<vkflow::io::FlowField> decode(std::span<const uint8_t> bytes) {
+  using namespace vkflow::io;
   if constexpr (VKFLOW_FUZZ_FORMAT == 0) return decode_flo(bytes, "fuzz");
   if constexpr (VKFLOW_FUZZ_FORMAT == 1) return decode_pfm(bytes, "fuzz");
   return decode_kitti_png(bytes, "fuzz");
@@ -26,7 +26,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const auto result = decode(std::span<const uint8_t>(data, size));
   if (result.ok()) {
     // A successful read must be self-consistent, or downstream code would overrun.
-    if (!vkflow::host::is_consistent(*result)) std::abort();
+    if (!vkflow::io::is_consistent(*result)) std::abort();
   } else if (result.error().code != vkflow::ErrorCode::kFormat) {
     std::abort();  // malformed bytes must be reported as a format error, nothing else
   }

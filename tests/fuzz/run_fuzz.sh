@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds the flow-reader fuzzers with clang++ (libFuzzer + ASan + UBSan) straight from the
-# host sources and runs each for a bounded time. Crash inputs are kept in
-# tests/fuzz/regressions/ (replayed by tests/host/fuzz_regressions_test.cpp).
+# io library's sources and runs each for a bounded time. Crash inputs are kept in
+# tests/fuzz/regressions/ (replayed by tests/io/fuzz_regressions_test.cpp).
 #
 # usage: tests/fuzz/run_fuzz.sh [seconds per reader, default 20] [work dir]
 set -euo pipefail
@@ -14,7 +14,7 @@ mkdir -p "${work}" "${regressions}"
 
 opencv_cflags="$(pkg-config --cflags opencv4)"
 opencv_libs="-lopencv_imgcodecs -lopencv_imgproc -lopencv_core"
-sources=("${repo}/host/flow_io.cpp" "${repo}/host/file_bytes.cpp" "${repo}/runtime/error.cpp")
+sources=("${repo}/io/flow_io.cpp" "${repo}/io/file_bytes.cpp" "${repo}/runtime/error.cpp")
 
 /usr/bin/python3 "${repo}/tests/fuzz/make_seeds.py" "${work}/seeds"
 

@@ -66,9 +66,9 @@ class OfficialTest : public testing::VulkanTest {
   }
 
   // Runs the pair and returns the flow as a field, or an empty field after a failure.
-  host::FlowField run(const Pair& p) {
-    auto a = host::read_image(testing::shared_dir() / "data" / p.image1);
-    auto b = host::read_image(testing::shared_dir() / "data" / p.image2);
+  io::FlowField run(const Pair& p) {
+    auto a = io::read_image(testing::shared_dir() / "data" / p.image1);
+    auto b = io::read_image(testing::shared_dir() / "data" / p.image2);
     EXPECT_TRUE(a.ok() && b.ok());
     if (!a.ok() || !b.ok()) return {};
     EstimateOptions opts;
@@ -85,7 +85,7 @@ class OfficialTest : public testing::VulkanTest {
     }
     std::printf("%s: %dx%d, %s correlation, GPU %.0f ms, %.1f ms per iteration\n", p.name.c_str(),
                 r->width, r->height, to_string(r->corr_used), total, iterations / p.iterations);
-    host::FlowField f = host::make_flow_field(r->width, r->height);
+    io::FlowField f = io::make_flow_field(r->width, r->height);
     f.uv = r->flow;
     return f;
   }
@@ -105,11 +105,11 @@ TEST_P(ReferenceTable, EpeMatchesTorchvision) {
   if (!in_default_subset(p.name) && !full_accuracy_requested())
     GTEST_SKIP() << "part of the full table only: run with VKFLOW_FULL_ACCURACY=1";
   VKFLOW_REQUIRE_SHARED("data/" + p.gt);
-  host::FlowField flow = run(p);
+  io::FlowField flow = run(p);
   ASSERT_GT(flow.width, 0);
-  auto gt = host::read_flow(testing::shared_dir() / "data" / p.gt);
+  auto gt = io::read_flow(testing::shared_dir() / "data" / p.gt);
   ASSERT_TRUE(gt.ok()) << gt.error().message;
-  auto m = host::evaluate_flow(flow, *gt);
+  auto m = io::evaluate_flow(flow, *gt);
   ASSERT_TRUE(m.ok()) << m.error().message;
   std::printf("%-36s EPE %.4f (reference %.3f)  Fl-all %.2f %%\n", p.name.c_str(), m->epe,
               p.reference_epe, 100 * m->fl_all);
@@ -171,15 +171,15 @@ TEST_F(OfficialTest, SintelAlleyMatchesTorchvisionFlow) {
                32,
                false,
                0.274};
-  host::FlowField flow = run(p);
+  io::FlowField flow = run(p);
   ASSERT_GT(flow.width, 0);
-  auto gt = host::read_flow(testing::shared_dir() / "data" / p.gt);
+  auto gt = io::read_flow(testing::shared_dir() / "data" / p.gt);
   ASSERT_TRUE(gt.ok()) << gt.error().message;
-  auto m = host::evaluate_flow(flow, *gt);
+  auto m = io::evaluate_flow(flow, *gt);
   ASSERT_TRUE(m.ok());
   EXPECT_NEAR(m->epe, 0.274, 0.01);
 
-  auto tv = host::read_flow(official_dir() / "torchvision_sintel_clean_alley_1_2-3.flo");
+  auto tv = io::read_flow(official_dir() / "torchvision_sintel_clean_alley_1_2-3.flo");
   ASSERT_TRUE(tv.ok()) << tv.error().message;
   ASSERT_EQ(tv->uv.size(), flow.uv.size());
   double sum = 0, worst = 0;

@@ -23,7 +23,7 @@
 #include "vkflow/io/flow_io.hpp"
 #include "vkflow/io/image_io.hpp"
 
-namespace vkflow::host {
+namespace vkflow::io {
 
 struct Pixel {
   double u = 0, v = 0;
@@ -220,4 +220,4 @@ struct WarpError {
 Result<WarpError> photometric_warp_error(const Image& from, const Image& to, const FlowField& flow,
                                          const std::vector<uint8_t>* target_mask = nullptr);
 
-}  // namespace vkflow::host
+}  // namespace vkflow::io

@@ -10,7 +10,7 @@
 #include "vkflow/error.hpp"
 #include "vkflow/io/flow_io.hpp"
 
-namespace vkflow::host {
+namespace vkflow::io {
 
 struct FlowSample {
   std::string name;  // unique within the dataset, e.g. "clean/alley_1/frame_0001"
@@ -90,4 +90,4 @@ const std::vector<std::string>& dataset_names();
 // when the sample has no ground truth, kFormat when a mask's size differs from the flow's.
 Result<FlowField> read_ground_truth(const FlowSample& sample);
 
-}  // namespace vkflow::host
+}  // namespace vkflow::io

@@ -14,7 +14,7 @@
 
 #include "vkflow/error.hpp"
 
-namespace vkflow::host {
+namespace vkflow::io {
 
 struct FlowField {
   int width = 0, height = 0;
@@ -62,4 +62,4 @@ Status write_pfm(const std::filesystem::path& path, const FlowField& flow);
 Result<FlowField> read_flow(const std::filesystem::path& path);
 Status write_flow(const std::filesystem::path& path, const FlowField& flow);
 
-}  // namespace vkflow::host
+}  // namespace vkflow::io

@@ -11,7 +11,7 @@
 #include "vkflow/io/flow_io.hpp"
 #include "vkflow/io/image_io.hpp"
 
-namespace vkflow::host {
+namespace vkflow::io {
 
 struct Rgb {
   uint8_t r = 0, g = 0, b = 0;
@@ -56,4 +56,4 @@ Image blend_images(const Image& base, const Image& top, float top_weight = 0.5f)
 Image four_panel_figure(const Image& frame1, const Image& frame2, const Image& flow_color_image,
                         const Image& overlay);
 
-}  // namespace vkflow::host
+}  // namespace vkflow::io

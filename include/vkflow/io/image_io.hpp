@@ -9,7 +9,7 @@
 
 #include "vkflow/error.hpp"
 
-namespace vkflow::host {
+namespace vkflow::io {
 
 struct Image {
   int width = 0, height = 0;
@@ -30,4 +30,4 @@ Result<Image> read_image(const std::filesystem::path& path);
 // kInvalidArgument for an inconsistent image, kIo when the file cannot be written.
 Status write_png(const std::filesystem::path& path, const Image& image);
 
-}  // namespace vkflow::host
+}  // namespace vkflow::io

@@ -5,7 +5,7 @@
 
 #include "vkflow/io/flow_io.hpp"
 
-namespace vkflow::host {
+namespace vkflow::io {
 
 struct FlowMetrics {
   double epe = 0;                    // mean end-point error over valid GT pixels
@@ -20,4 +20,4 @@ struct FlowMetrics {
 // no valid pixel.
 Result<FlowMetrics> evaluate_flow(const FlowField& estimate, const FlowField& ground_truth);
 
-}  // namespace vkflow::host
+}  // namespace vkflow::io

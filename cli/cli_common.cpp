@@ -1,0 +1,167 @@
+#include "cli/cli_common.hpp"
+
+#include <algorithm>
+
+#include <cstdio>
+
+#include <unistd.h>
+
+#include <cstdlib>
+#include <system_error>
+
+#ifndef VKFLOW_SOURCE_DIR
+#define VKFLOW_SOURCE_DIR ""
+#endif
+
+namespace vkflow::cli {
+
+namespace fs = std::filesystem;
+
+fs::path executable_dir() {
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? fs::path() : exe.parent_path();
+}
+
+fs::path resolve_weights(const std::optional<std::string>& explicit_path) {
+  if (explicit_path) return *explicit_path;
+  if (const char* env = std::getenv("VKFLOW_WEIGHTS"); env && *env) return env;
+
+  std::vector<fs::path> candidates;
+  if (const fs::path dir = executable_dir(); !dir.empty())
+    candidates.push_back(dir.parent_path() / "share" / "vkflow" / "default.safetensors");
+  if (const std::string source = VKFLOW_SOURCE_DIR; !source.empty())
+    candidates.push_back(fs::path(source) / "weights" / "default.safetensors");
+  std::string looked;
+  for (const auto& candidate : candidates) {
+    std::error_code ec;
+    if (fs::is_regular_file(candidate, ec)) return candidate;
+    looked += "\n  " + candidate.string();
+  }
+  fail(ErrorCode::kIo,
+       "no weights given and no default model found (--weights unset, VKFLOW_WEIGHTS unset; "
+       "looked at:" +
+           looked +
+           ")\nconvert an official RAFT checkpoint (from the vkflow source tree, with a Python "
+           "that has PyTorch) and pass it with --weights:\n"
+           "  python3 -m weights.convert raft-small.pth -o raft-small.safetensors\n"
+           "  vkflow flow IMG1 IMG2 -o OUT.flo --weights raft-small.safetensors");
+}
+
+std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
+  EngineOptions options;
+  options.device = request.device;
+  options.validation = request.validation;
+  options.device_memory_budget = request.memory_budget_bytes;
+  options.expected_architecture = request.architecture;
+  auto engine = Engine::create(request.weights, options);
+  if (engine.ok()) return std::move(engine).value();
+  // Creation fails on the weights or on the device: say which.
+  const ErrorCode code = engine.error().code;
+  std::string context;
+  if (code == ErrorCode::kNoVulkan || code == ErrorCode::kNoDevice ||
+      code == ErrorCode::kNoComputeQueue || code == ErrorCode::kDeviceLost) {
+    context = "cannot open the Vulkan device";
+    if (!request.device.empty()) context += " '" + request.device + "'";
+  } else {
+    context = "cannot use weights " + request.weights.string();
+    if (request.architecture)
+      context += std::string(" for --model ") + architecture_name(*request.architecture);
+  }
+  fail(code, context + ": " + engine.error().message);
+}
+
+io::Image read_input_image(const fs::path& path) {
+  // The host reader's messages already name the file ("cannot read X: no such file").
+  io::Image image = unwrap(io::read_image(path));
+  if (image.width < kMinInputSide || image.height < kMinInputSide)
+    fail(ErrorCode::kInvalidArgument,
+         path.string() + " is " + std::to_string(image.width) + "x" + std::to_string(image.height) +
+             "; RAFT needs at least " + std::to_string(kMinInputSide) + "x" +
+             std::to_string(kMinInputSide) +
+             " (smaller inputs make a 1-pixel correlation pyramid level)");
+  return image;
+}
+
+void check_same_size(const io::Image& first, const std::string& first_name, const io::Image& second,
+                     const std::string& second_name) {
+  if (first.width != second.width || first.height != second.height)
+    fail(ErrorCode::kInvalidArgument,
+         "the images differ in size: " + first_name + " is " + std::to_string(first.width) + "x" +
+             std::to_string(first.height) + ", " + second_name + " is " +
+             std::to_string(second.width) + "x" + std::to_string(second.height));
+}
+
+ImageView view_of(const io::Image& image) {
+  ImageView view;
+  view.data = image.rgb.data();
+  view.width = image.width;
+  view.height = image.height;
+  view.format = PixelFormat::kRgb8;
+  return view;
+}
+
+io::FlowField to_flow_field(const Flow& flow) {
+  io::FlowField field = io::make_flow_field(flow.width, flow.height);
+  field.uv = flow.uv;
+  return field;
+}
+
+const char* architecture_name(Architecture architecture) {
+  return architecture == Architecture::kLarge ? "large" : "small";
+}
+
+std::optional<Architecture> parse_architecture(const std::string& name) {
+  if (name == "large") return Architecture::kLarge;
+  if (name == "small") return Architecture::kSmall;
+  return std::nullopt;
+}
+
+const char* correlation_name(CorrelationMode mode) {
+  switch (mode) {
+    case CorrelationMode::kAuto:
+      return "auto";
+    case CorrelationMode::kVolume:
+      return "volume";
+    case CorrelationMode::kOnTheFly:
+      return "onthefly";
+  }
+  return "?";
+}
+
+std::optional<CorrelationMode> parse_correlation(const std::string& name) {
+  for (const auto mode :
+       {CorrelationMode::kAuto, CorrelationMode::kVolume, CorrelationMode::kOnTheFly})
+    if (name == correlation_name(mode)) return mode;
+  return std::nullopt;
+}
+
+Progress::Progress(size_t total, std::string items, std::string rate_unit)
+    : total_(total),
+      items_(std::move(items)),
+      rate_unit_(std::move(rate_unit)),
+      terminal_(isatty(fileno(stderr)) != 0),
+      start_(std::chrono::steady_clock::now()) {}
+
+void Progress::update(size_t done, const std::string& log_line) {
+  if (!terminal_) {
+    std::fprintf(stderr, "%s\n", log_line.c_str());
+    return;
+  }
+  const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double rate = elapsed > 0 ? static_cast<double>(done) / elapsed : 0;
+  const double eta = rate > 0 && total_ > done ? static_cast<double>(total_ - done) / rate : 0;
+  constexpr size_t kWidth = 30;
+  const size_t filled = total_ ? std::min(kWidth, done * kWidth / total_) : kWidth;
+  std::fprintf(stderr, "\r[%s%s] %zu/%zu %s  %.2f %s/s  ETA %.0f s ",
+               std::string(filled, '#').c_str(), std::string(kWidth - filled, '.').c_str(), done,
+               total_, items_.c_str(), rate, rate_unit_.c_str(), eta);
+  std::fflush(stderr);
+}
+
+void Progress::finish() const {
+  if (terminal_) std::fputc('\n', stderr);
+}
+
+}  // namespace vkflow::cli

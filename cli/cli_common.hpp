@@ -1,0 +1,84 @@
+// Pieces shared by the vkflow commands: weights lookup, opening the engine, reading input
+// pairs with the checks RAFT needs, and conversions between the API's and the io library's types.
+#pragma once
+
+#include <chrono>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "vkflow/io/flow_io.hpp"
+#include "vkflow/io/image_io.hpp"
+#include "vkflow/vkflow.hpp"
+
+namespace vkflow::cli {
+
+// Exit statuses of the tool (documented in `vkflow help`).
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitError = 1;     // a file, the weights or the device failed
+inline constexpr int kExitUsage = 2;     // the command line is wrong
+inline constexpr int kExitMismatch = 3;  // golden check: an output is over the tolerance
+
+// RAFT rejects smaller inputs: they make a 1-pixel pyramid level.
+inline constexpr int kMinInputSide = 128;
+
+// The weights to use: `explicit_path` if given, else $VKFLOW_WEIGHTS, else the installed
+// default beside the executable, else the source tree's weights/default.safetensors. Throws
+// with instructions for converting the official checkpoint when none exists.
+std::filesystem::path resolve_weights(const std::optional<std::string>& explicit_path);
+
+struct EngineRequest {
+  std::filesystem::path weights;
+  std::optional<Architecture> architecture;
+  std::string device;
+  bool validation = false;
+  uint64_t memory_budget_bytes = 0;  // 0 = the device's own limit
+};
+std::shared_ptr<Engine> open_engine(const EngineRequest& request);
+
+// Reads an image and throws unless it is at least kMinInputSide on both sides.
+io::Image read_input_image(const std::filesystem::path& path);
+// Throws when the two images differ in size.
+void check_same_size(const io::Image& first, const std::string& first_name, const io::Image& second,
+                     const std::string& second_name);
+
+ImageView view_of(const io::Image& image);
+io::FlowField to_flow_field(const Flow& flow);
+
+const char* architecture_name(Architecture architecture);  // "large" / "small"
+std::optional<Architecture> parse_architecture(const std::string& name);
+const char* correlation_name(CorrelationMode mode);  // "auto" / "volume" / "onthefly"
+std::optional<CorrelationMode> parse_correlation(const std::string& name);
+
+// The directory of the running executable (empty if it cannot be determined).
+std::filesystem::path executable_dir();
+
+// Throws the Result's error with `context` in front of its message.
+template <class T>
+T unwrap_with(Result<T> result, const std::string& context) {
+  if (!result.ok()) {
+    fail(result.error().code, context + ": " + result.error().message);
+  }
+  if constexpr (!std::is_void_v<T>) return std::move(result).value();
+}
+
+// Progress over a known number of items: a bar with items/s and ETA when stderr is a
+// terminal, the caller's log line per item otherwise.
+class Progress {
+ public:
+  // `items` names what is counted ("pairs"), `rate_unit` what the rate is in ("frames").
+  Progress(size_t total, std::string items, std::string rate_unit);
+  // `done` items finished; `log_line` is printed (with a newline) when not on a terminal.
+  void update(size_t done, const std::string& log_line);
+  void finish() const;
+
+ private:
+  size_t total_;
+  std::string items_, rate_unit_;
+  bool terminal_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+}  // namespace vkflow::cli

@@ -1,0 +1,163 @@
+// `vkflow flow` and `vkflow devices`.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+#include "cli/cli_args.hpp"
+#include "cli/cli_commands.hpp"
+#include "cli/cli_common.hpp"
+#include "vkflow/io/flow_viz.hpp"
+
+namespace vkflow::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+const OptionSpec kFlowOptions[] = {
+    {"--output", OptionKind::kValue, "-o"},      {"--kitti-png", OptionKind::kValue, ""},
+    {"--viz", OptionKind::kValue, ""},           {"--figure", OptionKind::kValue, ""},
+    {"--weights", OptionKind::kValue, ""},       {"--model", OptionKind::kValue, ""},
+    {"--iters", OptionKind::kValue, ""},         {"--corr", OptionKind::kValue, ""},
+    {"--kitti", OptionKind::kFlag, ""},          {"--device", OptionKind::kValue, ""},
+    {"--timing", OptionKind::kFlag, ""},         {"--warmup", OptionKind::kFlag, ""},
+    {"--memory-budget", OptionKind::kValue, ""}, {"--validation", OptionKind::kFlag, ""},
+};
+
+constexpr std::string_view kModels[] = {"large", "small"};
+constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
+constexpr std::string_view kPairNames[] = {"IMG1", "IMG2"};
+
+// Per-stage GPU times as a table, then their sum.
+void print_timings(const std::vector<StageTime>& timings, double wall_ms) {
+  size_t width = 5;
+  for (const auto& stage : timings) width = std::max(width, stage.label.size());
+  double total = 0;
+  std::printf("GPU time per stage (ms):\n");
+  for (const auto& stage : timings) {
+    std::printf("  %-*s %9.3f\n", static_cast<int>(width), stage.label.c_str(), stage.milliseconds);
+    total += stage.milliseconds;
+  }
+  std::printf("  %-*s %9.3f\n", static_cast<int>(width), "total", total);
+  std::printf("wall time of the estimate: %.3f ms\n", wall_ms);
+}
+
+// Length scale for the arrows: typical motion (the 90th percentile of |flow|) spans most of
+// the grid spacing, so small motion stays visible; never shorter than the true length.
+float arrow_scale(const io::FlowField& flow, int spacing) {
+  std::vector<float> radii;
+  radii.reserve(flow.uv.size() / 2);
+  for (size_t i = 0; i + 1 < flow.uv.size(); i += 2)
+    radii.push_back(std::hypot(flow.uv[i], flow.uv[i + 1]));
+  if (radii.empty()) return 1.f;
+  auto rank = radii.begin() + static_cast<std::ptrdiff_t>(radii.size() * 9 / 10);
+  std::nth_element(radii.begin(), rank, radii.end());
+  const float typical = *rank;
+  if (!(typical > 0.f)) return 1.f;
+  return std::clamp(0.8f * static_cast<float>(spacing) / typical, 1.f, 10.f);
+}
+
+// The colour panel with the wheel as its key, and dark arrows over a blend of frame and colour.
+io::Image figure_of(const io::Image& frame1, const io::Image& frame2, const io::FlowField& flow,
+                    const io::Image& color) {
+  io::Image keyed = color;
+  io::draw_color_wheel_legend(keyed, std::max(24, std::min(frame1.width, frame1.height) / 4));
+  const int spacing = std::max(8, std::min(frame1.width, frame1.height) / 24);
+  const io::Image overlay =
+      io::draw_flow_arrows(io::blend_images(frame1, color, 0.5f), flow, spacing,
+                           arrow_scale(flow, spacing), io::Rgb{20, 20, 20});
+  return io::four_panel_figure(frame1, frame2, keyed, overlay);
+}
+
+}  // namespace
+
+int run_flow(std::span<const std::string> arg_list) {
+  const ParsedArgs args = parse_args(arg_list, kFlowOptions);
+  expect_positionals(args, kPairNames);
+  const auto output = args.value("--output");
+  const auto kitti_png = args.value("--kitti-png");
+  const auto viz = args.value("--viz");
+  const auto figure = args.value("--figure");
+  if (!output && !kitti_png && !viz && !figure)
+    usage_error("nothing to write: give -o OUT.flo (or --kitti-png, --viz, --figure)");
+
+  EstimateOptions estimate;
+  estimate.iterations = args.integer("--iters", 1, 1000).value_or(estimate.iterations);
+  if (const auto mode = args.choice("--corr", kCorrelationModes))
+    estimate.correlation = *parse_correlation(*mode);
+  if (args.has("--kitti")) estimate.padding = PaddingMode::kKittiBottom;
+
+  EngineRequest request;
+  if (const auto model = args.choice("--model", kModels))
+    request.architecture = parse_architecture(*model);
+  request.device = args.value("--device").value_or("");
+  request.validation = args.has("--validation");
+  if (const auto mib = args.integer("--memory-budget", 1, 1 << 20))
+    request.memory_budget_bytes = uint64_t(*mib) << 20;
+
+  // Inputs first: a bad image should not wait for the device.
+  const fs::path path1 = args.positionals[0], path2 = args.positionals[1];
+  const io::Image image1 = read_input_image(path1);
+  const io::Image image2 = read_input_image(path2);
+  check_same_size(image1, path1.string(), image2, path2.string());
+
+  request.weights = resolve_weights(args.value("--weights"));
+  const auto engine = open_engine(request);
+  auto session = unwrap_with(engine->create_session(), "cannot create a session");
+
+  const auto run = [&] {
+    std::string context = "flow estimation failed";
+    const auto result = session->estimate(view_of(image1), view_of(image2), estimate);
+    // Only a correlation volume over the device's limits is helped by on-the-fly correlation.
+    const auto mentions = [&](const char* word) {
+      return !result.ok() && result.error().message.find(word) != std::string::npos;
+    };
+    if (!result.ok() && result.error().code == ErrorCode::kTooLarge &&
+        estimate.correlation != CorrelationMode::kOnTheFly && mentions("volume") &&
+        !mentions("onthefly"))
+      context += " (try --corr onthefly, which needs far less device memory)";
+    return unwrap_with(result, context);
+  };
+  if (args.has("--warmup")) run();
+  const auto start = std::chrono::steady_clock::now();
+  const Flow flow = run();
+  const double wall_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+
+  const io::FlowField field = to_flow_field(flow);
+  if (output) unwrap_with(io::write_flow(*output, field), "cannot write " + *output);
+  if (kitti_png) unwrap_with(io::write_kitti_png(*kitti_png, field), "cannot write " + *kitti_png);
+  if (viz || figure) {
+    const io::Image color = io::flow_to_color(field);
+    if (viz) unwrap_with(io::write_png(*viz, color), "cannot write " + *viz);
+    if (figure)
+      unwrap_with(io::write_png(*figure, figure_of(image1, image2, field, color)),
+                  "cannot write " + *figure);
+  }
+
+  std::printf("%dx%d, RAFT-%s, %d iterations, %s correlation, on %s; max |flow| %.2f px\n",
+              flow.width, flow.height, architecture_name(engine->architecture()),
+              estimate.iterations, correlation_name(flow.correlation_used),
+              engine->device().name.c_str(), io::max_flow_radius(field));
+  if (args.has("--timing")) print_timings(flow.timings, wall_ms);
+  return kExitOk;
+}
+
+int run_devices(std::span<const std::string> arg_list) {
+  const ParsedArgs args = parse_args(arg_list, {});
+  expect_positionals(args, {});
+  const auto devices = unwrap_with(list_devices(), "cannot list Vulkan devices");
+  if (devices.empty()) std::printf("no Vulkan devices\n");
+  for (const auto& device : devices) {
+    std::printf("%u: %s%s\n   uuid %s, storage buffers up to %llu MiB, %llu MiB memory\n",
+                device.index, device.name.c_str(), device.is_cpu ? " (CPU)" : "",
+                device.uuid.c_str(),
+                static_cast<unsigned long long>(device.max_storage_buffer_bytes >> 20),
+                static_cast<unsigned long long>(device.device_memory_bytes >> 20));
+  }
+  return kExitOk;
+}
+
+}  // namespace vkflow::cli

@@ -1,0 +1,179 @@
+#include <string_view>
+
+#include "cli/cli_commands.hpp"
+
+namespace vkflow::cli {
+
+namespace {
+
+constexpr const char* kOverview = R"(vkflow: dense optical flow (RAFT) on Vulkan
+
+usage: vkflow COMMAND [ARGS]
+  flow            estimate the flow between two images
+  devices         list the Vulkan devices
+  video           flow for every consecutive pair of a video, folder or glob
+  eval            evaluate weights on datasets (Table 2 layout, CSV, JSON)
+  fisheye-convert a pinhole pair or data set as a fisheye camera sees it, with exact flow
+  flow-direction  whether a flow file maps IMG1 to IMG2 or back, by warping error
+  golden record   record the outputs of a model on given inputs (a regression baseline)
+  golden check    re-run a recording on this device and compare
+  help [COMMAND]  this text, or a command's options (also COMMAND --help)
+  --version       print the version
+
+Exit status: 0 success, 1 error (files, weights, device), 2 wrong command line,
+3 golden check over the tolerance.
+)";
+
+constexpr const char* kFlow = R"(usage: vkflow flow IMG1 IMG2 -o OUT.flo [options]
+
+Estimates the flow from IMG1 to IMG2 (u right, v down, in pixels). Both images must have
+the same size, at least 128x128.
+
+outputs (at least one):
+  -o, --output OUT      flow file by extension: .flo (Middlebury), .pfm, .png (KITTI 16-bit)
+  --kitti-png OUT.png   the flow as a KITTI 16-bit PNG (1/64 px steps, +-512 px)
+  --viz OUT.png         Middlebury colour coding of the flow
+  --figure OUT.png      2x2 figure: IMG1 | IMG2 over colour coding (with legend) | arrows
+options:
+  --weights W           vkflow .safetensors weights (default: $VKFLOW_WEIGHTS, then
+                        <exe dir>/../share/vkflow/default.safetensors, then the source
+                        tree's weights/default.safetensors). Official RAFT checkpoints
+                        convert with: python3 -m weights.convert raft-small.pth -o W
+  --model large|small   fail unless the weights are of this architecture
+  --iters N             refinement iterations (default 12; RAFT uses 24 for KITTI, 32 Sintel)
+  --corr MODE           correlation: auto (default; the full volume when it fits the
+                        device), volume, onthefly (less memory, for large images)
+  --kitti               pad at the bottom only (KITTI evaluation) instead of centred
+  --device N|UUID       Vulkan device by index or UUID (see `vkflow devices`;
+                        $VKFLOW_DEVICE overrides)
+  --timing              print per-stage GPU milliseconds and the total
+  --warmup              run once before the timed run (pipeline compilation excluded)
+  --memory-budget MIB   refuse device allocations past MIB mebibytes in all (weights
+                        included): an error naming the budget instead of exhausting the
+                        device
+  --validation          enable the Vulkan validation layer
+)";
+
+constexpr const char* kDevices = R"(usage: vkflow devices
+
+Lists the Vulkan devices: index, name, UUID, type, largest storage buffer and memory.
+)";
+
+constexpr const char* kGolden =
+    R"(usage: vkflow golden record DIR [--weights W] [--inputs IMG1 IMG2 [IMG1 IMG2 ...]]
+                            [--iters N] [--corr MODE] [--kitti] [--device D]
+       vkflow golden check DIR [--tolerance T] [--device D] [--validation]
+
+A regression harness for porting vkflow to a new device.
+
+record: runs the model on the given image pairs (default: a deterministic synthetic pair
+  generated in code at 128x160 and 130x197) and writes into DIR
+    manifest.json              format, options, weights checksum, the recording's device
+    weights.safetensors        a copy of the weights (DIR is self-contained)
+    caseN_image1.png, _image2  the inputs, lossless
+    caseN_flow_low.flo         the 1/8-resolution flow (padded grid)
+    caseN_flow_full.flo        the full-resolution flow
+check: re-runs every case with the recorded options on this device and prints the max and
+  mean end-point difference |f - f_recorded| per output in pixels; exits with status 3
+  when any max is over the tolerance (default 1e-3 px).
+)";
+
+constexpr const char* kVideo =
+    R"(usage: vkflow video INPUT -o DIR [options]
+
+Flow for every consecutive pair of frames. INPUT is a video file (anything OpenCV opens), a
+folder of images (sorted by name) or a glob ('frames/*.png', quoted).
+
+options:
+  -o, --output DIR      output folder (created)
+  --step N              use every N-th frame (flow between frames i and i+N)
+  --flo                 write DIR/flow_NNNNNN.flo (the default when no output is chosen)
+  --png                 write DIR/flow_NNNNNN.png, the colour coding
+  --mp4 FILE            an MP4 of the 2x2 figure (frames, colour coding, arrows)
+  --max-flow R          radius of full saturation for the colours (default: the first
+                        pair's maximum, kept for the whole video so colours do not flicker)
+  --warm-start          start each pair from the previous pair's flow, forward-splatted
+  --iters N             refinement iterations per pair (default 12)
+  --weights W           weights, as for `vkflow flow`
+  --corr MODE           auto, volume or onthefly
+  --device N|UUID       Vulkan device
+  --validation          enable the Vulkan validation layer
+
+A progress bar with frames/s and ETA on a terminal, one log line per pair otherwise. At the
+end it prints the device allocations made after the first pair (0: buffers are reused).
+)";
+
+constexpr const char* kEval =
+    R"(usage: vkflow eval --dataset NAME [NAME ...] --root DIR [DIR ...] [options]
+
+Evaluates one or more weight files on datasets in their official layouts and prints a table:
+one row per weights file, per dataset the EPE (KITTI: also Fl-all, in %).
+
+datasets: sintel-clean, sintel-final, kitti15 (flow_occ), kitti15-noc, chairs (all samples;
+  chairs-val / chairs-train with FlyingChairs_train_val.txt), things-clean, things-final,
+  hd1k, synwoodscape, middlebury, fisheye-converted (the output of `vkflow fisheye-convert`).
+  One --root per dataset, or one for all.
+averaging: sintel pools all valid pixels of the set; kitti15 averages per-image EPE and
+  pools Fl-all over valid pixels; the others average per-image EPE.
+
+options:
+  --weights W [W ...]   weights files (default as for `vkflow flow`)
+  --iters N             iterations (default: 32 Sintel/Middlebury, 24 the others)
+  --limit N             only the first N samples of each dataset
+  --csv FILE            the table as CSV (weights,dataset,samples,epe,px1,px3,px5,fl_all)
+  --json FILE           the table and every sample's numbers as JSON
+  --device N|UUID       Vulkan device
+)";
+
+constexpr const char* kFisheyeConvert =
+    R"(usage: vkflow fisheye-convert --camera CALIB.json [--size WxH]
+                              [--pinhole-fov DEG | --pinhole fx,fy,cx,cy]
+                              IMG1 IMG2 FLOW -o OUTDIR
+       vkflow fisheye-convert --camera CALIB.json [...] --dataset NAME ROOT [--limit N] -o OUTDIR
+
+Renders a pinhole pair as a fisheye camera with the same optical centre and axis would see
+it, and computes its flow exactly: for a fisheye pixel p, the pinhole point x its ray hits
+is moved by the pinhole flow (bilinear over valid neighbours, valid when they carry more than
+half the weight) and projected back; the flow is the difference. Pixels whose ray misses the
+pinhole image are black in both frames and invalid.
+
+writes OUTDIR/img1.png, img2.png (8-bit RGB, bilinear), flow.flo (invalid pixels unknown),
+valid.png (8-bit gray, 255 = valid flow) and mask.png (255 = sees the pinhole image).
+
+options:
+  --camera CALIB.json   WoodScape / SynWoodScape radial_poly calibration, or KITTI-360 MEI
+                        parameters ("cam_params"); told apart by content
+  --size WxH            output size (default: the calibration's); the calibration is resized
+                        (k, cx, fx scale by W'/W; cy, fy by H'/H; aspect by the ratio)
+  --pinhole-fov DEG     the pinhole camera's horizontal field of view, 0 < DEG < 180
+                        (default 90): fx = fy = (W/2)/tan(DEG/2), centre ((W-1)/2, (H-1)/2)
+  --pinhole fx,fy,cx,cy the pinhole intrinsics in pixels instead
+  --dataset NAME ROOT   every sample with ground truth of sintel (both passes), middlebury,
+                        chairs or kitti (KITTI 2015, flow_occ), written to OUTDIR/<sample name>/
+  --limit N             with --dataset: only the first N samples
+  -o, --output OUTDIR   output folder (created)
+)";
+
+constexpr const char* kFlowDirection = R"(usage: vkflow flow-direction IMG1 IMG2 FLOW
+
+Decides whether FLOW maps IMG1 to IMG2 (forward: IMG1(p) ~ IMG2(p + f)) or IMG2 to IMG1
+(backward: IMG2(p) ~ IMG1(p + f)) by the mean absolute warping error of each hypothesis over
+the valid pixels whose target lies inside the image (0-255 scale, bilinear). Prints both and
+the verdict: forward, backward, or undecided when they are within 5 % of each other.
+)";
+
+}  // namespace
+
+const char* help_text(std::string_view command) {
+  if (command.empty() || command == "help") return kOverview;
+  if (command == "flow") return kFlow;
+  if (command == "devices") return kDevices;
+  if (command == "golden") return kGolden;
+  if (command == "video") return kVideo;
+  if (command == "eval") return kEval;
+  if (command == "fisheye-convert") return kFisheyeConvert;
+  if (command == "flow-direction") return kFlowDirection;
+  return nullptr;
+}
+
+}  // namespace vkflow::cli

@@ -1,0 +1,75 @@
+// The vkflow command-line tool: see `vkflow help`.
+#include <algorithm>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "cli/cli_args.hpp"
+#include "cli/cli_commands.hpp"
+#include "cli/cli_common.hpp"
+#include "vkflow/vkflow.hpp"
+
+namespace {
+
+using namespace vkflow::cli;
+
+bool asks_for_help(const std::vector<std::string>& args) {
+  return std::any_of(args.begin(), args.end(),
+                     [](const std::string& a) { return a == "--help" || a == "-h"; });
+}
+
+int print_help(const std::string& command) {
+  const char* text = help_text(command);
+  if (!text) {
+    std::fprintf(stderr, "vkflow: no help for unknown command '%s'\n%s", command.c_str(),
+                 help_text(""));
+    return kExitUsage;
+  }
+  std::fputs(text, stdout);
+  return kExitOk;
+}
+
+int dispatch(const std::string& command, const std::vector<std::string>& args) {
+  if (command == "flow") return run_flow(args);
+  if (command == "devices") return run_devices(args);
+  if (command == "golden") return run_golden(args);
+  if (command == "video") return run_video(args);
+  if (command == "eval") return run_eval(args);
+  if (command == "fisheye-convert") return run_fisheye_convert(args);
+  if (command == "flow-direction") return run_flow_direction(args);
+  usage_error("unknown command '" + command + "'");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::vector<std::string> all(argv + 1, argv + argc);
+  if (all.empty()) {
+    std::fputs(help_text(""), stderr);
+    return kExitUsage;
+  }
+  const std::string& command = all[0];
+  const std::vector<std::string> args(all.begin() + 1, all.end());
+  if (command == "--version" || command == "version") {
+    std::printf("vkflow %s\n", vkflow::version_string());
+    return kExitOk;
+  }
+  if (command == "help" || command == "--help" || command == "-h")
+    return print_help(args.empty() ? "" : args[0]);
+  if (help_text(command) && asks_for_help(args)) return print_help(command);
+
+  // Commands throw; everything is reported here as one message and an exit status.
+  try {
+    return dispatch(command, args);
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "vkflow %s: %s\nsee 'vkflow help %s'\n", command.c_str(), e.what(),
+                 help_text(command) ? command.c_str() : "");
+    return kExitUsage;
+  } catch (const vkflow::Exception& e) {
+    std::fprintf(stderr, "vkflow %s: error: %s\n", command.c_str(), e.what());
+    return kExitError;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "vkflow %s: internal error: %s\n", command.c_str(), e.what());
+    return kExitError;
+  }
+}
