@@ -5,26 +5,30 @@
 #include <memory>
 #include <vector>
 
+#include "raft/architecture.hpp"
 #include "raft/ops.hpp"
 #include "raft/weights.hpp"
 
 namespace vkflow::raft {
 
+// The global dimensions of the loaded architecture (raft/architecture.hpp).
 struct ModelConfig {
   Arch arch = Arch::kSmall;
-  int hidden_dim = 96, context_dim = 64;
-  int corr_levels = 4, corr_radius = 3;
-  int feature_dim = 128;
-  bool convex_upsampling = false;  // large: learned mask; small: bilinear ×8
+  int hidden_dim = 0, context_dim = 0;
+  int corr_levels = 0, corr_radius = 0;
+  int feature_dim = 0;
+  bool convex_upsampling = false;  // learned mask, or bilinear ×8
   static ModelConfig for_arch(Arch arch);
   int corr_channels() const { return corr_levels * (2 * corr_radius + 1) * (2 * corr_radius + 1); }
-  int motion_dim() const { return arch == Arch::kLarge ? 128 : 82; }
+  // Motion features including the 2 raw flow channels.
+  int motion_dim() const { return architecture(arch).motion_dim; }
 };
 
-// How an encoder normalises after each conv.
+// How an encoder normalises after each conv: instance norm as its own pass, or nothing to do
+// (batch norm is folded into the conv's weights, or the encoder has no norm).
 enum class EncoderNorm { kInstance, kFoldedOrNone };
 
-// One residual block: large = two 3×3 convs; small = bottleneck 1×1, 3×3, 1×1.
+// One residual block: two 3×3 convs, or a bottleneck 1×1, 3×3, 1×1 (BlockKind).
 struct ResidualBlock {
   std::vector<DeviceConv>
       convs;              // the main path, in order; the first strided conv carries the stride
@@ -42,9 +46,9 @@ struct Encoder {
 
 struct UpdateBlock {
   // Motion encoder.
-  std::vector<DeviceConv> corr_convs;  // small: 1×1; large: 1×1 then 3×3
+  std::vector<DeviceConv> corr_convs;  // 1×1, then 3×3s
   DeviceConv flow_conv1, flow_conv2, motion_conv;
-  // GRU: one pass (small, 3×3) or two (large, 1×5 then 5×1). z and r share one conv.
+  // GRU: one pass per GruPassSpec (3×3, or 1×5 then 5×1). z and r share one conv.
   struct GruPass {
     DeviceConv zr, q;
   };
@@ -53,7 +57,7 @@ struct UpdateBlock {
 };
 
 struct MaskHead {
-  DeviceConv conv1, conv2;  // conv2 weights carry RAFT's ×0.25 (exact: a power of two)
+  DeviceConv conv1, conv2;  // conv2 carries MaskPredictorSpec::scale (×0.25: exact)
 };
 
 class Model {
@@ -63,7 +67,6 @@ class Model {
                                                      const Weights& weights);
 
   rt::Context& context() const { return *context_; }
-  const std::shared_ptr<rt::Context>& context_ptr() const { return context_; }
   const ModelConfig& config() const { return config_; }
   const Encoder& feature_encoder() const { return feature_; }
   const Encoder& context_encoder() const { return context_enc_; }

@@ -1,9 +1,11 @@
 // RAFT model weights from a vkflow safetensors file (written by weights/convert.py).
 //
 // Tensor names are torchvision 0.14's raft_large()/raft_small() state_dict keys, without
-// num_batches_tracked. The loader knows the complete schema of each architecture and rejects
-// any missing, unknown or misshapen tensor. Batch norm (large context encoder only) is stored
-// un-folded in the file and folded into the preceding conv here, and nowhere else.
+// num_batches_tracked. The tensors a file must hold come from the architecture table
+// (raft/architecture.hpp): every conv's weight, its bias where the conv has one, and the four
+// parameters of each batch norm. Any missing, unknown or misshapen tensor is rejected. Batch
+// norm is stored un-folded in the file and folded into the preceding conv here, and nowhere
+// else.
 #pragma once
 
 #include <cstdint>
@@ -14,21 +16,19 @@
 #include <string>
 #include <vector>
 
+#include "raft/architecture.hpp"
 #include "runtime/error.hpp"
 
 namespace vkflow::raft {
 
-enum class Arch { kLarge, kSmall };
-const char* to_string(Arch arch);  // "large" / "small", the spelling of __metadata__["arch"]
-
 struct ConvLayer {
   int out_c = 0, in_c = 0, kh = 0, kw = 0;
   std::vector<float> weight;  // OIHW
-  std::vector<float> bias;    // out_c values; zeros if the file has none
+  std::vector<float> bias;    // out_c values (zeros for a conv without a bias)
 };
 
 struct Weights {
-  Arch arch = Arch::kLarge;
+  Arch arch = Arch::kSmall;
   std::map<std::string, std::string> metadata;
   // Key: the conv module's name, e.g. "feature_encoder.convnormrelu.0",
   // "update_block.recurrent_block.convgru1.convz", "mask_predictor.conv". BN folded in.
@@ -50,12 +50,7 @@ Result<Weights> load_weights(std::span<const uint8_t> bytes, std::optional<Arch>
 Status fold_batch_norm(ConvLayer& conv, std::span<const float> gamma, std::span<const float> beta,
                        std::span<const float> mean, std::span<const float> var, float eps = 1e-5f);
 
-// One conv of the expected schema; norm is the batch-norm module folded into it, or empty.
-struct ConvSpec {
-  std::string name;
-  int out_c, in_c, kh, kw;
-  std::string norm;
-};
-std::vector<ConvSpec> expected_convs(Arch arch);
+// Every tensor a weight file of `arch` must hold (and the only ones it may), with its shape.
+std::map<std::string, std::vector<int64_t>> expected_tensors(Arch arch);
 
 }  // namespace vkflow::raft

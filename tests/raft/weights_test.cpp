@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "raft/reference/reference.hpp"
 #include "raft/safetensors.hpp"
 #include "support/test_support.hpp"
@@ -44,19 +46,21 @@ st::Tensor f32(std::vector<int64_t> shape, uint32_t seed) {
   return st::make_f32(std::move(shape), random_floats(count, seed)).value();
 }
 
-// Every tensor of the arch's schema with random values; batch norms get plausible stats.
+// Every tensor of the arch's table (each bias the table gives a conv included) with random
+// values; batch norms get plausible stats.
 std::map<std::string, st::Tensor> synthetic_tensors(Arch arch, uint32_t seed = 1) {
   std::map<std::string, st::Tensor> tensors;
   for (const auto& conv : expected_convs(arch)) {
     const size_t out = static_cast<size_t>(conv.out_c);
     tensors[conv.name + ".weight"] = f32({conv.out_c, conv.in_c, conv.kh, conv.kw}, seed++);
-    tensors[conv.name + ".bias"] = f32({conv.out_c}, seed++);
-    if (conv.norm.empty()) continue;
-    tensors[conv.norm + ".weight"] =
+    if (conv.bias) tensors[conv.name + ".bias"] = f32({conv.out_c}, seed++);
+    if (conv.norm != Norm::kBatch) continue;
+    const std::string& norm = conv.batch_norm;
+    tensors[norm + ".weight"] =
         st::make_f32({conv.out_c}, random_floats(out, seed++, 0.5f, 1.5f)).value();
-    tensors[conv.norm + ".bias"] = f32({conv.out_c}, seed++);
-    tensors[conv.norm + ".running_mean"] = f32({conv.out_c}, seed++);
-    tensors[conv.norm + ".running_var"] =
+    tensors[norm + ".bias"] = f32({conv.out_c}, seed++);
+    tensors[norm + ".running_mean"] = f32({conv.out_c}, seed++);
+    tensors[norm + ".running_var"] =
         st::make_f32({conv.out_c}, random_floats(out, seed++, 0.2f, 2.f)).value();
   }
   return tensors;
@@ -294,14 +298,15 @@ TEST(SafetensorsRejects, NonFloatConversion) {
 
 // --- the weight schema -----------------------------------------------------------------
 
-// The schema is written from DESIGN.md's dims; its parameter totals must equal the published
-// counts (conv weights + biases + batch-norm affine), which pins every shape.
+// The architecture table's parameter totals must equal the published counts (conv weights +
+// biases + batch-norm affine), which pins every shape.
 TEST(WeightSchema, ParameterCountsMatchRaft) {
   auto count = [](Arch arch) {
     size_t total = 0;
     for (const auto& conv : expected_convs(arch)) {
-      total += static_cast<size_t>(conv.out_c) * conv.in_c * conv.kh * conv.kw + conv.out_c;
-      if (!conv.norm.empty()) total += 2 * static_cast<size_t>(conv.out_c);  // gamma, beta
+      total += static_cast<size_t>(conv.out_c) * conv.in_c * conv.kh * conv.kw;
+      if (conv.bias) total += static_cast<size_t>(conv.out_c);
+      if (conv.norm == Norm::kBatch) total += 2 * static_cast<size_t>(conv.out_c);  // gamma, beta
     }
     return total;
   };
@@ -337,7 +342,7 @@ TEST(LoadWeights, FoldsBatchNormIntoTheLargeContextEncoder) {
   // Folded parameters: the 5,257,536 minus gamma and beta of every batch norm.
   size_t norm_channels = 0;
   for (const auto& conv : expected_convs(Arch::kLarge))
-    if (!conv.norm.empty()) norm_channels += static_cast<size_t>(conv.out_c);
+    if (conv.norm == Norm::kBatch) norm_channels += static_cast<size_t>(conv.out_c);
   EXPECT_EQ(weights->parameter_count(), 5'257'536u - 2 * norm_channels);
   EXPECT_EQ(weights->find("context_encoder.convnormrelu.1"), nullptr);  // no separate norm
 
@@ -380,14 +385,6 @@ TEST(LoadWeights, ConvertsF16ToF32) {
   }
 }
 
-TEST(LoadWeights, MissingBiasBecomesZeros) {
-  auto tensors = synthetic_tensors(Arch::kSmall);
-  tensors.erase("update_block.flow_head.conv1.bias");
-  auto weights = load(tensors, metadata_for(Arch::kSmall));
-  ASSERT_TRUE(weights.ok()) << weights.error().message;
-  EXPECT_EQ(weights->find("update_block.flow_head.conv1")->bias, std::vector<float>(128, 0.f));
-}
-
 TEST(LoadWeights, DetectsTheArchWithoutMetadata) {
   for (Arch arch : {Arch::kLarge, Arch::kSmall}) {
     auto weights = load(synthetic_tensors(arch), {});
@@ -401,6 +398,70 @@ TEST(LoadWeightsRejects, MissingTensor) {
   tensors.erase("context_encoder.layer2.0.downsample.1.running_var");
   expect_error(load(tensors, metadata_for(Arch::kLarge)), ErrorCode::kFormat,
                {"missing tensor 'context_encoder.layer2.0.downsample.1.running_var'"});
+}
+
+// One test per kind of tensor: without it, the file is refused with a message naming it.
+void expect_refused_without(Arch arch, const std::string& name) {
+  auto tensors = synthetic_tensors(arch);
+  ASSERT_EQ(tensors.erase(name), 1u) << name << " is not a tensor of RAFT-" << to_string(arch);
+  expect_error(load(tensors, metadata_for(arch)), ErrorCode::kFormat,
+               {"missing tensor '" + name + "'", std::string("RAFT-") + to_string(arch)});
+}
+
+TEST(LoadWeightsRejects, MissingConvWeight) {
+  expect_refused_without(Arch::kSmall, "feature_encoder.layer2.0.convnormrelu2.0.weight");
+  expect_refused_without(Arch::kLarge, "context_encoder.layer1.1.convnormrelu1.0.weight");
+}
+
+TEST(LoadWeightsRejects, MissingConvBias) {
+  for (Arch arch : all_archs()) {
+    expect_refused_without(arch, "context_encoder.conv.bias");
+    expect_refused_without(arch, "update_block.flow_head.conv1.bias");
+    expect_refused_without(arch, "feature_encoder.layer3.0.downsample.0.bias");
+  }
+}
+
+TEST(LoadWeightsRejects, MissingBatchNormWeight) {
+  expect_refused_without(Arch::kLarge, "context_encoder.convnormrelu.1.weight");
+}
+
+TEST(LoadWeightsRejects, MissingBatchNormBias) {
+  expect_refused_without(Arch::kLarge, "context_encoder.layer1.0.convnormrelu2.1.bias");
+}
+
+TEST(LoadWeightsRejects, MissingBatchNormRunningMean) {
+  expect_refused_without(Arch::kLarge, "context_encoder.layer3.1.convnormrelu1.1.running_mean");
+}
+
+TEST(LoadWeightsRejects, MissingBatchNormRunningVar) {
+  expect_refused_without(Arch::kLarge, "context_encoder.layer3.0.downsample.1.running_var");
+}
+
+TEST(LoadWeightsRejects, MissingGruGate) {
+  expect_refused_without(Arch::kLarge, "update_block.recurrent_block.convgru2.convr.weight");
+  expect_refused_without(Arch::kLarge, "update_block.recurrent_block.convgru1.convz.bias");
+  expect_refused_without(Arch::kSmall, "update_block.recurrent_block.convgru1.convq.bias");
+}
+
+TEST(LoadWeightsRejects, MissingMaskPredictor) {
+  expect_refused_without(Arch::kLarge, "mask_predictor.conv.weight");
+  expect_refused_without(Arch::kLarge, "mask_predictor.conv.bias");
+  expect_refused_without(Arch::kLarge, "mask_predictor.convrelu.0.bias");
+}
+
+// Every tensor of RAFT-small, one at a time (RAFT-large's files are five times larger; its
+// kinds are covered above).
+TEST(LoadWeightsRejects, AnyMissingTensorOfRaftSmall) {
+  auto tensors = synthetic_tensors(Arch::kSmall);
+  const auto names = expected_tensors(Arch::kSmall);
+  ASSERT_EQ(names.size(), tensors.size());
+  for (const auto& [name, shape] : names) {
+    auto node = tensors.extract(name);
+    ASSERT_FALSE(node.empty()) << name;
+    expect_error(load(tensors, metadata_for(Arch::kSmall)), ErrorCode::kFormat,
+                 {"missing tensor '" + name + "'"});
+    tensors.insert(std::move(node));
+  }
 }
 
 TEST(LoadWeightsRejects, UnknownTensor) {
@@ -526,6 +587,77 @@ TEST(ConvertedWeights, TorchvisionRaftLarge) {
   auto weights = load_weights(output, Arch::kLarge);
   ASSERT_TRUE(weights.ok()) << weights.error().message;
   EXPECT_EQ(weights->convs.size(), expected_convs(Arch::kLarge).size());
+  std::filesystem::remove_all(dir);
+}
+
+// The architecture table against torchvision 0.14 itself: every conv module (shape, stride,
+// padding, bias, the norm and ReLU of its Conv2dNormActivation) and every state_dict entry
+// (name, shape) of raft_large() and raft_small().
+TEST(ArchitectureTable, AgreesWithTorchvision) {
+  const auto dir = scratch_dir();
+  const auto script = dir / "describe.py";
+  const auto described = dir / "torchvision.json";
+  std::ofstream(script) << R"(import json, sys
+import torch.nn as nn
+from torchvision.models.optical_flow import raft_large, raft_small
+out = {}
+for arch, build in (("large", raft_large), ("small", raft_small)):
+    model = build(weights=None, progress=False)
+    modules = dict(model.named_modules())
+    convs = {}
+    for name, conv in modules.items():
+        if not isinstance(conv, nn.Conv2d):
+            continue
+        entry = {"shape": list(conv.weight.shape), "stride": list(conv.stride),
+                 "padding": list(conv.padding), "bias": conv.bias is not None}
+        parent, _, index = name.rpartition(".")
+        if index == "0" and isinstance(modules.get(parent), nn.Sequential):
+            after = list(modules[parent].children())[1:]
+            entry["norm"] = ("batch" if any(isinstance(m, nn.BatchNorm2d) for m in after) else
+                             "instance" if any(isinstance(m, nn.InstanceNorm2d) for m in after)
+                             else "none")
+            entry["relu"] = any(isinstance(m, nn.ReLU) for m in after)
+        convs[name] = entry
+    tensors = {k: list(v.shape) for k, v in model.state_dict().items()
+               if not k.endswith("num_batches_tracked")}
+    out[arch] = {"convs": convs, "tensors": tensors}
+with open(sys.argv[1], "w") as f:
+    json.dump(out, f)
+)";
+  ASSERT_EQ(run_converter(script.string() + " " + described.string()), 0);
+  const auto torchvision = nlohmann::json::parse(std::ifstream(described));
+
+  for (Arch arch : all_archs()) {
+    SCOPED_TRACE(to_string(arch));
+    const auto& reference = torchvision.at(to_string(arch));
+    const auto& convs = reference.at("convs");
+    EXPECT_EQ(expected_convs(arch).size(), convs.size());
+    for (const ConvSpec& conv : expected_convs(arch)) {
+      SCOPED_TRACE(conv.name);
+      ASSERT_TRUE(convs.contains(conv.name));
+      const auto& tv = convs.at(conv.name);
+      EXPECT_EQ(tv.at("shape").get<std::vector<int>>(),
+                (std::vector<int>{conv.out_c, conv.in_c, conv.kh, conv.kw}));
+      EXPECT_EQ(tv.at("stride").get<std::vector<int>>(),
+                (std::vector<int>{conv.stride, conv.stride}));
+      EXPECT_EQ(tv.at("padding").get<std::vector<int>>(),
+                (std::vector<int>{conv.pad_y, conv.pad_x}));
+      EXPECT_EQ(tv.at("bias").get<bool>(), conv.bias);
+      if (tv.contains("norm")) {  // a Conv2dNormActivation (bare convs have no norm here)
+        const std::string norm = conv.norm == Norm::kBatch      ? "batch"
+                                 : conv.norm == Norm::kInstance ? "instance"
+                                                                : "none";
+        EXPECT_EQ(tv.at("norm").get<std::string>(), norm);
+        EXPECT_EQ(tv.at("relu").get<bool>(), conv.activation == Activation::kRelu);
+      } else {
+        EXPECT_EQ(conv.norm, Norm::kNone);
+      }
+    }
+    std::map<std::string, std::vector<int64_t>> tensors;
+    for (const auto& [name, shape] : reference.at("tensors").items())
+      tensors[name] = shape.get<std::vector<int64_t>>();
+    EXPECT_EQ(expected_tensors(arch), tensors);
+  }
   std::filesystem::remove_all(dir);
 }
 
