@@ -117,11 +117,7 @@ struct Session::Impl {
   explicit Impl(std::shared_ptr<const raft::Model> model) : estimator(std::move(model)) {}
 
   raft::Estimator estimator;
-  raft::ForwardSplat splat;
-  // The previous frame's low-resolution flow and its grid; the splatted start of the next.
-  std::vector<float> previous_low, warm_init;
-  int previous_width = 0, previous_height = 0;
-  bool has_previous = false;
+  raft::WarmStart warm_start;
   uint64_t frames = 0;
 
   template <class Image>
@@ -152,20 +148,10 @@ struct Session::Impl {
       o.pad = options.padding == PaddingMode::kKittiBottom ? raft::PadMode::kKittiBottom
                                                            : raft::PadMode::kCentered;
       o.full_resolution = options.resolution == OutputResolution::kFull;
-      const auto [low_w, low_h] = raft::Estimator::low_size(image1.width, image1.height);
-      const size_t low_values = size_t(2) * low_w * low_h;
-      if (options.warm_start && has_previous && previous_width == low_w &&
-          previous_height == low_h) {
-        warm_init.resize(low_values);
-        splat.run(previous_low, low_w, low_h, warm_init);
-        o.flow_init = warm_init;
-      }
+      if (options.warm_start)
+        o.flow_init = warm_start.next_start(estimator, image1.width, image1.height);
       unwrap(estimator.estimate_into(to_raft(image1), to_raft(image2), o, out));
-      previous_low.resize(low_values);
-      unwrap(estimator.copy_flow_low(previous_low));
-      previous_width = low_w;
-      previous_height = low_h;
-      has_previous = true;
+      warm_start.frame_done();
       ++frames;
     });
   }
@@ -301,7 +287,7 @@ Status Session::estimate_into(const DeviceImage& image1, const DeviceImage& imag
 }
 
 void Session::reset_warm_start() {
-  impl_->has_previous = false;
+  impl_->warm_start.reset();
 }
 
 std::vector<StageTime> Session::last_timings() const {

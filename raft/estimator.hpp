@@ -1,5 +1,6 @@
-// RAFT inference for one stream of image pairs: owns the per-size device buffers and the
-// recorded command sequence, and reuses both for every following frame of the same size.
+// RAFT inference for one stream of image pairs: owns the per-size workspace (device buffers
+// and the recorded forward pass, raft/raft.hpp) and reuses it for every following frame of the
+// same size. Per frame it checks the inputs, writes them, submits and hands back the result.
 #pragma once
 
 #include <map>
@@ -10,14 +11,19 @@
 #include <utility>
 #include <vector>
 
+#include "raft/corr_block.hpp"
 #include "raft/model.hpp"
 #include "runtime/sequence.hpp"
 
+namespace vkflow::rt {
+class CopyBatch;
+}
+
 namespace vkflow::raft {
 
-enum class CorrMode { kAuto, kVolume, kOnTheFly };
+struct Workspace;
+
 enum class PadMode { kCentered, kKittiBottom };
-const char* to_string(CorrMode mode);
 
 struct EstimateOptions {
   int iterations = 12;
@@ -98,7 +104,10 @@ class Estimator {
   }
   // The low-resolution flow of the last successful call, interleaved (u, v), into `out`
   // (2 × low width × low height floats). kInvalidArgument if the size differs or no call ran.
-  Status copy_flow_low(std::span<float> out) const;
+  // The flow is read off the device only here (or when the call's output was that flow).
+  Status copy_flow_low(std::span<float> out);
+  // The 1/8 grid of the last successful call's flow ({width, height}), if it is still held.
+  std::optional<std::pair<int, int>> flow_low_size() const;
   // GPU milliseconds per stage of the last call.
   std::vector<rt::StageTiming> timings() const;
   // Allocations made by this estimator (buffers and device memory blocks), and recordings.
@@ -111,8 +120,6 @@ class Estimator {
   const Model& model() const { return *model_; }
 
  private:
-  struct Workspace;
-  struct DeviceIngest;
   // What a recorded sequence depends on besides the size: a change re-records.
   struct RecordKey {
     int iterations = -1;
@@ -127,6 +134,7 @@ class Estimator {
   void begin_frame(int height, int width, const EstimateOptions& options, const RecordKey& key);
   void prepare(int height, int width, const EstimateOptions& options, CorrMode mode);
   void record(const RecordKey& key, CorrMode mode);
+  rt::CopyBatch& copies();
   void write_host_images(const HostImage& image1, const HostImage& image2);
   void copy_device_images(const DeviceImageSource& image1, const DeviceImageSource& image2);
   // One frame: checks, (re)recording, the inputs (`ingest`), the submit and the result.
@@ -140,7 +148,10 @@ class Estimator {
 
   std::shared_ptr<const Model> model_;
   std::unique_ptr<Workspace> ws_;
-  std::unique_ptr<DeviceIngest> ingest_;
+  std::optional<RecordKey> recorded_;  // what ws_'s sequence holds
+  // Copies outside the recorded sequence (device images in, device outputs and read-backs out);
+  // made at first use.
+  std::unique_ptr<rt::CopyBatch> copies_;
   rt::AllocationCounts counts_;
   uint64_t recordings_ = 0;
   CorrMode last_mode_ = CorrMode::kVolume;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "raft/estimator.hpp"
 #include "runtime/error.hpp"
 
 namespace vkflow::raft {
@@ -93,6 +94,18 @@ void ForwardSplat::run(std::span<const float> flow, int width, int height, std::
       out[2 * q] = point_u_[best_slot];
       out[2 * q + 1] = point_v_[best_slot];
     }
+}
+
+std::span<const float> WarmStart::next_start(Estimator& estimator, int width, int height) {
+  if (!has_previous_) return {};
+  const auto low = Estimator::low_size(width, height);
+  if (estimator.flow_low_size() != low) return {};
+  const size_t values = size_t(2) * low.first * low.second;
+  previous_.resize(values);  // keeps its capacity: same-size frames allocate nothing
+  start_.resize(values);
+  unwrap(estimator.copy_flow_low(previous_));
+  splat_.run(previous_, low.first, low.second, start_);
+  return start_;
 }
 
 }  // namespace vkflow::raft

@@ -9,6 +9,8 @@
 
 namespace vkflow::raft {
 
+class Estimator;
+
 // Forward splatting with a reusable bucket grid: after the first call of a size it allocates
 // nothing. Points are the moved pixels strictly inside (0, width) × (0, height), as in the
 // authors' code; among equally near points the one from the lowest pixel index wins. With no
@@ -24,6 +26,26 @@ class ForwardSplat {
   std::vector<uint32_t> point_index_;  // source pixel, for the tie rule
   std::vector<uint32_t> cell_start_;   // cells + 1 offsets into the grouped arrays
   std::vector<uint32_t> cell_fill_;
+};
+
+// The warm-start state of one stream (one estimator): whether the estimator's last flow may
+// start the next frame, and the buffers that carry it forward. The flow stays on the device
+// until a warm-started frame asks for it, so a stream without warm start downloads nothing.
+class WarmStart {
+ public:
+  // The start flow for the next frame of `estimator` at this input size (interleaved (u, v)
+  // on the 1/8 grid): its last flow splatted forward. Empty, a cold start, on the first frame,
+  // after reset(), after a failed frame or when the 1/8 grid changed. Valid until the next call.
+  std::span<const float> next_start(Estimator& estimator, int width, int height);
+  // A frame succeeded: its flow may start the next one.
+  void frame_done() { has_previous_ = true; }
+  // The next frame starts cold.
+  void reset() { has_previous_ = false; }
+
+ private:
+  ForwardSplat splat_;
+  std::vector<float> previous_, start_;
+  bool has_previous_ = false;
 };
 
 }  // namespace vkflow::raft

@@ -16,7 +16,7 @@ bool contains(const std::vector<VkBuffer>& v, VkBuffer b) {
 
 }  // namespace
 
-Sequence::Sequence(Context& context) : context_(context) {
+CommandBuffer::CommandBuffer(Context& context) : context_(context) {
   VkDevice device = context_.device();
   VkCommandPoolCreateInfo pci{VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO};
   pci.flags = VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT;
@@ -35,7 +35,26 @@ Sequence::Sequence(Context& context) : context_(context) {
   VkFence fence = VK_NULL_HANDLE;
   vk_check(vkCreateFence(device, &fci, nullptr, &fence), "vkCreateFence");
   fence_ = own<VkFence, vkDestroyFence>(device, fence);
+}
 
+void CommandBuffer::begin(VkCommandBufferUsageFlags flags) {
+  vk_check(vkResetCommandBuffer(cmd_, 0), "vkResetCommandBuffer");
+  VkCommandBufferBeginInfo bi{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
+  bi.flags = flags;
+  vk_check(vkBeginCommandBuffer(cmd_, &bi), "vkBeginCommandBuffer");
+}
+
+void CommandBuffer::end() {
+  vk_check(vkEndCommandBuffer(cmd_), "vkEndCommandBuffer");
+}
+
+void CommandBuffer::submit_and_wait() {
+  context_.submit_and_wait(cmd_, fence_.get());
+}
+
+Sequence::Sequence(Context& context)
+    : context_(context), commands_(context), cmd_(commands_.handle()) {
+  VkDevice device = context_.device();
   if (context_.info().timestamps_supported) {
     VkQueryPoolCreateInfo qci{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
     qci.queryType = VK_QUERY_TYPE_TIMESTAMP;
@@ -50,14 +69,12 @@ Sequence::Sequence(Context& context) : context_(context) {
 Sequence::~Sequence() = default;
 
 void Sequence::begin() {
-  vk_check(vkResetCommandBuffer(cmd_, 0), "vkResetCommandBuffer");
   for (auto& p : descriptor_pools_)
     vk_check(vkResetDescriptorPool(context_.device(), p.get(), 0), "vkResetDescriptorPool");
   // Keep one pool for reuse; the rest are released.
   if (descriptor_pools_.size() > 1) descriptor_pools_.resize(1);
   sets_in_current_pool_ = 0;
-  VkCommandBufferBeginInfo bi{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
-  vk_check(vkBeginCommandBuffer(cmd_, &bi), "vkBeginCommandBuffer");
+  commands_.begin();
   if (queries_) vkCmdResetQueryPool(cmd_, queries_.get(), 0, query_capacity_);
   query_count_ = 0;
   labels_.clear();
@@ -240,14 +257,14 @@ void Sequence::end() {
   mb.dstAccessMask = VK_ACCESS_HOST_READ_BIT;
   vkCmdPipelineBarrier(cmd_, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT | VK_PIPELINE_STAGE_TRANSFER_BIT,
                        VK_PIPELINE_STAGE_HOST_BIT, 0, 1, &mb, 0, nullptr, 0, nullptr);
-  vk_check(vkEndCommandBuffer(cmd_), "vkEndCommandBuffer");
+  commands_.end();
   recording_ = false;
   recorded_ = true;
 }
 
 void Sequence::submit_and_wait() {
   if (!recorded_) fail(ErrorCode::kInternal, "Sequence::submit_and_wait before end()");
-  context_.submit_and_wait(cmd_, fence_.get());
+  commands_.submit_and_wait();
   last_results_.assign(query_count_, 0);
   if (queries_ && query_count_ > 0)
     vk_check(

@@ -45,6 +45,28 @@ inline BufferArg texels4(const Buffer& b) {
   return {&b, Access::kRead, VK_FORMAT_R32G32B32A32_SFLOAT};
 }
 
+// One primary command buffer with its own pool and fence, re-recorded for every use: the
+// submission slot under a Sequence and a CopyBatch.
+class CommandBuffer {
+ public:
+  explicit CommandBuffer(Context& context);
+  CommandBuffer(const CommandBuffer&) = delete;
+  CommandBuffer& operator=(const CommandBuffer&) = delete;
+
+  VkCommandBuffer handle() const { return cmd_; }
+  // Resets and begins a new recording.
+  void begin(VkCommandBufferUsageFlags flags = 0);
+  void end();
+  // Submits the recording and waits for it (serialised with the context's other submits).
+  void submit_and_wait();
+
+ private:
+  Context& context_;
+  OwnedCommandPool pool_;
+  VkCommandBuffer cmd_ = VK_NULL_HANDLE;
+  OwnedFence fence_;
+};
+
 struct StageTiming {
   std::string label;
   double milliseconds;
@@ -89,9 +111,8 @@ class Sequence {
   VkDescriptorSet allocate_set(VkDescriptorSetLayout layout, uint32_t bindings);
 
   Context& context_;
-  OwnedCommandPool pool_;
-  VkCommandBuffer cmd_ = VK_NULL_HANDLE;
-  OwnedFence fence_;
+  CommandBuffer commands_;
+  VkCommandBuffer cmd_ = VK_NULL_HANDLE;  // commands_.handle()
   std::vector<OwnedDescriptorPool> descriptor_pools_;
   uint32_t sets_in_current_pool_ = 0;
   OwnedQueryPool queries_;

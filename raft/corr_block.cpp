@@ -1,0 +1,62 @@
+#include "raft/corr_block.hpp"
+
+#include "raft/workspace.hpp"
+
+namespace vkflow::raft {
+
+const char* to_string(CorrMode mode) {
+  switch (mode) {
+    case CorrMode::kAuto:
+      return "auto";
+    case CorrMode::kVolume:
+      return "volume";
+    case CorrMode::kOnTheFly:
+      return "onthefly";
+  }
+  return "?";
+}
+
+uint64_t CorrBlock::volume_bytes(int h8, int w8) {
+  const uint64_t pixels = uint64_t(h8) * w8;
+  return pixels * pixels * sizeof(float);
+}
+
+CorrBlock::CorrBlock(Recorder& rec, CorrMode mode, const DeviceTensor& fmap1,
+                     const DeviceTensor& fmap2, int levels, int radius)
+    : rec_(rec), mode_(mode), fmap1_(fmap1), radius_(radius) {
+  if (levels < 1 || levels > int(pyramid_.size()))
+    fail(ErrorCode::kInternal, "the correlation pyramid has 1 to 4 levels");
+  const int h8 = fmap1.h, w8 = fmap1.w;
+  const int pairs = h8 * w8;  // volume planes: one per pixel of fmap1
+  if (mode == CorrMode::kVolume) {
+    DeviceTensor* level = &rec.tensor("corr0", pairs, 1, h8, w8);
+    correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, *level);
+    pyramid_[0] = level;
+    for (int l = 1; l < levels; ++l) {
+      DeviceTensor& next =
+          rec.tensor("corr" + std::to_string(l), pairs, 1, level->h / 2, level->w / 2);
+      avg_pool2x2(rec.ctx, rec.seq, *level, next);
+      pyramid_[l] = &next;
+      level = &next;
+    }
+  } else {
+    pyramid_[0] = &fmap2;
+    const DeviceTensor* level = &fmap2;
+    for (int l = 1; l < levels; ++l) {
+      DeviceTensor& next =
+          rec.tensor("fmap2_" + std::to_string(l), 1, fmap2.c, level->h / 2, level->w / 2);
+      avg_pool2x2(rec.ctx, rec.seq, *level, next);
+      pyramid_[l] = &next;
+      level = &next;
+    }
+  }
+}
+
+void CorrBlock::lookup(const DeviceTensor& coords, const ChannelSlice& out) const {
+  if (mode_ == CorrMode::kVolume)
+    corr_lookup_volume(rec_.ctx, rec_.seq, pyramid_, coords, radius_, out);
+  else
+    corr_lookup_on_the_fly(rec_.ctx, rec_.seq, fmap1_, pyramid_, coords, radius_, out);
+}
+
+}  // namespace vkflow::raft

@@ -1,0 +1,41 @@
+// RAFT's correlation block: the pyramid built once per frame from fmap1 and fmap2, then one
+// lookup per iteration around the current coordinates. Both of RAFT's variants sit behind it:
+// the all-pairs volume (CorrBlock) and the on-the-fly lookup (AlternateCorrBlock).
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+#include "raft/ops.hpp"
+
+namespace vkflow::raft {
+
+enum class CorrMode { kAuto, kVolume, kOnTheFly };
+const char* to_string(CorrMode mode);
+
+struct Recorder;
+
+class CorrBlock {
+ public:
+  // Bytes of the level-0 volume on a 1/8 grid: one float per pair of pixels.
+  static uint64_t volume_bytes(int h8, int w8);
+
+  // Records the pyramid of `levels` levels: kVolume correlates fmap1 with fmap2 and pools the
+  // volume; kOnTheFly pools fmap2 only, and each lookup computes the dot products it samples
+  // (memory linear in the pixel count instead of quadratic).
+  CorrBlock(Recorder& rec, CorrMode mode, const DeviceTensor& fmap1, const DeviceTensor& fmap2,
+            int levels, int radius);
+
+  // Records the correlation features at `coords` (1×2×H×W) into `out`: every level sampled on
+  // a (2 radius + 1)² window, levels × (2 radius + 1)² channels.
+  void lookup(const DeviceTensor& coords, const ChannelSlice& out) const;
+
+ private:
+  Recorder& rec_;
+  CorrMode mode_;
+  const DeviceTensor& fmap1_;
+  std::array<const DeviceTensor*, 4> pyramid_{};
+  int radius_;
+};
+
+}  // namespace vkflow::raft

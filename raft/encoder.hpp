@@ -1,0 +1,17 @@
+// RAFT's feature and context encoders (BasicEncoder / SmallEncoder): a 7×7 stride-2 stem,
+// three stages of residual blocks, a final 1×1 conv; 1/8 of the input size.
+#pragma once
+
+#include <string>
+
+#include "raft/model.hpp"
+#include "raft/workspace.hpp"
+
+namespace vkflow::raft {
+
+// Records `encoder` on `image` into the tensor named `output`. Temporaries are named after
+// `prefix`, so two runs of one encoder (one image each) share them.
+DeviceTensor& record_encoder(Recorder& rec, const Encoder& encoder, const DeviceTensor& image,
+                             const std::string& prefix, const std::string& output);
+
+}  // namespace vkflow::raft

@@ -1,0 +1,25 @@
+// RAFT's forward pass (Teed & Deng, ECCV 2020), recorded once per size and options: encoders,
+// context split, correlation pyramid, the recurrent updates, upsampling. Each module is
+// recorded by its own file: encoder, corr_block, update_block, upsample.
+#pragma once
+
+#include <array>
+
+#include "raft/corr_block.hpp"
+#include "raft/model.hpp"
+#include "raft/workspace.hpp"
+
+namespace vkflow::raft {
+
+struct ForwardSettings {
+  int iterations = 12;
+  CorrMode corr = CorrMode::kVolume;  // resolved: kVolume or kOnTheFly
+  bool upsample = true;               // false: stop at the 1/8 flow
+  std::array<bool, 2> bgr{};          // swap the channels of image 1 / 2 while normalising
+};
+
+// Records the forward pass into rec.seq. Reads the workspace's image bytes and start state
+// (init_coords, init_flow) and writes its flow_low and, when upsampling, flow_up.
+void record_forward(Recorder& rec, const Model& model, const ForwardSettings& settings);
+
+}  // namespace vkflow::raft

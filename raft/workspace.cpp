@@ -1,0 +1,63 @@
+#include "raft/workspace.hpp"
+
+namespace vkflow::raft {
+
+HostLink HostLink::create(rt::Context& ctx, int n, int c, int h, int w, const std::string& name) {
+  HostLink link;
+  link.device = make_tensor(ctx, n, c, h, w, name);
+  if (!link.device.buffer.mapped())
+    link.staging = ctx.allocator().create(link.device.buffer.size(), rt::MemoryKind::kStaging,
+                                          name + ".staging");
+  return link;
+}
+
+void HostLink::record_copy_in(rt::Sequence& seq) const {
+  if (staging.valid()) seq.copy(staging, device.buffer, device.buffer.size());
+}
+
+void HostLink::record_copy_out(rt::Sequence& seq) const {
+  if (staging.valid()) seq.copy(device.buffer, staging, device.buffer.size());
+}
+
+void HostLink::read_back(rt::CopyBatch& batch) const {
+  if (!staging.valid()) return;
+  batch.begin();
+  batch.copy(device.buffer.handle(), staging.handle(), device.buffer.size());
+  batch.submit_and_wait();
+}
+
+std::unique_ptr<Workspace> Workspace::create(rt::Context& ctx, int height, int width, Pad pad,
+                                             CorrMode mode) {
+  auto ws = std::make_unique<Workspace>();
+  ws->height = height;
+  ws->width = width;
+  ws->mode = mode;
+  ws->pad = pad;
+  ws->padded_h = height + pad.top + pad.bottom;
+  ws->padded_w = width + pad.left + pad.right;
+  ws->h8 = ws->padded_h / 8;
+  ws->w8 = ws->padded_w / 8;
+  const int words = (width * 3 * height + 3) / 4;
+  for (int i = 0; i < 2; ++i)
+    ws->image_bytes[i] =
+        HostLink::create(ctx, 1, 1, 1, words, "image" + std::to_string(i + 1) + ".bytes");
+  ws->init_coords = HostLink::create(ctx, 1, 2, ws->h8, ws->w8, "coords1.init");
+  ws->init_flow = HostLink::create(ctx, 1, 2, ws->h8, ws->w8, "flow.init");
+  ws->flow_low = HostLink::create(ctx, 1, 2, ws->h8, ws->w8, "flow_low");
+  ws->flow_up = HostLink::create(ctx, 1, 2, ws->padded_h, ws->padded_w, "flow_up");
+  ws->sequence = std::make_unique<rt::Sequence>(ctx);
+  return ws;
+}
+
+DeviceTensor& Workspace::tensor(rt::Context& ctx, const std::string& name, int n, int c, int h,
+                                int w) {
+  auto it = tensors.find(name);
+  if (it != tensors.end()) {
+    const DeviceTensor& t = it->second;
+    if (t.n == n && t.c == c && t.h == h && t.w == w) return it->second;
+    tensors.erase(it);
+  }
+  return tensors.emplace(name, make_tensor(ctx, n, c, h, w, name)).first->second;
+}
+
+}  // namespace vkflow::raft

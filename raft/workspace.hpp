@@ -1,0 +1,68 @@
+// The per-size state of one estimator: the buffers the host writes and reads every frame
+// (host links), the tensors of the recorded forward pass, and the sequence they are recorded
+// in. A new input size, padding or correlation mode makes a new workspace.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "raft/corr_block.hpp"
+#include "raft/ops.hpp"
+#include "runtime/sequence.hpp"
+#include "runtime/transfer.hpp"
+
+namespace vkflow::raft {
+
+// A device tensor the host fills or reads every frame. On unified memory the device buffer is
+// mapped; otherwise a staging buffer is copied inside the recorded sequence (or, for a result
+// the sequence does not copy out, by a CopyBatch when the host asks for it).
+struct HostLink {
+  DeviceTensor device;
+  rt::Buffer staging;
+
+  static HostLink create(rt::Context& ctx, int n, int c, int h, int w, const std::string& name);
+  void* host() const { return device.buffer.mapped() ? device.buffer.mapped() : staging.mapped(); }
+  // Staging -> device and device -> staging, recorded into a sequence (nothing when mapped).
+  void record_copy_in(rt::Sequence& seq) const;
+  void record_copy_out(rt::Sequence& seq) const;
+  // Device -> staging now, outside the sequence (nothing when mapped).
+  void read_back(rt::CopyBatch& batch) const;
+};
+
+struct Workspace {
+  int height = 0, width = 0;  // input size
+  Pad pad;
+  int padded_h = 0, padded_w = 0, h8 = 0, w8 = 0;
+  CorrMode mode = CorrMode::kVolume;
+
+  // Raw 8-bit images (rows tightly packed, padded to a whole number of 32-bit words).
+  HostLink image_bytes[2];
+  // Coords1 and flow at the start of the loop (zero or warm start), written by the host.
+  HostLink init_coords, init_flow;
+  // The results: the 1/8 flow and the upsampled flow on the padded grid, planar (u, v).
+  HostLink flow_low, flow_up;
+
+  std::map<std::string, DeviceTensor> tensors;  // the forward pass's, by name
+  std::unique_ptr<rt::Sequence> sequence;
+
+  static std::unique_ptr<Workspace> create(rt::Context& ctx, int height, int width, Pad pad,
+                                           CorrMode mode);
+  size_t plane8() const { return size_t(h8) * w8; }
+  // The tensor called `name`, made (or remade, if its shape changed) on first use, so a
+  // re-recording with other options reuses every buffer it can.
+  DeviceTensor& tensor(rt::Context& ctx, const std::string& name, int n, int c, int h, int w);
+};
+
+// What every module's recorder works with: the device, the sequence being recorded and the
+// workspace that holds the tensors.
+struct Recorder {
+  rt::Context& ctx;
+  rt::Sequence& seq;
+  Workspace& ws;
+  DeviceTensor& tensor(const std::string& name, int n, int c, int h, int w) {
+    return ws.tensor(ctx, name, n, c, h, w);
+  }
+};
+
+}  // namespace vkflow::raft
