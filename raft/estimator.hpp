@@ -3,7 +3,6 @@
 // same size. Per frame it checks the inputs, writes them, submits and hands back the result.
 #pragma once
 
-#include <map>
 #include <memory>
 #include <optional>
 #include <span>
