@@ -33,9 +33,18 @@ static_assert(int(ErrorCode::kUnsupported) + 1 == VKFLOW_ERROR_UNSUPPORTED);
 static_assert(int(ErrorCode::kValidation) + 1 == VKFLOW_ERROR_VALIDATION);
 static_assert(int(ErrorCode::kInternal) + 1 == VKFLOW_ERROR_INTERNAL);
 
+using vkflow::ErrorHint;
+
+static_assert(int(ErrorHint::kNone) == VKFLOW_HINT_NONE);
+static_assert(int(ErrorHint::kUseOnTheFlyCorrelation) == VKFLOW_HINT_USE_ON_THE_FLY_CORRELATION);
+static_assert(int(ErrorHint::kPassWeights) == VKFLOW_HINT_PASS_WEIGHTS);
+static_assert(vkflow::kMinImageSide == VKFLOW_MIN_IMAGE_SIDE);
+
 thread_local std::string last_error;
+thread_local ErrorHint last_hint = ErrorHint::kNone;
 
 vkflow_status report(const vkflow::Error& error) {
+  last_hint = error.hint;
   try {
     last_error = error.message;
   } catch (...) {
@@ -164,25 +173,35 @@ vkflow_status guarded(Fn&& fn) {
   return report(vkflow::capture(std::forward<Fn>(fn)));
 }
 
-vkflow_status create_engine(const void* bytes, size_t size, const char* path,
-                            const vkflow_engine_options* options, vkflow_engine* engine) {
+// What an engine is created from: a weights file, its bytes, or the default model's file.
+struct WeightsSource {
+  const char* path = nullptr;
+  std::span<const uint8_t> bytes;
+  bool default_model = false;
+};
+
+vkflow_status create_engine(const WeightsSource& source, const vkflow_engine_options* options,
+                            vkflow_engine* engine) {
   return guarded([&] {
     require(engine, "engine");
     *engine = nullptr;
     const vkflow_engine_options o = read_struct(options, default_engine_options());
     const vkflow::EngineOptions cpp = to_cpp(o);
+    const bool from_file = source.default_model || source.path;
+    const std::filesystem::path file = source.default_model
+                                           ? vkflow::unwrap(vkflow::Engine::default_weights_path())
+                                       : source.path ? std::filesystem::path(source.path)
+                                                     : std::filesystem::path();
     vkflow::Result<std::shared_ptr<vkflow::Engine>> created =
         vkflow::Error{ErrorCode::kInternal, ""};
     if (o.external_device) {
       const vkflow::ExternalDevice device =
           to_cpp(read_struct(o.external_device, default_external_device()));
-      created = path ? vkflow::Engine::create(std::filesystem::path(path), device, cpp)
-                     : vkflow::Engine::create(std::span(static_cast<const uint8_t*>(bytes), size),
-                                              device, cpp);
+      created = from_file ? vkflow::Engine::create(file, device, cpp)
+                          : vkflow::Engine::create(source.bytes, device, cpp);
     } else {
       created =
-          path ? vkflow::Engine::create(std::filesystem::path(path), cpp)
-               : vkflow::Engine::create(std::span(static_cast<const uint8_t*>(bytes), size), cpp);
+          from_file ? vkflow::Engine::create(file, cpp) : vkflow::Engine::create(source.bytes, cpp);
     }
     *engine = new vkflow_engine_t{vkflow::unwrap(std::move(created))};
   });
@@ -221,6 +240,10 @@ const char* vkflow_last_error_message(void) {
   return last_error.c_str();
 }
 
+int32_t vkflow_last_error_hint(void) {
+  return static_cast<int32_t>(last_hint);
+}
+
 const char* vkflow_status_string(vkflow_status status) {
   if (status == VKFLOW_OK) return "ok";
   if (status < VKFLOW_ERROR_INVALID_ARGUMENT || status > VKFLOW_ERROR_INTERNAL)
@@ -250,14 +273,20 @@ void vkflow_external_device_init(vkflow_external_device* device) {
 vkflow_status vkflow_engine_create_from_file(const char* path, const vkflow_engine_options* options,
                                              vkflow_engine* engine) {
   if (!path) return report(vkflow::Error{ErrorCode::kInvalidArgument, "path is NULL"});
-  return create_engine(nullptr, 0, path, options, engine);
+  return create_engine({.path = path}, options, engine);
 }
 
 vkflow_status vkflow_engine_create_from_memory(const void* bytes, size_t size,
                                                const vkflow_engine_options* options,
                                                vkflow_engine* engine) {
   if (!bytes && size) return report(vkflow::Error{ErrorCode::kInvalidArgument, "bytes is NULL"});
-  return create_engine(bytes, size, nullptr, options, engine);
+  return create_engine({.bytes = std::span(static_cast<const uint8_t*>(bytes), size)}, options,
+                       engine);
+}
+
+vkflow_status vkflow_engine_create_default(const vkflow_engine_options* options,
+                                           vkflow_engine* engine) {
+  return create_engine({.default_model = true}, options, engine);
 }
 
 void vkflow_engine_destroy(vkflow_engine engine) {

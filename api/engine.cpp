@@ -1,7 +1,10 @@
 // The C++ API over the RAFT estimator: Engine holds the context and the device model, Session
 // one estimator with its warm-start state. Every entry point converts exceptions to values.
 #include <algorithm>
+#include <cstdlib>
 #include <map>
+#include <system_error>
+#include <variant>
 
 #include "raft/estimator.hpp"
 #include "raft/model.hpp"
@@ -99,17 +102,27 @@ struct Engine::Impl {
   DeviceDescription device;
   std::map<std::string, std::string> metadata;
 
-  // Both weight sources end here: a context (vkflow's or the caller's) and the model on it.
-  static std::unique_ptr<Impl> build(const raft::Weights& weights,
-                                     std::shared_ptr<rt::Context> context) {
-    auto impl = std::make_unique<Impl>();
-    impl->context = std::move(context);
-    impl->model = unwrap(raft::Model::create(impl->context, weights));
-    impl->architecture =
-        weights.arch == raft::Arch::kLarge ? Architecture::kLarge : Architecture::kSmall;
-    impl->device = describe(impl->context->info());
-    impl->metadata = weights.metadata;
-    return impl;
+  using WeightsSource = std::variant<std::filesystem::path, std::span<const uint8_t>>;
+
+  // Every Engine::create ends here: the weights from a file or memory, a context on vkflow's
+  // device or the caller's (`external`, may be null), and the model on it.
+  static Result<std::shared_ptr<Engine>> create(const WeightsSource& source,
+                                                const ExternalDevice* external,
+                                                const EngineOptions& options) {
+    return capture([&] {
+      const raft::Weights weights = unwrap(std::visit(
+          [&](const auto& from) { return raft::load_weights(from, expected_arch(options)); },
+          source));
+      auto impl = std::make_unique<Impl>();
+      impl->context = unwrap(external ? rt::Context::create(*external, context_options(options))
+                                      : rt::Context::create(context_options(options)));
+      impl->model = unwrap(raft::Model::create(impl->context, weights));
+      impl->architecture =
+          weights.arch == raft::Arch::kLarge ? Architecture::kLarge : Architecture::kSmall;
+      impl->device = describe(impl->context->info());
+      impl->metadata = weights.metadata;
+      return std::shared_ptr<Engine>(new Engine(std::move(impl)));
+    });
   }
 };
 
@@ -174,51 +187,74 @@ struct Session::Impl {
 Engine::Engine(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Engine::~Engine() = default;
 
-Result<std::shared_ptr<Engine>> Engine::create(const std::filesystem::path& weights,
-                                               const EngineOptions& options) {
-  return capture([&] {
-    const raft::Weights w = unwrap(raft::load_weights(weights, expected_arch(options)));
-    auto context = unwrap(rt::Context::create(context_options(options)));
-    return std::shared_ptr<Engine>(new Engine(Impl::build(w, std::move(context))));
-  });
-}
-
-Result<std::shared_ptr<Engine>> Engine::create(std::span<const uint8_t> weights,
-                                               const EngineOptions& options) {
-  return capture([&] {
-    const raft::Weights w = unwrap(raft::load_weights(weights, expected_arch(options)));
-    auto context = unwrap(rt::Context::create(context_options(options)));
-    return std::shared_ptr<Engine>(new Engine(Impl::build(w, std::move(context))));
-  });
-}
-
 namespace {
 
-rt::ExternalDevice to_runtime(const ExternalDevice& device) {
-  return {device.instance, device.physical_device, device.device,      device.queue_family,
-          device.queue,    device.lock_queue,      device.unlock_queue};
+// Where a default model may lie besides $VKFLOW_WEIGHTS, in the order they are tried: the copy
+// installed with the library, then the source tree's (builds that were never installed).
+std::vector<std::filesystem::path> default_weights_candidates() {
+  std::vector<std::filesystem::path> candidates;
+#ifdef VKFLOW_DEFAULT_WEIGHTS
+  candidates.emplace_back(VKFLOW_DEFAULT_WEIGHTS);
+#endif
+#ifdef VKFLOW_SOURCE_WEIGHTS
+  candidates.emplace_back(VKFLOW_SOURCE_WEIGHTS);
+#endif
+  return candidates;
 }
 
 }  // namespace
 
+Result<std::filesystem::path> Engine::default_weights_path() {
+  return capture([]() -> std::filesystem::path {
+    std::error_code ec;
+    // A path the user set is the answer or an error, never skipped for another model.
+    if (const char* env = std::getenv("VKFLOW_WEIGHTS"); env && *env) {
+      const std::filesystem::path chosen(env);
+      if (!std::filesystem::is_regular_file(chosen, ec))
+        fail(ErrorCode::kIo, "VKFLOW_WEIGHTS is " + chosen.string() + ", which is not a file",
+             ErrorHint::kPassWeights);
+      return chosen;
+    }
+    std::string looked;
+    for (const auto& candidate : default_weights_candidates()) {
+      if (std::filesystem::is_regular_file(candidate, ec)) return candidate;
+      looked += "\n  " + candidate.string();
+    }
+    fail(ErrorCode::kIo,
+         "no default model found (VKFLOW_WEIGHTS is unset; " +
+             (looked.empty() ? std::string("this build knows no installed or source-tree copy")
+                             : "looked at:" + looked) +
+             ")",
+         ErrorHint::kPassWeights);
+  });
+}
+
+Result<std::shared_ptr<Engine>> Engine::create(const EngineOptions& options) {
+  const Result<std::filesystem::path> weights = default_weights_path();
+  if (!weights.ok()) return weights.error();
+  return Impl::create(weights.value(), nullptr, options);
+}
+
+Result<std::shared_ptr<Engine>> Engine::create(const std::filesystem::path& weights,
+                                               const EngineOptions& options) {
+  return Impl::create(weights, nullptr, options);
+}
+
+Result<std::shared_ptr<Engine>> Engine::create(std::span<const uint8_t> weights,
+                                               const EngineOptions& options) {
+  return Impl::create(weights, nullptr, options);
+}
+
 Result<std::shared_ptr<Engine>> Engine::create(const std::filesystem::path& weights,
                                                const ExternalDevice& device,
                                                const EngineOptions& options) {
-  return capture([&] {
-    const raft::Weights w = unwrap(raft::load_weights(weights, expected_arch(options)));
-    auto context = unwrap(rt::Context::create(to_runtime(device), context_options(options)));
-    return std::shared_ptr<Engine>(new Engine(Impl::build(w, std::move(context))));
-  });
+  return Impl::create(weights, &device, options);
 }
 
 Result<std::shared_ptr<Engine>> Engine::create(std::span<const uint8_t> weights,
                                                const ExternalDevice& device,
                                                const EngineOptions& options) {
-  return capture([&] {
-    const raft::Weights w = unwrap(raft::load_weights(weights, expected_arch(options)));
-    auto context = unwrap(rt::Context::create(to_runtime(device), context_options(options)));
-    return std::shared_ptr<Engine>(new Engine(Impl::build(w, std::move(context))));
-  });
+  return Impl::create(weights, &device, options);
 }
 
 Architecture Engine::architecture() const {

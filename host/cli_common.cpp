@@ -1,51 +1,32 @@
 #include "host/cli_common.hpp"
 
-#include <algorithm>
-
-#include <cstdio>
-
 #include <unistd.h>
 
-#include <cstdlib>
-#include <system_error>
-
-#ifndef VKFLOW_SOURCE_DIR
-#define VKFLOW_SOURCE_DIR ""
-#endif
+#include <algorithm>
+#include <cstdio>
 
 namespace vkflow::cli {
 
 namespace fs = std::filesystem;
 
-fs::path executable_dir() {
-  std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? fs::path() : exe.parent_path();
-}
-
 fs::path resolve_weights(const std::optional<std::string>& explicit_path) {
   if (explicit_path) return *explicit_path;
-  if (const char* env = std::getenv("VKFLOW_WEIGHTS"); env && *env) return env;
+  return unwrap_with(Engine::default_weights_path(), "no --weights given");
+}
 
-  std::vector<fs::path> candidates;
-  if (const fs::path dir = executable_dir(); !dir.empty())
-    candidates.push_back(dir.parent_path() / "share" / "vkflow" / "default.safetensors");
-  if (const std::string source = VKFLOW_SOURCE_DIR; !source.empty())
-    candidates.push_back(fs::path(source) / "weights" / "default.safetensors");
-  std::string looked;
-  for (const auto& candidate : candidates) {
-    std::error_code ec;
-    if (fs::is_regular_file(candidate, ec)) return candidate;
-    looked += "\n  " + candidate.string();
+std::string advice_for(ErrorHint hint) {
+  switch (hint) {
+    case ErrorHint::kNone:
+      return "";
+    case ErrorHint::kUseOnTheFlyCorrelation:
+      return "\ntry --corr onthefly, which needs far less device memory";
+    case ErrorHint::kPassWeights:
+      return "\nconvert an official RAFT checkpoint (from the vkflow source tree, with a Python "
+             "that has PyTorch) and pass it with --weights:\n"
+             "  python3 -m weights.convert raft-small.pth -o raft-small.safetensors\n"
+             "  vkflow flow IMG1 IMG2 -o OUT.flo --weights raft-small.safetensors";
   }
-  fail(ErrorCode::kIo,
-       "no weights given and no default model found (--weights unset, VKFLOW_WEIGHTS unset; "
-       "looked at:" +
-           looked +
-           ")\nconvert an official RAFT checkpoint (from the vkflow source tree, with a Python "
-           "that has PyTorch) and pass it with --weights:\n"
-           "  python3 -m weights.convert raft-small.pth -o raft-small.safetensors\n"
-           "  vkflow flow IMG1 IMG2 -o OUT.flo --weights raft-small.safetensors");
+  return "";
 }
 
 std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
@@ -68,19 +49,13 @@ std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
     if (request.architecture)
       context += std::string(" for --model ") + architecture_name(*request.architecture);
   }
-  fail(code, context + ": " + engine.error().message);
+  fail(code, context + ": " + engine.error().message + advice_for(engine.error().hint),
+       engine.error().hint);
 }
 
 host::Image read_input_image(const fs::path& path) {
   // The host reader's messages already name the file ("cannot read X: no such file").
-  host::Image image = unwrap(host::read_image(path));
-  if (image.width < kMinInputSide || image.height < kMinInputSide)
-    fail(ErrorCode::kInvalidArgument,
-         path.string() + " is " + std::to_string(image.width) + "x" + std::to_string(image.height) +
-             "; RAFT needs at least " + std::to_string(kMinInputSide) + "x" +
-             std::to_string(kMinInputSide) +
-             " (smaller inputs make a 1-pixel correlation pyramid level)");
-  return image;
+  return unwrap(host::read_image(path));
 }
 
 void check_same_size(const host::Image& first, const std::string& first_name,

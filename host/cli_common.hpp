@@ -21,13 +21,14 @@ inline constexpr int kExitError = 1;     // a file, the weights or the device fa
 inline constexpr int kExitUsage = 2;     // the command line is wrong
 inline constexpr int kExitMismatch = 3;  // golden check: an output is over the tolerance
 
-// RAFT rejects smaller inputs: they make a 1-pixel pyramid level.
-inline constexpr int kMinInputSide = 128;
-
-// The weights to use: `explicit_path` if given, else $VKFLOW_WEIGHTS, else the installed
-// default beside the executable, else the source tree's weights/default.safetensors. Throws
-// with instructions for converting the official checkpoint when none exists.
+// The weights to use: `explicit_path` if given, else the library's default model
+// (Engine::default_weights_path). Throws with instructions for converting the official
+// checkpoint when there is none.
 std::filesystem::path resolve_weights(const std::optional<std::string>& explicit_path);
+
+// The command-line remedy for a library error's hint, as lines to print after its message
+// ("" for ErrorHint::kNone).
+std::string advice_for(ErrorHint hint);
 
 struct EngineRequest {
   std::filesystem::path weights;
@@ -38,7 +39,7 @@ struct EngineRequest {
 };
 std::shared_ptr<Engine> open_engine(const EngineRequest& request);
 
-// Reads an image and throws unless it is at least kMinInputSide on both sides.
+// Reads an image (its size is checked by the library, against kMinImageSide).
 host::Image read_input_image(const std::filesystem::path& path);
 // Throws when the two images differ in size.
 void check_same_size(const host::Image& first, const std::string& first_name,
@@ -52,14 +53,13 @@ std::optional<Architecture> parse_architecture(const std::string& name);
 const char* correlation_name(CorrelationMode mode);  // "auto" / "volume" / "onthefly"
 std::optional<CorrelationMode> parse_correlation(const std::string& name);
 
-// The directory of the running executable (empty if it cannot be determined).
-std::filesystem::path executable_dir();
-
-// Throws the Result's error with `context` in front of its message.
+// Throws the Result's error with `context` in front of its message and the advice for its
+// hint after it.
 template <class T>
 T unwrap_with(Result<T> result, const std::string& context) {
   if (!result.ok()) {
-    fail(result.error().code, context + ": " + result.error().message);
+    const Error& error = result.error();
+    fail(error.code, context + ": " + error.message + advice_for(error.hint), error.hint);
   }
   if constexpr (!std::is_void_v<T>) return std::move(result).value();
 }

@@ -108,17 +108,8 @@ int run_flow(std::span<const std::string> arg_list) {
   auto session = unwrap_with(engine->create_session(), "cannot create a session");
 
   const auto run = [&] {
-    std::string context = "flow estimation failed";
-    const auto result = session->estimate(view_of(image1), view_of(image2), estimate);
-    // Only a correlation volume over the device's limits is helped by on-the-fly correlation.
-    const auto mentions = [&](const char* word) {
-      return !result.ok() && result.error().message.find(word) != std::string::npos;
-    };
-    if (!result.ok() && result.error().code == ErrorCode::kTooLarge &&
-        estimate.correlation != CorrelationMode::kOnTheFly && mentions("volume") &&
-        !mentions("onthefly"))
-      context += " (try --corr onthefly, which needs far less device memory)";
-    return unwrap_with(result, context);
+    return unwrap_with(session->estimate(view_of(image1), view_of(image2), estimate),
+                       "flow estimation failed");
   };
   if (args.has("--warmup")) run();
   const auto start = std::chrono::steady_clock::now();

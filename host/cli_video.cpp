@@ -86,10 +86,6 @@ class FrameSource {
     host::Image image = host::make_image(bgr.cols, bgr.rows);
     cv::Mat rgb(bgr.rows, bgr.cols, CV_8UC3, image.rgb.data());
     cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-    if (image.width < kMinInputSide || image.height < kMinInputSide)
-      fail(ErrorCode::kInvalidArgument,
-           "video frames are " + std::to_string(image.width) + "x" + std::to_string(image.height) +
-               "; RAFT needs at least " + std::to_string(kMinInputSide) + " on each side");
     return image;
   }
 

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "runtime/error.hpp"
+#include "vkflow/device.hpp"
 
 namespace vkflow::rt {
 
@@ -59,23 +60,10 @@ struct ContextOptions {
   bool force_staging = false;
 };
 
-// A device owned by the caller. vkflow uses `queue` from `queue_family` and never destroys
-// any of these handles. The caller keeps them alive longer than the Context.
-struct ExternalDevice {
-  VkInstance instance = VK_NULL_HANDLE;
-  VkPhysicalDevice physical_device = VK_NULL_HANDLE;
-  VkDevice device = VK_NULL_HANDLE;
-  uint32_t queue_family = 0;
-  VkQueue queue = VK_NULL_HANDLE;
-  // Called around every vkQueueSubmit vkflow makes, so the caller can serialise access to a
-  // queue it also submits to. Without it, vkflow serialises its own submits only.
-  std::function<void()> lock_queue;
-  std::function<void()> unlock_queue;
-};
-
 class Context {
  public:
   static Result<std::shared_ptr<Context>> create(const ContextOptions& options = {});
+  // On a device the caller owns (the public vkflow::ExternalDevice): never destroyed here.
   static Result<std::shared_ptr<Context>> create(const ExternalDevice& external,
                                                  const ContextOptions& options = {});
   ~Context();

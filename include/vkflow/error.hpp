@@ -33,9 +33,19 @@ enum class ErrorCode {
 
 const char* to_string(ErrorCode code);
 
+// What the caller can do about an error, for a front end to turn into its own advice (a
+// command-line flag, a dialog). Messages say what went wrong and never name a front end's
+// options; the hint says which remedy applies.
+enum class ErrorHint {
+  kNone,
+  kUseOnTheFlyCorrelation,  // the correlation volume does not fit; on-the-fly lookup needs far less
+  kPassWeights,             // no usable default model: give a weights file explicitly
+};
+
 struct Error {
   ErrorCode code;
   std::string message;
+  ErrorHint hint = ErrorHint::kNone;
 };
 
 // The exception used internally; converted to Error at each boundary.
@@ -49,8 +59,9 @@ class Exception : public std::exception {
   Error error_;
 };
 
-[[noreturn]] inline void fail(ErrorCode code, std::string message) {
-  throw Exception(Error{code, std::move(message)});
+[[noreturn]] inline void fail(ErrorCode code, std::string message,
+                              ErrorHint hint = ErrorHint::kNone) {
+  throw Exception(Error{code, std::move(message), hint});
 }
 
 // Either a value or an Error. Minimal on purpose (std::expected is C++23).

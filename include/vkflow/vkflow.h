@@ -6,8 +6,9 @@
  * defaults. Fields are only ever appended.
  *
  * Errors: every function that can fail returns a vkflow_status; VKFLOW_OK is 0. The message of
- * the most recent failure on the calling thread is vkflow_last_error_message(). Nothing in the
- * library aborts, exits or lets an exception escape.
+ * the most recent failure on the calling thread is vkflow_last_error_message(), and the remedy
+ * that applies to it, if any, vkflow_last_error_hint(). Nothing in the library aborts, exits or
+ * lets an exception escape.
  *
  * Threads: one engine serves any number of sessions; sessions may be used from different
  * threads at the same time, each session by one thread at a time.
@@ -43,6 +44,16 @@ typedef enum vkflow_status {
   VKFLOW_ERROR_VALIDATION = 12,
   VKFLOW_ERROR_INTERNAL = 13
 } vkflow_status;
+
+/* Mirrors vkflow::ErrorHint: what the caller can do about the most recent failure. */
+typedef enum vkflow_error_hint {
+  VKFLOW_HINT_NONE = 0,
+  VKFLOW_HINT_USE_ON_THE_FLY_CORRELATION = 1, /* the volume does not fit; on the fly needs less */
+  VKFLOW_HINT_PASS_WEIGHTS = 2                /* no usable default model: give a weights file */
+} vkflow_error_hint;
+
+/* The smallest width and height of an input image (mirrors vkflow::kMinImageSide). */
+#define VKFLOW_MIN_IMAGE_SIDE 128
 
 typedef enum vkflow_architecture {
   VKFLOW_ARCHITECTURE_ANY = 0, /* as an expectation: accept either */
@@ -146,6 +157,9 @@ const char* vkflow_version_string(void);
 /* The message of the most recent failed call on this thread ("" if none); valid until the
  * next failing call on this thread. */
 const char* vkflow_last_error_message(void);
+/* The vkflow_error_hint of the most recent failed call on this thread (VKFLOW_HINT_NONE if
+ * none, or if no remedy applies). */
+int32_t vkflow_last_error_hint(void);
 /* A short name for a status ("ok", "invalid argument", ...); static storage. */
 const char* vkflow_status_string(vkflow_status status);
 
@@ -161,6 +175,11 @@ vkflow_status vkflow_engine_create_from_file(const char* path, const vkflow_engi
 vkflow_status vkflow_engine_create_from_memory(const void* bytes, size_t size,
                                                const vkflow_engine_options* options,
                                                vkflow_engine* engine);
+/* Create an engine from the default model: $VKFLOW_WEIGHTS if set, else the copy installed
+ * with the library, else the source tree's. Fails with VKFLOW_HINT_PASS_WEIGHTS, the message
+ * naming where it looked, when there is none. */
+vkflow_status vkflow_engine_create_default(const vkflow_engine_options* options,
+                                           vkflow_engine* engine);
 /* Releases the engine; sessions created from it stay usable until they are destroyed.
  * NULL is ignored. */
 void vkflow_engine_destroy(vkflow_engine engine);

@@ -5,21 +5,22 @@
 // of a given size it allocates nothing. Sessions of one engine may run on different threads at
 // the same time; one session is used by one thread at a time.
 //
-// Errors: every function returns a Result / Status carrying an ErrorCode and a message. No
-// exception leaves the library and nothing in it aborts or exits.
+// Errors: every function returns a Result / Status carrying an ErrorCode, a message and an
+// ErrorHint (the remedy, if one applies). No exception leaves the library and nothing in it
+// aborts or exits.
 #pragma once
 
 #include <vulkan/vulkan.h>
 
 #include <cstdint>
 #include <filesystem>
-#include <functional>
 #include <memory>
 #include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
+#include "vkflow/device.hpp"
 #include "vkflow/error.hpp"
 
 namespace vkflow {
@@ -61,17 +62,9 @@ struct EngineOptions {
   std::optional<Architecture> expected_architecture;
 };
 
-// A device the host application owns. vkflow never destroys these handles; they must outlive
-// the engine. vkflow submits to `queue` only while holding lock_queue()/unlock_queue() if they
-// are given; otherwise the caller must not submit to that queue concurrently with vkflow.
-struct ExternalDevice {
-  VkInstance instance = VK_NULL_HANDLE;
-  VkPhysicalDevice physical_device = VK_NULL_HANDLE;
-  VkDevice device = VK_NULL_HANDLE;
-  uint32_t queue_family = 0;
-  VkQueue queue = VK_NULL_HANDLE;
-  std::function<void()> lock_queue, unlock_queue;
-};
+// The smallest width and height an input image may have: below it RAFT's correlation pyramid
+// reaches a 1-pixel level. Session::estimate* refuse smaller images (kInvalidArgument).
+inline constexpr int kMinImageSide = 128;
 
 // An interleaved 8-bit image in host memory.
 struct ImageView {
@@ -154,6 +147,13 @@ class Session;
 
 class Engine {
  public:
+  // The default model's file: $VKFLOW_WEIGHTS if set (which must then be a file), else the
+  // copy installed with the library, else the one in vkflow's source tree. Fails with
+  // ErrorHint::kPassWeights, naming every place it looked, when there is none.
+  static Result<std::filesystem::path> default_weights_path();
+
+  // The default model (see default_weights_path) on a device vkflow picks.
+  static Result<std::shared_ptr<Engine>> create(const EngineOptions& options = {});
   // Weights: a vkflow safetensors file (weights/convert.py writes them) or its bytes.
   static Result<std::shared_ptr<Engine>> create(const std::filesystem::path& weights,
                                                 const EngineOptions& options = {});
@@ -195,8 +195,8 @@ class Engine {
 class Session {
  public:
   ~Session();
-  // Estimates the flow from image1 to image2 (same size, each side >= 128) into a new Flow:
-  // the input size, or the padded size / 8 for OutputResolution::kLow. Allocates the result.
+  // Estimates the flow from image1 to image2 (same size, each side >= kMinImageSide) into a new
+  // Flow: the input size, or the padded size / 8 for OutputResolution::kLow. Allocates it.
   Result<Flow> estimate(const ImageView& image1, const ImageView& image2,
                         const EstimateOptions& options = {});
   // Writes into caller memory (no allocation in steady state); `out` must be the input size

@@ -1,6 +1,7 @@
 /* The C API from C: runs RAFT-small on a golden fixture through libvkflow.so and compares the
  * flow with torchvision's. Usage: c_api_test WEIGHTS FIXTURE (build/golden files).
  * Exit status 0 on success, 1 on a failed check, 77 when the fixtures are missing. */
+#define _POSIX_C_SOURCE 200112L /* setenv */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -89,8 +90,23 @@ int main(int argc, char** argv) {
   CHECK(vkflow_engine_create_from_memory(junk, sizeof junk, NULL, &engine) == VKFLOW_ERROR_FORMAT);
   CHECK(engine == NULL);
   CHECK(strlen(vkflow_last_error_message()) > 0);
+  CHECK(vkflow_last_error_hint() == VKFLOW_HINT_NONE);
   CHECK(vkflow_session_create(NULL, NULL) == VKFLOW_ERROR_INVALID_ARGUMENT);
   CHECK(strcmp(vkflow_status_string(VKFLOW_OK), "ok") == 0);
+  CHECK(width >= VKFLOW_MIN_IMAGE_SIDE && height >= VKFLOW_MIN_IMAGE_SIDE);
+
+  /* The default model comes from $VKFLOW_WEIGHTS first; one that names no file is an error
+   * whose hint says to pass weights. */
+  setenv("VKFLOW_WEIGHTS", "no-such-dir/absent.safetensors", 1);
+  CHECK(vkflow_engine_create_default(NULL, &engine) == VKFLOW_ERROR_IO);
+  CHECK(engine == NULL);
+  CHECK(vkflow_last_error_hint() == VKFLOW_HINT_PASS_WEIGHTS);
+  CHECK(strstr(vkflow_last_error_message(), "absent.safetensors") != NULL);
+  setenv("VKFLOW_WEIGHTS", argv[1], 1);
+  CHECK(vkflow_engine_create_default(NULL, &engine) == VKFLOW_OK);
+  CHECK(engine && vkflow_engine_architecture(engine) == VKFLOW_ARCHITECTURE_SMALL);
+  vkflow_engine_destroy(engine);
+  engine = NULL;
 
   vkflow_engine_options engine_options;
   vkflow_engine_options_init(&engine_options);
