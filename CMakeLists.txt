@@ -26,6 +26,11 @@ target_compile_options(vkflow_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshad
                                                  -Wno-sign-conversion
                                                  -Wno-missing-field-initializers)
 
+option(VKFLOW_WERROR "Treat compiler warnings as errors (CI builds)" OFF)
+if(VKFLOW_WERROR)
+  target_compile_options(vkflow_warnings INTERFACE -Werror)
+endif()
+
 include(cmake/shaders.cmake)
 add_subdirectory(shaders)
 add_subdirectory(runtime)

@@ -56,6 +56,8 @@ install(TARGETS vkflow_shared vkflow_static EXPORT vkflowTargets
 install(FILES ${PROJECT_SOURCE_DIR}/include/vkflow/vkflow.hpp
               ${PROJECT_SOURCE_DIR}/include/vkflow/vkflow.h
               ${PROJECT_SOURCE_DIR}/include/vkflow/error.hpp
+              ${PROJECT_SOURCE_DIR}/include/vkflow/device.hpp
+              ${PROJECT_SOURCE_DIR}/include/vkflow/types.hpp
               ${vkflow_generated_include}/vkflow/version.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/vkflow)
 install(FILES ${PROJECT_SOURCE_DIR}/weights/default.safetensors DESTINATION ${vkflow_weights_dir})

@@ -32,7 +32,7 @@ namespace {
 struct Args {
   std::string weights;
   int height = 440, width = 1024, iterations = 12, repeats = 2;
-  raft::CorrMode corr = raft::CorrMode::kAuto;
+  CorrelationMode corr = CorrelationMode::kAuto;
   std::string save_pair;  // directory for image1.png / image2.png, or empty
 };
 
@@ -67,11 +67,11 @@ Result<Args> parse_args(int argc, char** argv) {
       a.save_pair = value;
     } else if (flag == "--corr") {
       if (value == "auto") {
-        a.corr = raft::CorrMode::kAuto;
+        a.corr = CorrelationMode::kAuto;
       } else if (value == "volume") {
-        a.corr = raft::CorrMode::kVolume;
+        a.corr = CorrelationMode::kVolume;
       } else if (value == "onthefly") {
-        a.corr = raft::CorrMode::kOnTheFly;
+        a.corr = CorrelationMode::kOnTheFly;
       } else {
         return Error{ErrorCode::kInvalidArgument, "--corr must be auto, volume or onthefly"};
       }
@@ -182,7 +182,7 @@ Status run(const Args& a) {
   std::vector<std::string> stages;  // in the order the estimator reports them
   std::map<std::string, std::vector<double>> stage_ms;
   std::vector<double> total_ms, wall_ms;
-  raft::CorrMode used = warm->corr_used;
+  CorrelationMode used = warm->corr_used;
   double flow_mean_u = 0, flow_mean_v = 0;
   for (int r = 0; r < a.repeats; ++r) {
     const auto start = Clock::now();

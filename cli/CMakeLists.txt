@@ -8,6 +8,4 @@ target_link_libraries(vkflow_cli PRIVATE vkflow_io_static vkflow_static opencv_c
                       opencv_videoio nlohmann_json::nlohmann_json vkflow_warnings)
 # The tool's own headers (cli/cli_*.hpp); everything else comes from include/vkflow.
 target_include_directories(vkflow_cli PRIVATE ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
-# Last fallback for the default weights: the source tree's weights/default.safetensors.
-target_compile_definitions(vkflow_cli PRIVATE VKFLOW_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 install(TARGETS vkflow_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,4 +1,4 @@
-// The WoodScape radial_poly camera (DESIGN.md §6).
+// The WoodScape radial_poly camera (docs/ARCHITECTURE.md §7).
 #include <algorithm>
 #include <cmath>
 #include <numbers>

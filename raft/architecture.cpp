@@ -22,7 +22,7 @@ struct KernelTable {
 };
 
 struct ArchitectureTable {
-  Arch arch;
+  Architecture arch;
   int hidden_dim, context_dim;
   int corr_levels, corr_radius;
   EncoderTable feature_encoder, context_encoder;
@@ -36,7 +36,7 @@ struct ArchitectureTable {
 };
 
 ArchitectureTable large_table() {
-  return {.arch = Arch::kLarge,
+  return {.arch = Architecture::kLarge,
           .hidden_dim = 128,
           .context_dim = 128,
           .corr_levels = 4,
@@ -53,7 +53,7 @@ ArchitectureTable large_table() {
 }
 
 ArchitectureTable small_table() {
-  return {.arch = Arch::kSmall,
+  return {.arch = Architecture::kSmall,
           .hidden_dim = 96,
           .context_dim = 64,
           .corr_levels = 4,
@@ -134,8 +134,8 @@ EncoderSpec expand_encoder(const std::string& prefix, const EncoderTable& table)
   return e;
 }
 
-Architecture expand(const ArchitectureTable& table) {
-  Architecture a;
+ArchitectureSpec expand(const ArchitectureTable& table) {
+  ArchitectureSpec a;
   a.arch = table.arch;
   a.hidden_dim = table.hidden_dim;
   a.context_dim = table.context_dim;
@@ -209,29 +209,29 @@ Architecture expand(const ArchitectureTable& table) {
 
 }  // namespace
 
-const std::array<Arch, 2>& all_archs() {
-  static constexpr std::array<Arch, 2> archs = {Arch::kLarge, Arch::kSmall};
+const std::array<Architecture, 2>& all_archs() {
+  static constexpr std::array<Architecture, 2> archs = {Architecture::kLarge, Architecture::kSmall};
   return archs;
 }
 
-const char* to_string(Arch arch) {
-  return arch == Arch::kLarge ? "large" : "small";
+const char* to_string(Architecture arch) {
+  return arch == Architecture::kLarge ? "large" : "small";
 }
 
-std::optional<Arch> arch_from_string(std::string_view name) {
-  for (Arch arch : all_archs())
+std::optional<Architecture> arch_from_string(std::string_view name) {
+  for (Architecture arch : all_archs())
     if (name == to_string(arch)) return arch;
   return std::nullopt;
 }
 
-const Architecture& architecture(Arch arch) {
+const ArchitectureSpec& architecture(Architecture arch) {
   // Built on first use and immutable afterwards (thread-safe static initialisation).
-  static const Architecture large = expand(large_table());
-  static const Architecture small = expand(small_table());
-  return arch == Arch::kLarge ? large : small;
+  static const ArchitectureSpec large = expand(large_table());
+  static const ArchitectureSpec small = expand(small_table());
+  return arch == Architecture::kLarge ? large : small;
 }
 
-const std::vector<ConvSpec>& expected_convs(Arch arch) {
+const std::vector<ConvSpec>& expected_convs(Architecture arch) {
   return architecture(arch).convs;
 }
 

@@ -12,13 +12,13 @@
 #include <vector>
 
 #include "raft/ops.hpp"
+#include "vkflow/types.hpp"
 
 namespace vkflow::raft {
 
-enum class Arch { kLarge, kSmall };
-const std::array<Arch, 2>& all_archs();
-const char* to_string(Arch arch);  // "large" / "small", the spelling of __metadata__["arch"]
-std::optional<Arch> arch_from_string(std::string_view name);
+const std::array<Architecture, 2>& all_archs();
+const char* to_string(Architecture arch);  // "large" / "small", the spelling of __metadata__["arch"]
+std::optional<Architecture> arch_from_string(std::string_view name);
 
 enum class Norm { kNone, kInstance, kBatch };  // instance norm has no parameters in RAFT
 
@@ -67,8 +67,8 @@ struct MaskPredictorSpec {
   float scale = 1.f;  // RAFT multiplies the mask logits by this
 };
 
-struct Architecture {
-  Arch arch = Arch::kSmall;
+struct ArchitectureSpec {
+  Architecture arch = Architecture::kSmall;
   int hidden_dim = 0, context_dim = 0;  // the context encoder's output, split in two
   int corr_levels = 0, corr_radius = 0;
   int feature_dim = 0;  // the feature encoder's output channels
@@ -86,7 +86,7 @@ struct Architecture {
   int corr_channels() const { return corr_levels * (2 * corr_radius + 1) * (2 * corr_radius + 1); }
 };
 
-const Architecture& architecture(Arch arch);
-const std::vector<ConvSpec>& expected_convs(Arch arch);  // architecture(arch).convs
+const ArchitectureSpec& architecture(Architecture arch);
+const std::vector<ConvSpec>& expected_convs(Architecture arch);  // architecture(arch).convs
 
 }  // namespace vkflow::raft

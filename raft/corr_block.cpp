@@ -4,13 +4,13 @@
 
 namespace vkflow::raft {
 
-const char* to_string(CorrMode mode) {
+const char* to_string(CorrelationMode mode) {
   switch (mode) {
-    case CorrMode::kAuto:
+    case CorrelationMode::kAuto:
       return "auto";
-    case CorrMode::kVolume:
+    case CorrelationMode::kVolume:
       return "volume";
-    case CorrMode::kOnTheFly:
+    case CorrelationMode::kOnTheFly:
       return "onthefly";
   }
   return "?";
@@ -21,14 +21,14 @@ uint64_t CorrBlock::volume_bytes(int h8, int w8) {
   return pixels * pixels * sizeof(float);
 }
 
-CorrBlock::CorrBlock(Recorder& rec, CorrMode mode, const DeviceTensor& fmap1,
+CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fmap1,
                      const DeviceTensor& fmap2, int levels, int radius)
     : rec_(rec), mode_(mode), fmap1_(fmap1), radius_(radius) {
   if (levels < 1 || levels > int(pyramid_.size()))
     fail(ErrorCode::kInternal, "the correlation pyramid has 1 to 4 levels");
   const int h8 = fmap1.h, w8 = fmap1.w;
   const int pairs = h8 * w8;  // volume planes: one per pixel of fmap1
-  if (mode == CorrMode::kVolume) {
+  if (mode == CorrelationMode::kVolume) {
     DeviceTensor* level = &rec.tensor("corr0", pairs, 1, h8, w8);
     correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, *level);
     pyramid_[0] = level;
@@ -53,7 +53,7 @@ CorrBlock::CorrBlock(Recorder& rec, CorrMode mode, const DeviceTensor& fmap1,
 }
 
 void CorrBlock::lookup(const DeviceTensor& coords, const ChannelSlice& out) const {
-  if (mode_ == CorrMode::kVolume)
+  if (mode_ == CorrelationMode::kVolume)
     corr_lookup_volume(rec_.ctx, rec_.seq, pyramid_, coords, radius_, out);
   else
     corr_lookup_on_the_fly(rec_.ctx, rec_.seq, fmap1_, pyramid_, coords, radius_, out);

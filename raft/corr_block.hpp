@@ -7,11 +7,11 @@
 #include <cstdint>
 
 #include "raft/ops.hpp"
+#include "vkflow/types.hpp"
 
 namespace vkflow::raft {
 
-enum class CorrMode { kAuto, kVolume, kOnTheFly };
-const char* to_string(CorrMode mode);
+const char* to_string(CorrelationMode mode);
 
 struct Recorder;
 
@@ -23,7 +23,7 @@ class CorrBlock {
   // Records the pyramid of `levels` levels: kVolume correlates fmap1 with fmap2 and pools the
   // volume; kOnTheFly pools fmap2 only, and each lookup computes the dot products it samples
   // (memory linear in the pixel count instead of quadratic).
-  CorrBlock(Recorder& rec, CorrMode mode, const DeviceTensor& fmap1, const DeviceTensor& fmap2,
+  CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fmap1, const DeviceTensor& fmap2,
             int levels, int radius);
 
   // Records the correlation features at `coords` (1×2×H×W) into `out`: every level sampled on
@@ -32,7 +32,7 @@ class CorrBlock {
 
  private:
   Recorder& rec_;
-  CorrMode mode_;
+  CorrelationMode mode_;
   const DeviceTensor& fmap1_;
   std::array<const DeviceTensor*, 4> pyramid_{};
   int radius_;

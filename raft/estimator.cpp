@@ -10,12 +10,12 @@
 
 namespace vkflow::raft {
 
-Pad padding_for(int height, int width, PadMode mode) {
+Pad padding_for(int height, int width, PaddingMode mode) {
   const int pad_h = (8 - height % 8) % 8, pad_w = (8 - width % 8) % 8;
   Pad p;
   p.left = pad_w / 2;
   p.right = pad_w - p.left;
-  if (mode == PadMode::kKittiBottom) {
+  if (mode == PaddingMode::kKittiBottom) {
     p.top = 0;
     p.bottom = pad_h;
   } else {
@@ -28,8 +28,8 @@ Pad padding_for(int height, int width, PadMode mode) {
 Estimator::Estimator(std::shared_ptr<const Model> model) : model_(std::move(model)) {}
 Estimator::~Estimator() = default;
 
-CorrMode Estimator::resolve_corr_mode(int height, int width, CorrMode requested) const {
-  if (requested != CorrMode::kAuto) return requested;
+CorrelationMode Estimator::resolve_corr_mode(int height, int width, CorrelationMode requested) const {
+  if (requested != CorrelationMode::kAuto) return requested;
   const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
   const auto& info = model_->context().info();
   const uint64_t bytes = CorrBlock::volume_bytes(h8, w8);
@@ -38,15 +38,15 @@ CorrMode Estimator::resolve_corr_mode(int height, int width, CorrMode requested)
   const bool fits =
       bytes <= info.max_storage_buffer_range &&
       (info.device_local_heap_bytes == 0 || bytes * 4 / 3 <= info.device_local_heap_bytes / 4);
-  return fits ? CorrMode::kVolume : CorrMode::kOnTheFly;
+  return fits ? CorrelationMode::kVolume : CorrelationMode::kOnTheFly;
 }
 
-void Estimator::prepare(int height, int width, const EstimateOptions& options, CorrMode mode) {
+void Estimator::prepare(int height, int width, const EstimateOptions& options, CorrelationMode mode) {
   rt::Context& ctx = model_->context();
   const Pad pad = padding_for(height, width, options.pad);
   if (ws_ && ws_->height == height && ws_->width == width && ws_->mode == mode && ws_->pad == pad)
     return;
-  if (mode == CorrMode::kVolume) {
+  if (mode == CorrelationMode::kVolume) {
     const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
     const uint64_t bytes = CorrBlock::volume_bytes(h8, w8);
     const uint64_t limit = ctx.info().max_storage_buffer_range;
@@ -55,7 +55,8 @@ void Estimator::prepare(int height, int width, const EstimateOptions& options, C
            "a " + std::to_string(width) + "x" + std::to_string(height) +
                " input needs a correlation volume of " + std::to_string(bytes >> 20) +
                " MiB but the device binds at most " + std::to_string(limit >> 20) +
-               " MiB per buffer; use on-the-fly correlation (--corr onthefly)");
+               " MiB per buffer",
+           ErrorHint::kUseOnTheFlyCorrelation);
   }
   has_result_ = false;  // the old workspace's flow goes with it
   ws_ = Workspace::create(ctx, height, width, pad, mode);
@@ -65,7 +66,7 @@ void Estimator::prepare(int height, int width, const EstimateOptions& options, C
 // The forward pass between the host links' copies: in, the images (unless the device copies
 // them) and the start state; out, the flow the host reads (the 1/8 flow only when it is the
 // output: otherwise copy_flow_low reads it back on request).
-void Estimator::record(const RecordKey& key, CorrMode mode) {
+void Estimator::record(const RecordKey& key, CorrelationMode mode) {
   Workspace& ws = *ws_;
   rt::Sequence& seq = *ws.sequence;
   Recorder rec{model_->context(), seq, ws};
@@ -104,11 +105,7 @@ void Estimator::validate(const Image& image1, const Image& image2,
     } else {
       if (im->buffer == VK_NULL_HANDLE) fail(ErrorCode::kInvalidArgument, "image buffer is null");
     }
-    if (im->width < kMinInputSide || im->height < kMinInputSide)
-      fail(ErrorCode::kInvalidArgument,
-           "image is " + std::to_string(im->width) + "x" + std::to_string(im->height) +
-               "; RAFT needs at least " + std::to_string(kMinInputSide) + "x" +
-               std::to_string(kMinInputSide) + " (smaller inputs make a 1-pixel pyramid level)");
+    unwrap(check_image_size(im->width, im->height));
     if (im->row_stride != 0 && im->row_stride < size_t(im->width) * 3)
       fail(ErrorCode::kInvalidArgument, "image row stride is smaller than width * 3");
   }
@@ -148,7 +145,7 @@ void Estimator::check_target(const EstimateOptions& options, int height, int wid
 
 void Estimator::begin_frame(int height, int width, const EstimateOptions& options,
                             const RecordKey& key) {
-  const CorrMode mode = resolve_corr_mode(height, width, options.corr);
+  const CorrelationMode mode = resolve_corr_mode(height, width, options.corr);
   prepare(height, width, options, mode);
   Workspace& ws = *ws_;
   const size_t plane8 = ws.plane8();

@@ -22,12 +22,11 @@ namespace vkflow::raft {
 
 struct Workspace;
 
-enum class PadMode { kCentered, kKittiBottom };
 
 struct EstimateOptions {
   int iterations = 12;
-  CorrMode corr = CorrMode::kAuto;
-  PadMode pad = PadMode::kCentered;
+  CorrelationMode corr = CorrelationMode::kAuto;
+  PaddingMode pad = PaddingMode::kCentered;
   bool full_resolution = true;  // false: skip the upsampling, return the 1/8 flow only
   // Warm start: the low-resolution flow (interleaved u, v on the padded 1/8 grid), or empty.
   std::span<const float> flow_init;
@@ -69,16 +68,13 @@ struct FlowResult {
   std::vector<float> flow;    // interleaved u, v, height × width (empty if !full_resolution)
   int low_width = 0, low_height = 0;
   std::vector<float> flow_low;  // interleaved u, v on the padded 1/8 grid
-  CorrMode corr_used = CorrMode::kVolume;
+  CorrelationMode corr_used = CorrelationMode::kVolume;
   std::vector<rt::StageTiming> timings;  // GPU milliseconds per stage
 };
 
 // Padding to a multiple of 8 by edge replication: centred (extra row/column at the
 // bottom/right) or, for KITTI, all rows at the bottom.
-Pad padding_for(int height, int width, PadMode mode);
-
-// Smallest input RAFT accepts: smaller images make a 1-pixel pyramid level.
-constexpr int kMinInputSide = 128;
+Pad padding_for(int height, int width, PaddingMode mode);
 
 class Estimator {
  public:
@@ -112,10 +108,10 @@ class Estimator {
   // Allocations made by this estimator (buffers and device memory blocks), and recordings.
   const rt::AllocationCounts& allocation_counts() const { return counts_; }
   uint64_t recordings() const { return recordings_; }
-  CorrMode last_corr_mode() const { return last_mode_; }
+  CorrelationMode last_corr_mode() const { return last_mode_; }
 
   // Which correlation mode `auto` picks for an input size on this device.
-  CorrMode resolve_corr_mode(int height, int width, CorrMode requested) const;
+  CorrelationMode resolve_corr_mode(int height, int width, CorrelationMode requested) const;
   const Model& model() const { return *model_; }
 
  private:
@@ -131,8 +127,8 @@ class Estimator {
   void validate(const Image& image1, const Image& image2, const EstimateOptions& options) const;
   // Sizes the workspace and records the sequence when needed; fills the warm-start state.
   void begin_frame(int height, int width, const EstimateOptions& options, const RecordKey& key);
-  void prepare(int height, int width, const EstimateOptions& options, CorrMode mode);
-  void record(const RecordKey& key, CorrMode mode);
+  void prepare(int height, int width, const EstimateOptions& options, CorrelationMode mode);
+  void record(const RecordKey& key, CorrelationMode mode);
   rt::CopyBatch& copies();
   void write_host_images(const HostImage& image1, const HostImage& image2);
   void copy_device_images(const DeviceImageSource& image1, const DeviceImageSource& image2);
@@ -153,7 +149,7 @@ class Estimator {
   std::unique_ptr<rt::CopyBatch> copies_;
   rt::AllocationCounts counts_;
   uint64_t recordings_ = 0;
-  CorrMode last_mode_ = CorrMode::kVolume;
+  CorrelationMode last_mode_ = CorrelationMode::kVolume;
   bool has_result_ = false;
 };
 

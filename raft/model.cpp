@@ -74,8 +74,8 @@ class Builder {
 
 }  // namespace
 
-ModelConfig ModelConfig::for_arch(Arch arch) {
-  const Architecture& a = architecture(arch);
+ModelConfig ModelConfig::for_arch(Architecture arch) {
+  const ArchitectureSpec& a = architecture(arch);
   ModelConfig c;
   c.arch = arch;
   c.hidden_dim = a.hidden_dim;
@@ -91,7 +91,7 @@ Result<std::shared_ptr<const Model>> Model::create(std::shared_ptr<rt::Context> 
                                                    const Weights& weights) {
   return capture([&]() -> std::shared_ptr<const Model> {
     if (!context) fail(ErrorCode::kInvalidArgument, "Model::create: no context");
-    const Architecture& a = architecture(weights.arch);
+    const ArchitectureSpec& a = architecture(weights.arch);
     std::shared_ptr<Model> m(new Model());
     m->context_ = context;
     m->config_ = ModelConfig::for_arch(weights.arch);

@@ -13,12 +13,12 @@ namespace vkflow::raft {
 
 // The global dimensions of the loaded architecture (raft/architecture.hpp).
 struct ModelConfig {
-  Arch arch = Arch::kSmall;
+  Architecture arch = Architecture::kSmall;
   int hidden_dim = 0, context_dim = 0;
   int corr_levels = 0, corr_radius = 0;
   int feature_dim = 0;
   bool convex_upsampling = false;  // learned mask, or bilinear ×8
-  static ModelConfig for_arch(Arch arch);
+  static ModelConfig for_arch(Architecture arch);
   int corr_channels() const { return corr_levels * (2 * corr_radius + 1) * (2 * corr_radius + 1); }
   // Motion features including the 2 raw flow channels.
   int motion_dim() const { return architecture(arch).motion_dim; }

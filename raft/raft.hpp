@@ -13,7 +13,7 @@ namespace vkflow::raft {
 
 struct ForwardSettings {
   int iterations = 12;
-  CorrMode corr = CorrMode::kVolume;  // resolved: kVolume or kOnTheFly
+  CorrelationMode corr = CorrelationMode::kVolume;  // resolved: kVolume or kOnTheFly
   bool upsample = true;               // false: stop at the 1/8 flow
   std::array<bool, 2> bgr{};          // swap the channels of image 1 / 2 while normalising
 };

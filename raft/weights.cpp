@@ -9,11 +9,11 @@
 namespace vkflow::raft {
 namespace {
 
-std::string model_name(Arch arch) {
+std::string model_name(Architecture arch) {
   return std::string("RAFT-") + to_string(arch);
 }
 
-Arch arch_from_file(const st::File& file) {
+Architecture arch_from_file(const st::File& file) {
   if (auto it = file.metadata.find("arch"); it != file.metadata.end()) {
     if (auto arch = arch_from_string(it->second)) return *arch;
     fail(ErrorCode::kFormat,
@@ -23,7 +23,7 @@ Arch arch_from_file(const st::File& file) {
   const std::string stem = "feature_encoder.convnormrelu.0.weight";
   const st::Tensor* tensor = file.find(stem);
   if (tensor && !tensor->shape.empty())
-    for (Arch arch : all_archs())
+    for (Architecture arch : all_archs())
       if (tensor->shape[0] == architecture(arch).feature_encoder.stem.out_c) return arch;
   fail(ErrorCode::kFormat, "cannot detect the RAFT architecture: no __metadata__ \"arch\" and " +
                                stem + (tensor ? " has an unknown shape" : " is missing"));
@@ -37,11 +37,11 @@ std::vector<float> read_floats(const st::File& file, const std::string& name) {
   return unwrap(st::to_float32(tensor, name));
 }
 
-Weights build(const st::File& file, std::optional<Arch> expected_arch) {
+Weights build(const st::File& file, std::optional<Architecture> expected_arch) {
   if (auto it = file.metadata.find("format");
       it != file.metadata.end() && it->second != "vkflow-raft")
     fail(ErrorCode::kFormat, "__metadata__ format is '" + it->second + "', not 'vkflow-raft'");
-  const Arch arch = arch_from_file(file);
+  const Architecture arch = arch_from_file(file);
   if (expected_arch && *expected_arch != arch)
     fail(ErrorCode::kInvalidArgument, "weights are " + model_name(arch) + " but " +
                                           model_name(*expected_arch) + " was requested");
@@ -98,7 +98,7 @@ size_t Weights::parameter_count() const {
   return count;
 }
 
-std::map<std::string, std::vector<int64_t>> expected_tensors(Arch arch) {
+std::map<std::string, std::vector<int64_t>> expected_tensors(Architecture arch) {
   std::map<std::string, std::vector<int64_t>> expected;
   for (const auto& conv : expected_convs(arch)) {
     expected[conv.name + ".weight"] = {conv.out_c, conv.in_c, conv.kh, conv.kw};
@@ -133,13 +133,13 @@ Status fold_batch_norm(ConvLayer& conv, std::span<const float> gamma, std::span<
   return {};
 }
 
-Result<Weights> load_weights(std::span<const uint8_t> bytes, std::optional<Arch> expected) {
+Result<Weights> load_weights(std::span<const uint8_t> bytes, std::optional<Architecture> expected) {
   auto file = st::read_safetensors(bytes);
   if (!file.ok()) return file.error();
   return capture([&] { return build(file.value(), expected); });
 }
 
-Result<Weights> load_weights(const std::filesystem::path& path, std::optional<Arch> expected) {
+Result<Weights> load_weights(const std::filesystem::path& path, std::optional<Architecture> expected) {
   auto file = st::read_safetensors(path);
   if (!file.ok()) return file.error();
   auto weights = capture([&] { return build(file.value(), expected); });

@@ -28,7 +28,7 @@ struct ConvLayer {
 };
 
 struct Weights {
-  Arch arch = Arch::kSmall;
+  Architecture arch = Architecture::kSmall;
   std::map<std::string, std::string> metadata;
   // Key: the conv module's name, e.g. "feature_encoder.convnormrelu.0",
   // "update_block.recurrent_block.convgru1.convz", "mask_predictor.conv". BN folded in.
@@ -41,8 +41,8 @@ struct Weights {
 // Errors: whatever st::read_safetensors reports (kIo, kFormat, kUnsupported); kFormat for a
 // missing, unknown, misshapen or non-float tensor or an unknown arch; kInvalidArgument when the
 // file's arch differs from `expected`.
-Result<Weights> load_weights(const std::filesystem::path& file, std::optional<Arch> expected = {});
-Result<Weights> load_weights(std::span<const uint8_t> bytes, std::optional<Arch> expected = {});
+Result<Weights> load_weights(const std::filesystem::path& file, std::optional<Architecture> expected = {});
+Result<Weights> load_weights(std::span<const uint8_t> bytes, std::optional<Architecture> expected = {});
 
 // Folds eval-mode batch norm into the preceding conv: scale = gamma / sqrt(var + eps),
 // weight *= scale (per output channel), bias = (bias - mean) * scale + beta.
@@ -51,6 +51,6 @@ Status fold_batch_norm(ConvLayer& conv, std::span<const float> gamma, std::span<
                        std::span<const float> mean, std::span<const float> var, float eps = 1e-5f);
 
 // Every tensor a weight file of `arch` must hold (and the only ones it may), with its shape.
-std::map<std::string, std::vector<int64_t>> expected_tensors(Arch arch);
+std::map<std::string, std::vector<int64_t>> expected_tensors(Architecture arch);
 
 }  // namespace vkflow::raft

@@ -27,7 +27,7 @@ void HostLink::read_back(rt::CopyBatch& batch) const {
 }
 
 std::unique_ptr<Workspace> Workspace::create(rt::Context& ctx, int height, int width, Pad pad,
-                                             CorrMode mode) {
+                                             CorrelationMode mode) {
   auto ws = std::make_unique<Workspace>();
   ws->height = height;
   ws->width = width;

@@ -34,7 +34,7 @@ struct Workspace {
   int height = 0, width = 0;  // input size
   Pad pad;
   int padded_h = 0, padded_w = 0, h8 = 0, w8 = 0;
-  CorrMode mode = CorrMode::kVolume;
+  CorrelationMode mode = CorrelationMode::kVolume;
 
   // Raw 8-bit images (rows tightly packed, padded to a whole number of 32-bit words).
   HostLink image_bytes[2];
@@ -47,7 +47,7 @@ struct Workspace {
   std::unique_ptr<rt::Sequence> sequence;
 
   static std::unique_ptr<Workspace> create(rt::Context& ctx, int height, int width, Pad pad,
-                                           CorrMode mode);
+                                           CorrelationMode mode);
   size_t plane8() const { return size_t(h8) * w8; }
   // The tensor called `name`, made (or remade, if its shape changed) on first use, so a
   // re-recording with other options reuses every buffer it can.

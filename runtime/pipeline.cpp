@@ -6,10 +6,17 @@ namespace vkflow::rt {
 namespace {
 
 std::string cache_key(const PipelineDesc& d) {
-  std::string key = d.shader + "|" + std::to_string(d.texel_bindings) + "|" +
-                    std::to_string(d.workgroup[0]) + "," + std::to_string(d.workgroup[1]) + "," +
-                    std::to_string(d.workgroup[2]);
-  for (uint32_t c : d.constants) key += "," + std::to_string(c);
+  // Appended piece by piece: g++ 12 warns (-Wrestrict, a false positive) on `"," + to_string`.
+  std::string key = d.shader;
+  auto field = [&key](char separator, uint32_t value) {
+    key += separator;
+    key += std::to_string(value);
+  };
+  field('|', d.texel_bindings);
+  field('|', d.workgroup[0]);
+  field(',', d.workgroup[1]);
+  field(',', d.workgroup[2]);
+  for (uint32_t c : d.constants) field(',', c);
   return key;
 }
 

@@ -52,7 +52,7 @@ TEST_P(ApiGolden, MatchesTorchvision) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Models, ApiGolden, ::testing::Values("raft_small", "raft_large"),
-                         [](const auto& info) { return std::string(info.param); });
+                         [](const auto& param_info) { return std::string(param_info.param); });
 
 std::vector<uint8_t> file_bytes(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);

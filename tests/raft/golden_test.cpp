@@ -30,7 +30,7 @@ std::vector<float> tensor_f32(const st::File& f, const std::string& name) {
 struct Case {
   std::string model;  // raft_large / raft_small
   int height, width;
-  CorrMode corr;
+  CorrelationMode corr;
 };
 
 std::string case_name(const ::testing::TestParamInfo<Case>& info) {
@@ -111,7 +111,7 @@ std::vector<Case> cases() {
   std::vector<Case> out;
   for (const char* m : {"raft_small", "raft_large"})
     for (auto [h, w] : {std::pair{128, 160}, std::pair{136, 200}, std::pair{130, 197}})
-      for (CorrMode mode : {CorrMode::kVolume, CorrMode::kOnTheFly}) out.push_back({m, h, w, mode});
+      for (CorrelationMode mode : {CorrelationMode::kVolume, CorrelationMode::kOnTheFly}) out.push_back({m, h, w, mode});
   return out;
 }
 

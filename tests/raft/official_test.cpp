@@ -54,7 +54,7 @@ class OfficialTest : public testing::VulkanTest {
     VulkanTest::SetUpTestSuite();
     const fs::path w = official_dir() / "raft-small.safetensors";
     if (!fs::exists(w)) return;
-    auto weights = load_weights(w, Arch::kSmall);
+    auto weights = load_weights(w, Architecture::kSmall);
     ASSERT_TRUE(weights.ok()) << weights.error().message;
     auto model = Model::create(context_, *weights);
     ASSERT_TRUE(model.ok()) << model.error().message;
@@ -73,7 +73,7 @@ class OfficialTest : public testing::VulkanTest {
     if (!a.ok() || !b.ok()) return {};
     EstimateOptions opts;
     opts.iterations = p.iterations;
-    opts.pad = p.kitti ? PadMode::kKittiBottom : PadMode::kCentered;
+    opts.pad = p.kitti ? PaddingMode::kKittiBottom : PaddingMode::kCentered;
     auto r = estimator_->estimate({a->rgb.data(), a->width, a->height, 0, false},
                                   {b->rgb.data(), b->width, b->height, 0, false}, opts);
     EXPECT_TRUE(r.ok()) << r.error().message;

@@ -48,7 +48,7 @@ st::Tensor f32(std::vector<int64_t> shape, uint32_t seed) {
 
 // Every tensor of the arch's table (each bias the table gives a conv included) with random
 // values; batch norms get plausible stats.
-std::map<std::string, st::Tensor> synthetic_tensors(Arch arch, uint32_t seed = 1) {
+std::map<std::string, st::Tensor> synthetic_tensors(Architecture arch, uint32_t seed = 1) {
   std::map<std::string, st::Tensor> tensors;
   for (const auto& conv : expected_convs(arch)) {
     const size_t out = static_cast<size_t>(conv.out_c);
@@ -66,13 +66,13 @@ std::map<std::string, st::Tensor> synthetic_tensors(Arch arch, uint32_t seed = 1
   return tensors;
 }
 
-std::map<std::string, std::string> metadata_for(Arch arch) {
+std::map<std::string, std::string> metadata_for(Architecture arch) {
   return {{"format", "vkflow-raft"}, {"arch", to_string(arch)}, {"source", "test"}};
 }
 
 Result<Weights> load(const std::map<std::string, st::Tensor>& tensors,
                      const std::map<std::string, std::string>& metadata,
-                     std::optional<Arch> expected = {}) {
+                     std::optional<Architecture> expected = {}) {
   const auto bytes = st::serialize_safetensors(tensors, metadata);
   return load_weights(std::span<const uint8_t>(bytes), expected);
 }
@@ -301,7 +301,7 @@ TEST(SafetensorsRejects, NonFloatConversion) {
 // The architecture table's parameter totals must equal the published counts (conv weights +
 // biases + batch-norm affine), which pins every shape.
 TEST(WeightSchema, ParameterCountsMatchRaft) {
-  auto count = [](Arch arch) {
+  auto count = [](Architecture arch) {
     size_t total = 0;
     for (const auto& conv : expected_convs(arch)) {
       total += static_cast<size_t>(conv.out_c) * conv.in_c * conv.kh * conv.kw;
@@ -310,19 +310,19 @@ TEST(WeightSchema, ParameterCountsMatchRaft) {
     }
     return total;
   };
-  EXPECT_EQ(count(Arch::kLarge), 5'257'536u);
-  EXPECT_EQ(count(Arch::kSmall), 990'162u);
+  EXPECT_EQ(count(Architecture::kLarge), 5'257'536u);
+  EXPECT_EQ(count(Architecture::kSmall), 990'162u);
 }
 
 // --- loading -----------------------------------------------------------------------------
 
 TEST(LoadWeights, LoadsEveryConvWithItsValues) {
-  const auto tensors = synthetic_tensors(Arch::kSmall);
-  auto weights = load(tensors, metadata_for(Arch::kSmall), Arch::kSmall);
+  const auto tensors = synthetic_tensors(Architecture::kSmall);
+  auto weights = load(tensors, metadata_for(Architecture::kSmall), Architecture::kSmall);
   ASSERT_TRUE(weights.ok()) << weights.error().message;
-  EXPECT_EQ(weights->arch, Arch::kSmall);
+  EXPECT_EQ(weights->arch, Architecture::kSmall);
   EXPECT_EQ(weights->metadata.at("source"), "test");
-  EXPECT_EQ(weights->convs.size(), expected_convs(Arch::kSmall).size());
+  EXPECT_EQ(weights->convs.size(), expected_convs(Architecture::kSmall).size());
   EXPECT_EQ(weights->parameter_count(), 990'162u);
   const ConvLayer* gate = weights->find("update_block.recurrent_block.convgru1.convz");
   ASSERT_NE(gate, nullptr);
@@ -336,12 +336,12 @@ TEST(LoadWeights, LoadsEveryConvWithItsValues) {
 }
 
 TEST(LoadWeights, FoldsBatchNormIntoTheLargeContextEncoder) {
-  const auto tensors = synthetic_tensors(Arch::kLarge);
-  auto weights = load(tensors, metadata_for(Arch::kLarge), Arch::kLarge);
+  const auto tensors = synthetic_tensors(Architecture::kLarge);
+  auto weights = load(tensors, metadata_for(Architecture::kLarge), Architecture::kLarge);
   ASSERT_TRUE(weights.ok()) << weights.error().message;
   // Folded parameters: the 5,257,536 minus gamma and beta of every batch norm.
   size_t norm_channels = 0;
-  for (const auto& conv : expected_convs(Arch::kLarge))
+  for (const auto& conv : expected_convs(Architecture::kLarge))
     if (conv.norm == Norm::kBatch) norm_channels += static_cast<size_t>(conv.out_c);
   EXPECT_EQ(weights->parameter_count(), 5'257'536u - 2 * norm_channels);
   EXPECT_EQ(weights->find("context_encoder.convnormrelu.1"), nullptr);  // no separate norm
@@ -370,11 +370,11 @@ TEST(LoadWeights, FoldsBatchNormIntoTheLargeContextEncoder) {
 }
 
 TEST(LoadWeights, ConvertsF16ToF32) {
-  auto tensors = synthetic_tensors(Arch::kSmall);
+  auto tensors = synthetic_tensors(Architecture::kSmall);
   const std::string name = "update_block.flow_head.conv2.weight";
   const auto original = floats_of(tensors.at(name));
   tensors[name] = st::make_f16(tensors.at(name).shape, original).value();
-  auto weights = load(tensors, metadata_for(Arch::kSmall));
+  auto weights = load(tensors, metadata_for(Architecture::kSmall));
   ASSERT_TRUE(weights.ok()) << weights.error().message;
   const auto& loaded = weights->find("update_block.flow_head.conv2")->weight;
   ASSERT_EQ(loaded.size(), original.size());
@@ -386,7 +386,7 @@ TEST(LoadWeights, ConvertsF16ToF32) {
 }
 
 TEST(LoadWeights, DetectsTheArchWithoutMetadata) {
-  for (Arch arch : {Arch::kLarge, Arch::kSmall}) {
+  for (Architecture arch : {Architecture::kLarge, Architecture::kSmall}) {
     auto weights = load(synthetic_tensors(arch), {});
     ASSERT_TRUE(weights.ok()) << weights.error().message;
     EXPECT_EQ(weights->arch, arch);
@@ -394,14 +394,14 @@ TEST(LoadWeights, DetectsTheArchWithoutMetadata) {
 }
 
 TEST(LoadWeightsRejects, MissingTensor) {
-  auto tensors = synthetic_tensors(Arch::kLarge);
+  auto tensors = synthetic_tensors(Architecture::kLarge);
   tensors.erase("context_encoder.layer2.0.downsample.1.running_var");
-  expect_error(load(tensors, metadata_for(Arch::kLarge)), ErrorCode::kFormat,
+  expect_error(load(tensors, metadata_for(Architecture::kLarge)), ErrorCode::kFormat,
                {"missing tensor 'context_encoder.layer2.0.downsample.1.running_var'"});
 }
 
 // One test per kind of tensor: without it, the file is refused with a message naming it.
-void expect_refused_without(Arch arch, const std::string& name) {
+void expect_refused_without(Architecture arch, const std::string& name) {
   auto tensors = synthetic_tensors(arch);
   ASSERT_EQ(tensors.erase(name), 1u) << name << " is not a tensor of RAFT-" << to_string(arch);
   expect_error(load(tensors, metadata_for(arch)), ErrorCode::kFormat,
@@ -409,12 +409,12 @@ void expect_refused_without(Arch arch, const std::string& name) {
 }
 
 TEST(LoadWeightsRejects, MissingConvWeight) {
-  expect_refused_without(Arch::kSmall, "feature_encoder.layer2.0.convnormrelu2.0.weight");
-  expect_refused_without(Arch::kLarge, "context_encoder.layer1.1.convnormrelu1.0.weight");
+  expect_refused_without(Architecture::kSmall, "feature_encoder.layer2.0.convnormrelu2.0.weight");
+  expect_refused_without(Architecture::kLarge, "context_encoder.layer1.1.convnormrelu1.0.weight");
 }
 
 TEST(LoadWeightsRejects, MissingConvBias) {
-  for (Arch arch : all_archs()) {
+  for (Architecture arch : all_archs()) {
     expect_refused_without(arch, "context_encoder.conv.bias");
     expect_refused_without(arch, "update_block.flow_head.conv1.bias");
     expect_refused_without(arch, "feature_encoder.layer3.0.downsample.0.bias");
@@ -422,92 +422,92 @@ TEST(LoadWeightsRejects, MissingConvBias) {
 }
 
 TEST(LoadWeightsRejects, MissingBatchNormWeight) {
-  expect_refused_without(Arch::kLarge, "context_encoder.convnormrelu.1.weight");
+  expect_refused_without(Architecture::kLarge, "context_encoder.convnormrelu.1.weight");
 }
 
 TEST(LoadWeightsRejects, MissingBatchNormBias) {
-  expect_refused_without(Arch::kLarge, "context_encoder.layer1.0.convnormrelu2.1.bias");
+  expect_refused_without(Architecture::kLarge, "context_encoder.layer1.0.convnormrelu2.1.bias");
 }
 
 TEST(LoadWeightsRejects, MissingBatchNormRunningMean) {
-  expect_refused_without(Arch::kLarge, "context_encoder.layer3.1.convnormrelu1.1.running_mean");
+  expect_refused_without(Architecture::kLarge, "context_encoder.layer3.1.convnormrelu1.1.running_mean");
 }
 
 TEST(LoadWeightsRejects, MissingBatchNormRunningVar) {
-  expect_refused_without(Arch::kLarge, "context_encoder.layer3.0.downsample.1.running_var");
+  expect_refused_without(Architecture::kLarge, "context_encoder.layer3.0.downsample.1.running_var");
 }
 
 TEST(LoadWeightsRejects, MissingGruGate) {
-  expect_refused_without(Arch::kLarge, "update_block.recurrent_block.convgru2.convr.weight");
-  expect_refused_without(Arch::kLarge, "update_block.recurrent_block.convgru1.convz.bias");
-  expect_refused_without(Arch::kSmall, "update_block.recurrent_block.convgru1.convq.bias");
+  expect_refused_without(Architecture::kLarge, "update_block.recurrent_block.convgru2.convr.weight");
+  expect_refused_without(Architecture::kLarge, "update_block.recurrent_block.convgru1.convz.bias");
+  expect_refused_without(Architecture::kSmall, "update_block.recurrent_block.convgru1.convq.bias");
 }
 
 TEST(LoadWeightsRejects, MissingMaskPredictor) {
-  expect_refused_without(Arch::kLarge, "mask_predictor.conv.weight");
-  expect_refused_without(Arch::kLarge, "mask_predictor.conv.bias");
-  expect_refused_without(Arch::kLarge, "mask_predictor.convrelu.0.bias");
+  expect_refused_without(Architecture::kLarge, "mask_predictor.conv.weight");
+  expect_refused_without(Architecture::kLarge, "mask_predictor.conv.bias");
+  expect_refused_without(Architecture::kLarge, "mask_predictor.convrelu.0.bias");
 }
 
 // Every tensor of RAFT-small, one at a time (RAFT-large's files are five times larger; its
 // kinds are covered above).
 TEST(LoadWeightsRejects, AnyMissingTensorOfRaftSmall) {
-  auto tensors = synthetic_tensors(Arch::kSmall);
-  const auto names = expected_tensors(Arch::kSmall);
+  auto tensors = synthetic_tensors(Architecture::kSmall);
+  const auto names = expected_tensors(Architecture::kSmall);
   ASSERT_EQ(names.size(), tensors.size());
   for (const auto& [name, shape] : names) {
     auto node = tensors.extract(name);
     ASSERT_FALSE(node.empty()) << name;
-    expect_error(load(tensors, metadata_for(Arch::kSmall)), ErrorCode::kFormat,
+    expect_error(load(tensors, metadata_for(Architecture::kSmall)), ErrorCode::kFormat,
                  {"missing tensor '" + name + "'"});
     tensors.insert(std::move(node));
   }
 }
 
 TEST(LoadWeightsRejects, UnknownTensor) {
-  auto tensors = synthetic_tensors(Arch::kSmall);
+  auto tensors = synthetic_tensors(Architecture::kSmall);
   tensors["mask_predictor.conv.weight"] = f32({576, 256, 1, 1}, 9);  // large only
-  expect_error(load(tensors, metadata_for(Arch::kSmall)), ErrorCode::kFormat,
+  expect_error(load(tensors, metadata_for(Architecture::kSmall)), ErrorCode::kFormat,
                {"unknown tensor 'mask_predictor.conv.weight'", "RAFT-small"});
 }
 
 TEST(LoadWeightsRejects, WrongShape) {
-  auto tensors = synthetic_tensors(Arch::kSmall);
+  auto tensors = synthetic_tensors(Architecture::kSmall);
   tensors["update_block.motion_encoder.convcorr1.0.weight"] = f32({96, 324, 1, 1}, 9);
-  expect_error(load(tensors, metadata_for(Arch::kSmall)), ErrorCode::kFormat,
+  expect_error(load(tensors, metadata_for(Architecture::kSmall)), ErrorCode::kFormat,
                {"'update_block.motion_encoder.convcorr1.0.weight'", "[96, 324, 1, 1]",
                 "needs [96, 196, 1, 1]"});
 }
 
 TEST(LoadWeightsRejects, WrongArchForTheRequest) {
-  expect_error(load(synthetic_tensors(Arch::kSmall), metadata_for(Arch::kSmall), Arch::kLarge),
+  expect_error(load(synthetic_tensors(Architecture::kSmall), metadata_for(Architecture::kSmall), Architecture::kLarge),
                ErrorCode::kInvalidArgument,
                {"weights are RAFT-small but RAFT-large was requested"});
 }
 
 TEST(LoadWeightsRejects, MetadataArchContradictingTheTensors) {
   // Metadata says large, tensors are small: the schema check catches it.
-  expect_error(load(synthetic_tensors(Arch::kSmall), metadata_for(Arch::kLarge)),
+  expect_error(load(synthetic_tensors(Architecture::kSmall), metadata_for(Architecture::kLarge)),
                ErrorCode::kFormat, {"RAFT-large"});
 }
 
 TEST(LoadWeightsRejects, UnknownArchOrFormat) {
-  const auto tensors = synthetic_tensors(Arch::kSmall);
+  const auto tensors = synthetic_tensors(Architecture::kSmall);
   expect_error(load(tensors, {{"arch", "medium"}}), ErrorCode::kFormat, {"unknown arch 'medium'"});
   expect_error(load(tensors, {{"format", "other"}}), ErrorCode::kFormat, {"'other'"});
 }
 
 TEST(LoadWeightsRejects, NonFloatWeights) {
-  auto tensors = synthetic_tensors(Arch::kSmall);
+  auto tensors = synthetic_tensors(Architecture::kSmall);
   const std::vector<uint8_t> values(2 * 128 * 3 * 3, 1);
   tensors["update_block.flow_head.conv2.weight"] = st::make_u8({2, 128, 3, 3}, values).value();
-  expect_error(load(tensors, metadata_for(Arch::kSmall)), ErrorCode::kFormat,
+  expect_error(load(tensors, metadata_for(Architecture::kSmall)), ErrorCode::kFormat,
                {"'update_block.flow_head.conv2.weight'", "dtype U8"});
 }
 
 TEST(LoadWeightsRejects, WhateverTheReaderRejects) {
   auto bytes =
-      st::serialize_safetensors(synthetic_tensors(Arch::kSmall), metadata_for(Arch::kSmall));
+      st::serialize_safetensors(synthetic_tensors(Architecture::kSmall), metadata_for(Architecture::kSmall));
   bytes.resize(bytes.size() / 2);
   expect_error(load_weights(std::span<const uint8_t>(bytes)), ErrorCode::kFormat, {"truncated"});
   expect_error(load_weights(scratch_dir() / "absent.safetensors"), ErrorCode::kIo, {"cannot open"});
@@ -566,7 +566,7 @@ TEST(ConvertedWeights, OfficialRaftSmallCheckpoint) {
   const auto input = vkflow::testing::shared_dir() / "weights/raft-small.pth";
   ASSERT_EQ(run_converter("-m weights.convert '" + input.string() + "' '" + output.string() + "'"),
             0);
-  auto weights = load_weights(output, Arch::kSmall);
+  auto weights = load_weights(output, Architecture::kSmall);
   ASSERT_TRUE(weights.ok()) << weights.error().message;
   EXPECT_EQ(weights->parameter_count(), 990'162u);
   EXPECT_EQ(weights->metadata.at("format"), "vkflow-raft");
@@ -584,9 +584,9 @@ TEST(ConvertedWeights, TorchvisionRaftLarge) {
       "torch.manual_seed(0); convert(of.raft_large().state_dict(), '" +
       output.string() + "', 'torchvision raft_large')";
   ASSERT_EQ(run_converter("-c \"" + script + "\""), 0);
-  auto weights = load_weights(output, Arch::kLarge);
+  auto weights = load_weights(output, Architecture::kLarge);
   ASSERT_TRUE(weights.ok()) << weights.error().message;
-  EXPECT_EQ(weights->convs.size(), expected_convs(Arch::kLarge).size());
+  EXPECT_EQ(weights->convs.size(), expected_convs(Architecture::kLarge).size());
   std::filesystem::remove_all(dir);
 }
 
@@ -627,7 +627,7 @@ with open(sys.argv[1], "w") as f:
   ASSERT_EQ(run_converter(script.string() + " " + described.string()), 0);
   const auto torchvision = nlohmann::json::parse(std::ifstream(described));
 
-  for (Arch arch : all_archs()) {
+  for (Architecture arch : all_archs()) {
     SCOPED_TRACE(to_string(arch));
     const auto& reference = torchvision.at(to_string(arch));
     const auto& convs = reference.at("convs");

@@ -38,7 +38,7 @@ REPO = Path(__file__).resolve().parents[2]
 SHARED = Path(os.environ.get("VKFLOW_SHARED", REPO.parent / "shared"))
 CHECKPOINT = SHARED / "weights" / "raft-small.pth"
 FISHEYE = SHARED / "data" / "fisheye"
-VKFLOW = Path(os.environ.get("VKFLOW_BIN", REPO / "build" / "host" / "vkflow"))
+VKFLOW = Path(os.environ.get("VKFLOW_BIN", REPO / "build" / "cli" / "vkflow"))
 
 TRAIN_CAMERAS = [
     str(FISHEYE / "synwoodscape" / f"{c}.json") for c in ("FV", "MVL", "MVR", "RV")

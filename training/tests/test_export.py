@@ -14,7 +14,7 @@ from .conftest import REPO, in_ci, require_shared
 
 
 def vkflow_binary() -> Path:
-    path = Path(os.environ.get("VKFLOW_BIN", REPO / "build" / "host" / "vkflow"))
+    path = Path(os.environ.get("VKFLOW_BIN", REPO / "build" / "cli" / "vkflow"))
     if not path.exists():
         message = f"the vkflow binary {path} is not built"
         if in_ci():
