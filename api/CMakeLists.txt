@@ -33,7 +33,7 @@ foreach(lib vkflow_shared vkflow_static)
                                            $<BUILD_INTERFACE:${vkflow_generated_include}>
                                            $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_compile_features(${lib} INTERFACE cxx_std_20)
-  target_link_libraries(${lib} PUBLIC Vulkan::Vulkan PRIVATE Threads::Threads)
+  target_link_libraries(${lib} PUBLIC Vulkan::Vulkan PRIVATE Threads::Threads ${CMAKE_DL_LIBS})
   set_target_properties(${lib} PROPERTIES OUTPUT_NAME vkflow)
 endforeach()
 set_target_properties(vkflow_shared PROPERTIES EXPORT_NAME vkflow)

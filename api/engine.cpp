@@ -1,5 +1,7 @@
 // The C++ API over the RAFT estimator: Engine holds the context and the device model, Session
 // one estimator with its warm-start state. Every entry point converts exceptions to values.
+#include <dlfcn.h>
+
 #include <algorithm>
 #include <cstdlib>
 #include <map>
@@ -87,8 +89,7 @@ struct Engine::Impl {
       impl->context = unwrap(external ? rt::Context::create(*external, context_options(options))
                                       : rt::Context::create(context_options(options)));
       impl->model = unwrap(raft::Model::create(impl->context, weights));
-      impl->architecture =
-          weights.arch;
+      impl->architecture = weights.arch;
       impl->device = describe(impl->context->info());
       impl->metadata = weights.metadata;
       return std::shared_ptr<Engine>(new Engine(std::move(impl)));
@@ -146,14 +147,30 @@ namespace {
 
 // Where a default model may lie besides $VKFLOW_WEIGHTS, in the order they are tried: the copy
 // installed with the library, then the source tree's (builds that were never installed).
+// The share/vkflow beside the binary this code was loaded from (libvkflow.so, or the program
+// that linked the static library), so a relocated install finds its own copy.
+std::optional<std::filesystem::path> weights_beside_this_binary() {
+  Dl_info info{};
+  if (dladdr(reinterpret_cast<void*>(&weights_beside_this_binary), &info) == 0 ||
+      info.dli_fname == nullptr)
+    return std::nullopt;
+  std::error_code ec;
+  const std::filesystem::path binary = std::filesystem::canonical(info.dli_fname, ec);
+  if (ec) return std::nullopt;
+  return binary.parent_path().parent_path() / "share" / "vkflow" / "default.safetensors";
+}
+
 std::vector<std::filesystem::path> default_weights_candidates() {
   std::vector<std::filesystem::path> candidates;
+  if (auto beside = weights_beside_this_binary()) candidates.push_back(std::move(*beside));
 #ifdef VKFLOW_DEFAULT_WEIGHTS
   candidates.emplace_back(VKFLOW_DEFAULT_WEIGHTS);
 #endif
 #ifdef VKFLOW_SOURCE_WEIGHTS
   candidates.emplace_back(VKFLOW_SOURCE_WEIGHTS);
 #endif
+  // The relocated and the configured copy are one file in an install that stayed put.
+  candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
   return candidates;
 }
 

@@ -165,10 +165,10 @@ Status run(const Args& a) {
   options.corr = a.corr;
 
   raft::Estimator estimator(*model);
-  const char* arch = raft::to_string(weights->arch);
+  const char* arch = to_string(weights->arch);
   std::printf("device: %s\n", ctx.info().describe().c_str());
   std::printf("model: RAFT-%s, %dx%d, %d iterations, corr requested %s, %d timed runs\n", arch,
-              a.width, a.height, a.iterations, raft::to_string(a.corr), a.repeats);
+              a.width, a.height, a.iterations, to_string(a.corr), a.repeats);
 
   using Clock = std::chrono::steady_clock;
   const auto warm_start = Clock::now();
@@ -225,7 +225,7 @@ Status run(const Args& a) {
   const double gpu = median(total_ms), wall = median(wall_ms);
   std::printf("mean per iteration:   %.2f ms GPU\n", iteration_mean);
   std::printf("total per frame:      %.1f ms GPU (median), %.1f ms wall (median)\n", gpu, wall);
-  std::printf("correlation mode:     %s\n", raft::to_string(used));
+  std::printf("correlation mode:     %s\n", to_string(used));
   std::printf(
       "device memory:        %.1f MiB reserved in %llu blocks, %.1f MiB peak live "
       "(weights %.1f MiB)\n",
@@ -244,7 +244,7 @@ Status run(const Args& a) {
   j["width"] = a.width;
   j["iterations"] = a.iterations;
   j["repeats"] = a.repeats;
-  j["corr"] = raft::to_string(used);
+  j["corr"] = to_string(used);
   j["stages_ms"] = stages_json;
   j["iteration_mean_ms"] = iteration_mean;
   j["gpu_ms"] = gpu;

@@ -47,7 +47,7 @@ std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
   } else {
     context = "cannot use weights " + request.weights.string();
     if (request.architecture)
-      context += std::string(" for --model ") + architecture_name(*request.architecture);
+      context += std::string(" for --model ") + to_string(*request.architecture);
   }
   fail(code, context + ": " + engine.error().message + advice_for(engine.error().hint),
        engine.error().hint);
@@ -84,35 +84,6 @@ io::FlowField to_flow_field(const Flow& flow) {
   io::FlowField field = io::make_flow_field(flow.width, flow.height);
   field.uv = flow.uv;
   return field;
-}
-
-const char* architecture_name(Architecture architecture) {
-  return architecture == Architecture::kLarge ? "large" : "small";
-}
-
-std::optional<Architecture> parse_architecture(const std::string& name) {
-  if (name == "large") return Architecture::kLarge;
-  if (name == "small") return Architecture::kSmall;
-  return std::nullopt;
-}
-
-const char* correlation_name(CorrelationMode mode) {
-  switch (mode) {
-    case CorrelationMode::kAuto:
-      return "auto";
-    case CorrelationMode::kVolume:
-      return "volume";
-    case CorrelationMode::kOnTheFly:
-      return "onthefly";
-  }
-  return "?";
-}
-
-std::optional<CorrelationMode> parse_correlation(const std::string& name) {
-  for (const auto mode :
-       {CorrelationMode::kAuto, CorrelationMode::kVolume, CorrelationMode::kOnTheFly})
-    if (name == correlation_name(mode)) return mode;
-  return std::nullopt;
 }
 
 Progress::Progress(size_t total, std::string items, std::string rate_unit)

@@ -48,11 +48,6 @@ void check_same_size(const io::Image& first, const std::string& first_name, cons
 ImageView view_of(const io::Image& image);
 io::FlowField to_flow_field(const Flow& flow);
 
-const char* architecture_name(Architecture architecture);  // "large" / "small"
-std::optional<Architecture> parse_architecture(const std::string& name);
-const char* correlation_name(CorrelationMode mode);  // "auto" / "volume" / "onthefly"
-std::optional<CorrelationMode> parse_correlation(const std::string& name);
-
 // Throws the Result's error with `context` in front of its message and the advice for its
 // hint after it.
 template <class T>

@@ -129,9 +129,9 @@ int run_flow(std::span<const std::string> arg_list) {
   }
 
   std::printf("%dx%d, RAFT-%s, %d iterations, %s correlation, on %s; max |flow| %.2f px\n",
-              flow.width, flow.height, architecture_name(engine->architecture()),
-              estimate.iterations, correlation_name(flow.correlation_used),
-              engine->device().name.c_str(), io::max_flow_radius(field));
+              flow.width, flow.height, to_string(engine->architecture()), estimate.iterations,
+              to_string(flow.correlation_used), engine->device().name.c_str(),
+              io::max_flow_radius(field));
   if (args.has("--timing")) print_timings(flow.timings, wall_ms);
   return kExitOk;
 }

@@ -205,7 +205,7 @@ int golden_record(std::span<const std::string> arg_list) {
       const std::string file = prefix + "_" + output + ".flo";
       unwrap_with(io::write_flo(dir / file, to_flow_field(flow)), "cannot write " + file);
       entry["outputs"][output] = file;
-      entry["correlation_used"] = correlation_name(flow.correlation_used);
+      entry["correlation_used"] = to_string(flow.correlation_used);
       std::printf("recorded %s %s (%dx%d)\n", c.name.c_str(), output.c_str(), flow.width,
                   flow.height);
     }
@@ -219,12 +219,12 @@ int golden_record(std::span<const std::string> arg_list) {
        engine->device().summary.empty() ? engine->device().name : engine->device().summary},
       {"weights",
        {{"file", kWeightsFile},
-        {"architecture", architecture_name(engine->architecture())},
+        {"architecture", to_string(engine->architecture())},
         {"bytes", weights.size()},
         {"fnv1a64", fnv1a64_hex(weights)}}},
       {"options",
        {{"iterations", estimate.iterations},
-        {"correlation", correlation_name(estimate.correlation)},
+        {"correlation", to_string(estimate.correlation)},
         {"padding", estimate.padding == PaddingMode::kKittiBottom ? "kitti" : "centered"}}},
       {"cases", manifest_cases},
   };

@@ -233,7 +233,7 @@ int run_video(std::span<const std::string> arg_list) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const SessionStats stats = session->stats();
   std::printf("%d pairs, %dx%d, RAFT-%s, %d iterations%s, %.2f frames/s\n", pairs, field.width,
-              field.height, architecture_name(engine->architecture()), estimate.iterations,
+              field.height, to_string(engine->architecture()), estimate.iterations,
               estimate.warm_start ? ", warm start" : "", pairs / seconds);
   // The steady-state check: everything is allocated during the first pair.
   std::printf(

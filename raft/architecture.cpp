@@ -214,16 +214,6 @@ const std::array<Architecture, 2>& all_archs() {
   return archs;
 }
 
-const char* to_string(Architecture arch) {
-  return arch == Architecture::kLarge ? "large" : "small";
-}
-
-std::optional<Architecture> arch_from_string(std::string_view name) {
-  for (Architecture arch : all_archs())
-    if (name == to_string(arch)) return arch;
-  return std::nullopt;
-}
-
 const ArchitectureSpec& architecture(Architecture arch) {
   // Built on first use and immutable afterwards (thread-safe static initialisation).
   static const ArchitectureSpec large = expand(large_table());

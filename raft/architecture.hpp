@@ -17,8 +17,6 @@
 namespace vkflow::raft {
 
 const std::array<Architecture, 2>& all_archs();
-const char* to_string(Architecture arch);  // "large" / "small", the spelling of __metadata__["arch"]
-std::optional<Architecture> arch_from_string(std::string_view name);
 
 enum class Norm { kNone, kInstance, kBatch };  // instance norm has no parameters in RAFT
 

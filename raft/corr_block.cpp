@@ -4,18 +4,6 @@
 
 namespace vkflow::raft {
 
-const char* to_string(CorrelationMode mode) {
-  switch (mode) {
-    case CorrelationMode::kAuto:
-      return "auto";
-    case CorrelationMode::kVolume:
-      return "volume";
-    case CorrelationMode::kOnTheFly:
-      return "onthefly";
-  }
-  return "?";
-}
-
 uint64_t CorrBlock::volume_bytes(int h8, int w8) {
   const uint64_t pixels = uint64_t(h8) * w8;
   return pixels * pixels * sizeof(float);

@@ -11,8 +11,6 @@
 
 namespace vkflow::raft {
 
-const char* to_string(CorrelationMode mode);
-
 struct Recorder;
 
 class CorrBlock {
@@ -23,8 +21,8 @@ class CorrBlock {
   // Records the pyramid of `levels` levels: kVolume correlates fmap1 with fmap2 and pools the
   // volume; kOnTheFly pools fmap2 only, and each lookup computes the dot products it samples
   // (memory linear in the pixel count instead of quadratic).
-  CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fmap1, const DeviceTensor& fmap2,
-            int levels, int radius);
+  CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fmap1,
+            const DeviceTensor& fmap2, int levels, int radius);
 
   // Records the correlation features at `coords` (1×2×H×W) into `out`: every level sampled on
   // a (2 radius + 1)² window, levels × (2 radius + 1)² channels.

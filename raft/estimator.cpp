@@ -28,7 +28,8 @@ Pad padding_for(int height, int width, PaddingMode mode) {
 Estimator::Estimator(std::shared_ptr<const Model> model) : model_(std::move(model)) {}
 Estimator::~Estimator() = default;
 
-CorrelationMode Estimator::resolve_corr_mode(int height, int width, CorrelationMode requested) const {
+CorrelationMode Estimator::resolve_corr_mode(int height, int width,
+                                             CorrelationMode requested) const {
   if (requested != CorrelationMode::kAuto) return requested;
   const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
   const auto& info = model_->context().info();
@@ -41,7 +42,8 @@ CorrelationMode Estimator::resolve_corr_mode(int height, int width, CorrelationM
   return fits ? CorrelationMode::kVolume : CorrelationMode::kOnTheFly;
 }
 
-void Estimator::prepare(int height, int width, const EstimateOptions& options, CorrelationMode mode) {
+void Estimator::prepare(int height, int width, const EstimateOptions& options,
+                        CorrelationMode mode) {
   rt::Context& ctx = model_->context();
   const Pad pad = padding_for(height, width, options.pad);
   if (ws_ && ws_->height == height && ws_->width == width && ws_->mode == mode && ws_->pad == pad)

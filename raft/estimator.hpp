@@ -22,7 +22,6 @@ namespace vkflow::raft {
 
 struct Workspace;
 
-
 struct EstimateOptions {
   int iterations = 12;
   CorrelationMode corr = CorrelationMode::kAuto;

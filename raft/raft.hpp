@@ -14,8 +14,8 @@ namespace vkflow::raft {
 struct ForwardSettings {
   int iterations = 12;
   CorrelationMode corr = CorrelationMode::kVolume;  // resolved: kVolume or kOnTheFly
-  bool upsample = true;               // false: stop at the 1/8 flow
-  std::array<bool, 2> bgr{};          // swap the channels of image 1 / 2 while normalising
+  bool upsample = true;                             // false: stop at the 1/8 flow
+  std::array<bool, 2> bgr{};  // swap the channels of image 1 / 2 while normalising
 };
 
 // Records the forward pass into rec.seq. Reads the workspace's image bytes and start state

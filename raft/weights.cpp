@@ -15,7 +15,7 @@ std::string model_name(Architecture arch) {
 
 Architecture arch_from_file(const st::File& file) {
   if (auto it = file.metadata.find("arch"); it != file.metadata.end()) {
-    if (auto arch = arch_from_string(it->second)) return *arch;
+    if (auto arch = parse_architecture(it->second)) return *arch;
     fail(ErrorCode::kFormat,
          "unknown arch '" + it->second + "' in __metadata__ (want large or small)");
   }
@@ -139,7 +139,8 @@ Result<Weights> load_weights(std::span<const uint8_t> bytes, std::optional<Archi
   return capture([&] { return build(file.value(), expected); });
 }
 
-Result<Weights> load_weights(const std::filesystem::path& path, std::optional<Architecture> expected) {
+Result<Weights> load_weights(const std::filesystem::path& path,
+                             std::optional<Architecture> expected) {
   auto file = st::read_safetensors(path);
   if (!file.ok()) return file.error();
   auto weights = capture([&] { return build(file.value(), expected); });

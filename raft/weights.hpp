@@ -41,8 +41,10 @@ struct Weights {
 // Errors: whatever st::read_safetensors reports (kIo, kFormat, kUnsupported); kFormat for a
 // missing, unknown, misshapen or non-float tensor or an unknown arch; kInvalidArgument when the
 // file's arch differs from `expected`.
-Result<Weights> load_weights(const std::filesystem::path& file, std::optional<Architecture> expected = {});
-Result<Weights> load_weights(std::span<const uint8_t> bytes, std::optional<Architecture> expected = {});
+Result<Weights> load_weights(const std::filesystem::path& file,
+                             std::optional<Architecture> expected = {});
+Result<Weights> load_weights(std::span<const uint8_t> bytes,
+                             std::optional<Architecture> expected = {});
 
 // Folds eval-mode batch norm into the preceding conv: scale = gamma / sqrt(var + eps),
 // weight *= scale (per output channel), bias = (bias - mean) * scale + beta.

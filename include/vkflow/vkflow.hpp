@@ -47,7 +47,6 @@ struct DeviceDescription {
 // Lists the Vulkan devices the loader reports.
 Result<std::vector<DeviceDescription>> list_devices();
 
-
 struct EngineOptions {
   // "" = automatic (discrete GPU first); a device index; or a UUID. VKFLOW_DEVICE overrides.
   std::string device;

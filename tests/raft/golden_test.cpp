@@ -111,7 +111,8 @@ std::vector<Case> cases() {
   std::vector<Case> out;
   for (const char* m : {"raft_small", "raft_large"})
     for (auto [h, w] : {std::pair{128, 160}, std::pair{136, 200}, std::pair{130, 197}})
-      for (CorrelationMode mode : {CorrelationMode::kVolume, CorrelationMode::kOnTheFly}) out.push_back({m, h, w, mode});
+      for (CorrelationMode mode : {CorrelationMode::kVolume, CorrelationMode::kOnTheFly})
+        out.push_back({m, h, w, mode});
   return out;
 }
 

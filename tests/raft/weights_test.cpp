@@ -430,7 +430,8 @@ TEST(LoadWeightsRejects, MissingBatchNormBias) {
 }
 
 TEST(LoadWeightsRejects, MissingBatchNormRunningMean) {
-  expect_refused_without(Architecture::kLarge, "context_encoder.layer3.1.convnormrelu1.1.running_mean");
+  expect_refused_without(Architecture::kLarge,
+                         "context_encoder.layer3.1.convnormrelu1.1.running_mean");
 }
 
 TEST(LoadWeightsRejects, MissingBatchNormRunningVar) {
@@ -438,7 +439,8 @@ TEST(LoadWeightsRejects, MissingBatchNormRunningVar) {
 }
 
 TEST(LoadWeightsRejects, MissingGruGate) {
-  expect_refused_without(Architecture::kLarge, "update_block.recurrent_block.convgru2.convr.weight");
+  expect_refused_without(Architecture::kLarge,
+                         "update_block.recurrent_block.convgru2.convr.weight");
   expect_refused_without(Architecture::kLarge, "update_block.recurrent_block.convgru1.convz.bias");
   expect_refused_without(Architecture::kSmall, "update_block.recurrent_block.convgru1.convq.bias");
 }
@@ -480,7 +482,8 @@ TEST(LoadWeightsRejects, WrongShape) {
 }
 
 TEST(LoadWeightsRejects, WrongArchForTheRequest) {
-  expect_error(load(synthetic_tensors(Architecture::kSmall), metadata_for(Architecture::kSmall), Architecture::kLarge),
+  expect_error(load(synthetic_tensors(Architecture::kSmall), metadata_for(Architecture::kSmall),
+                    Architecture::kLarge),
                ErrorCode::kInvalidArgument,
                {"weights are RAFT-small but RAFT-large was requested"});
 }
@@ -506,8 +509,8 @@ TEST(LoadWeightsRejects, NonFloatWeights) {
 }
 
 TEST(LoadWeightsRejects, WhateverTheReaderRejects) {
-  auto bytes =
-      st::serialize_safetensors(synthetic_tensors(Architecture::kSmall), metadata_for(Architecture::kSmall));
+  auto bytes = st::serialize_safetensors(synthetic_tensors(Architecture::kSmall),
+                                         metadata_for(Architecture::kSmall));
   bytes.resize(bytes.size() / 2);
   expect_error(load_weights(std::span<const uint8_t>(bytes)), ErrorCode::kFormat, {"truncated"});
   expect_error(load_weights(scratch_dir() / "absent.safetensors"), ErrorCode::kIo, {"cannot open"});
