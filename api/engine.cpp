@@ -8,6 +8,7 @@
 #include <system_error>
 #include <variant>
 
+#include "api/default_weights.hpp"
 #include "raft/estimator.hpp"
 #include "raft/model.hpp"
 #include "raft/warm_start.hpp"
@@ -176,19 +177,20 @@ std::vector<std::filesystem::path> default_weights_candidates() {
 
 }  // namespace
 
-Result<std::filesystem::path> Engine::default_weights_path() {
-  return capture([]() -> std::filesystem::path {
+Result<std::filesystem::path> api::find_default_weights(
+    const char* variable, const std::vector<std::filesystem::path>& candidates) {
+  return capture([&]() -> std::filesystem::path {
     std::error_code ec;
     // A path the user set is the answer or an error, never skipped for another model.
-    if (const char* env = std::getenv("VKFLOW_WEIGHTS"); env && *env) {
-      const std::filesystem::path chosen(env);
+    if (variable && *variable) {
+      const std::filesystem::path chosen(variable);
       if (!std::filesystem::is_regular_file(chosen, ec))
         fail(ErrorCode::kIo, "VKFLOW_WEIGHTS is " + chosen.string() + ", which is not a file",
              ErrorHint::kPassWeights);
       return chosen;
     }
     std::string looked;
-    for (const auto& candidate : default_weights_candidates()) {
+    for (const auto& candidate : candidates) {
       if (std::filesystem::is_regular_file(candidate, ec)) return candidate;
       looked += "\n  " + candidate.string();
     }
@@ -199,6 +201,10 @@ Result<std::filesystem::path> Engine::default_weights_path() {
              ")",
          ErrorHint::kPassWeights);
   });
+}
+
+Result<std::filesystem::path> Engine::default_weights_path() {
+  return api::find_default_weights(std::getenv("VKFLOW_WEIGHTS"), default_weights_candidates());
 }
 
 Result<std::shared_ptr<Engine>> Engine::create(const EngineOptions& options) {

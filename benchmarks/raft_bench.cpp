@@ -225,6 +225,11 @@ Status run(const Args& a) {
   const double gpu = median(total_ms), wall = median(wall_ms);
   std::printf("mean per iteration:   %.2f ms GPU\n", iteration_mean);
   std::printf("total per frame:      %.1f ms GPU (median), %.1f ms wall (median)\n", gpu, wall);
+  // The spread after the warm-up frame: a steady state re-records and re-allocates nothing,
+  // so the slowest frame stays near the median on an idle machine.
+  const auto [fastest, slowest] = std::minmax_element(wall_ms.begin(), wall_ms.end());
+  std::printf("wall per frame:       %.1f ms fastest, %.1f ms slowest (%.2fx the median)\n",
+              *fastest, *slowest, *slowest / wall);
   std::printf("correlation mode:     %s\n", to_string(used));
   std::printf(
       "device memory:        %.1f MiB reserved in %llu blocks, %.1f MiB peak live "
@@ -249,6 +254,7 @@ Status run(const Args& a) {
   j["iteration_mean_ms"] = iteration_mean;
   j["gpu_ms"] = gpu;
   j["wall_ms"] = wall;
+  j["wall_slowest_ms"] = *slowest;
   j["warmup_wall_ms"] = warm_ms;
   j["reserved_bytes"] = stats.reserved_bytes;
   j["peak_live_bytes"] = stats.peak_live_bytes;

@@ -2,21 +2,27 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <fstream>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "api/default_weights.hpp"
 #include "api_fixtures.hpp"
 
 namespace vkflow::api_test {
 namespace {
 
-// Sets VKFLOW_WEIGHTS for one test and restores what the process had.
+// Sets (or, given nullopt, unsets) VKFLOW_WEIGHTS for one test and restores what the process
+// had.
 class ScopedWeightsVariable {
  public:
-  explicit ScopedWeightsVariable(const std::string& value) {
+  explicit ScopedWeightsVariable(const std::optional<std::string>& value) {
     if (const char* old = std::getenv(kName)) previous_ = old;
-    setenv(kName, value.c_str(), 1);
+    if (value)
+      setenv(kName, value->c_str(), 1);
+    else
+      unsetenv(kName);
   }
   ~ScopedWeightsVariable() {
     if (previous_)
@@ -59,6 +65,104 @@ TEST(DefaultWeights, VariableNamingNoFileIsAnErrorWithAHint) {
   const auto engine = Engine::create(EngineOptions{});
   ASSERT_FALSE(engine.ok());
   EXPECT_EQ(engine.error().hint, ErrorHint::kPassWeights);
+}
+
+// The lookup itself, with candidates this test controls: a fresh folder per test.
+class DefaultWeightsSearch : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = testing::binary_dir() / "test_outputs" / info->test_suite_name() / info->name();
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  fs::path file(const std::string& name) const {
+    std::ofstream(dir_ / name) << "weights\n";
+    return dir_ / name;
+  }
+  fs::path dir_;
+};
+
+TEST_F(DefaultWeightsSearch, FirstCandidateThatIsAFileWins) {
+  const fs::path absent = dir_ / "absent.safetensors";
+  const fs::path second = file("second.safetensors");
+  const fs::path third = file("third.safetensors");
+  for (const char* unset : {static_cast<const char*>(nullptr), ""}) {
+    const auto found = api::find_default_weights(unset, {absent, dir_, second, third});
+    ASSERT_TRUE(found.ok()) << found.error().message;
+    EXPECT_EQ(*found, second);  // a missing path and a folder are passed over
+  }
+}
+
+TEST_F(DefaultWeightsSearch, NoneFoundNamesEveryPlaceLookedAt) {
+  const fs::path first = dir_ / "installed" / "default.safetensors";
+  const fs::path second = dir_ / "source" / "default.safetensors";
+  const auto found = api::find_default_weights(nullptr, {first, second});
+  ASSERT_FALSE(found.ok());
+  EXPECT_EQ(found.error().code, ErrorCode::kIo);
+  EXPECT_EQ(found.error().hint, ErrorHint::kPassWeights);
+  const std::string& message = found.error().message;
+  EXPECT_NE(message.find("no default model found"), std::string::npos) << message;
+  EXPECT_NE(message.find("VKFLOW_WEIGHTS is unset"), std::string::npos) << message;
+  EXPECT_NE(message.find(first.string()), std::string::npos) << message;
+  EXPECT_NE(message.find(second.string()), std::string::npos) << message;
+
+  const auto nowhere = api::find_default_weights(nullptr, {});
+  ASSERT_FALSE(nowhere.ok());
+  EXPECT_EQ(nowhere.error().hint, ErrorHint::kPassWeights);
+  EXPECT_NE(nowhere.error().message.find("knows no installed or source-tree copy"),
+            std::string::npos)
+      << nowhere.error().message;
+}
+
+TEST_F(DefaultWeightsSearch, VariableOverridesEveryCandidateAndNeverFallsBack) {
+  const fs::path candidate = file("candidate.safetensors");
+  const fs::path chosen = file("chosen.safetensors");
+  const auto found = api::find_default_weights(chosen.c_str(), {candidate});
+  ASSERT_TRUE(found.ok()) << found.error().message;
+  EXPECT_EQ(*found, chosen);
+
+  const fs::path absent = dir_ / "absent.safetensors";
+  const auto wrong = api::find_default_weights(absent.c_str(), {candidate});
+  ASSERT_FALSE(wrong.ok()) << "fell back to " << *wrong;
+  EXPECT_EQ(wrong.error().hint, ErrorHint::kPassWeights);
+  EXPECT_NE(wrong.error().message.find(absent.string()), std::string::npos)
+      << wrong.error().message;
+  // A folder is not a model either.
+  EXPECT_FALSE(api::find_default_weights(dir_.c_str(), {candidate}).ok());
+}
+
+// The built-in candidates: share/vkflow beside the binary comes before the configured install
+// path and the source tree. This test binary links the static library, so "beside the binary"
+// is <this executable>/../../share/vkflow; a link to the source tree's model there is found.
+TEST_F(DefaultWeightsSearch, ShareFolderBesideTheBinaryComesFirst) {
+  const fs::path source_model = testing::source_dir() / "weights" / "default.safetensors";
+  ASSERT_TRUE(fs::is_regular_file(source_model)) << source_model << " is tracked";
+  const fs::path share = fs::canonical("/proc/self/exe").parent_path().parent_path() / "share";
+  const fs::path beside = share / "vkflow" / "default.safetensors";
+  ASSERT_FALSE(fs::exists(share)) << share << " is left from elsewhere";
+  fs::create_directories(beside.parent_path());
+  // Removed however the test ends; the link has the source model's content, so another test
+  // that runs meanwhile loads the same model either way.
+  struct RemoveShare {
+    fs::path path;
+    ~RemoveShare() {
+      std::error_code ec;
+      fs::remove_all(path, ec);
+    }
+  } remove_share{share};
+  fs::create_symlink(source_model, beside);
+
+  const ScopedWeightsVariable unset(std::nullopt);
+  const auto found = Engine::default_weights_path();
+  ASSERT_TRUE(found.ok()) << found.error().message;
+  EXPECT_EQ(*found, beside);
+  // Without it the lookup goes on to a later candidate: an installed copy or the source tree's.
+  fs::remove_all(share);
+  const auto later = Engine::default_weights_path();
+  ASSERT_TRUE(later.ok()) << later.error().message;
+  EXPECT_NE(*later, beside);
+  EXPECT_TRUE(fs::is_regular_file(*later)) << *later;
 }
 
 TEST(ErrorHints, PlainErrorsHaveNone) {

@@ -3,8 +3,6 @@
 // allocates inside every vkQueueSubmit.
 #include <gtest/gtest.h>
 
-#include <algorithm>
-#include <chrono>
 #include <cstdlib>
 #include <new>
 
@@ -99,17 +97,15 @@ TEST(ApiSteadyState, NoAllocationAfterTheFirstFrame) {
     EXPECT_GT(warmed.device_allocations + warmed.buffers_created, 0u)
         << "the counters see the first frame's allocations";
 
+    // Host allocations only; speed is a benchmark's business (benchmarks/raft_bench.cpp
+    // prints per-frame wall time), never a test's on a shared machine.
     constexpr int kFrames = 5;
-    std::vector<double> ms;
     for (int f = 0; f < kFrames; ++f) {
       const uint64_t before = allocations_on_this_thread;
-      const auto t0 = std::chrono::steady_clock::now();
       const Status st = (*session)->estimate_into(c.view1(), c.view2(), k.options, view);
-      const auto t1 = std::chrono::steady_clock::now();
       const uint64_t host_allocations = allocations_on_this_thread - before;
       ASSERT_TRUE(st.ok()) << st.error().message;
       EXPECT_EQ(host_allocations, 0u) << "frame " << f;
-      ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
     }
     const SessionStats after = (*session)->stats();
     EXPECT_EQ(after.device_allocations, warmed.device_allocations);
@@ -117,17 +113,10 @@ TEST(ApiSteadyState, NoAllocationAfterTheFirstFrame) {
     EXPECT_EQ(after.recordings, warmed.recordings);
     EXPECT_EQ(after.frames, warmed.frames + kFrames);
 
-    std::vector<double> sorted = ms;
-    std::sort(sorted.begin(), sorted.end());
-    const double median = sorted[sorted.size() / 2];
-    std::cout << k.name << ": per-frame wall ms min " << sorted.front() << " median " << median
-              << " max " << sorted.back() << " (" << kFrames << " frames, 130x197, 4 iterations)"
-              << " device allocations " << after.device_allocations << ", buffers "
-              << after.buffers_created << ", recordings " << after.recordings << "\n";
-    // Stable latency: no frame may pay for re-recording or re-allocation. On a 2-core machine
-    // shared with other builds wall time jitters by tens of percent, so the bound is loose;
-    // the first frame (pipeline compile + allocation) is typically many times the median.
-    EXPECT_LE(sorted.back(), 3.0 * median);
+    std::cout << k.name << ": " << kFrames
+              << " frames at 130x197, 4 iterations; device allocations " << after.device_allocations
+              << ", buffers " << after.buffers_created << ", recordings " << after.recordings
+              << "\n";
   }
 }
 

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "raft/safetensors.hpp"
+#include "runtime/context.hpp"
 #include "support/test_support.hpp"
 #include "tool_runner.hpp"
 #include "vkflow/io/flow_io.hpp"
@@ -139,27 +140,73 @@ TEST_F(CliTest, BadWeightsAreReported) {
   expect_failure(wrong, 1, {"--model large", "small"});
 }
 
+// $VKFLOW_WEIGHTS naming no file is an error (never a silent fall-back to another model), with
+// the conversion advice. The lookup's order and its "none found" message are tested on the
+// library's search itself in tests/api/default_weights_test.cpp.
 TEST_F(CliTest, MissingDefaultWeightsExplainTheConversion) {
-  if (fs::exists(testing::source_dir() / "weights/default.safetensors") ||
-      fs::exists(fs::path(VKFLOW_CLI).parent_path().parent_path() /
-                 "share/vkflow/default.safetensors"))
-    GTEST_SKIP() << "a default model exists";
   const std::string a = noise_png("a.png", 128, 128).string();
-  expect_failure(run({"flow", a, a, "-o", "x.flo"}, "env -u VKFLOW_WEIGHTS"), 1,
-                 {"no default model", "python3 -m weights.convert", "--weights"});
-  // $VKFLOW_WEIGHTS is used when set, and named when it is wrong.
-  expect_failure(run({"flow", a, a, "-o", "x.flo"},
-                     "env VKFLOW_WEIGHTS=" + shell_quoted(path("nope.safetensors").string())),
-                 1, {"nope.safetensors"});
+  const std::string absent = path("nope.safetensors").string();
+  expect_failure(run({"flow", a, a, "-o", path("x.flo").string()},
+                     "env VKFLOW_WEIGHTS=" + shell_quoted(absent)),
+                 1,
+                 {"no --weights given", "VKFLOW_WEIGHTS is " + absent, "python3 -m weights.convert",
+                  "--weights raft-small.safetensors"});
+  EXPECT_FALSE(fs::exists(path("x.flo")));
+}
+
+// Which model a run used, seen in its flow: the built-in default (the trained RAFT-small of
+// weights/) and the golden fixture's seeded random RAFT-small give very different flows.
+TEST_F(CliTest, VkflowWeightsChoosesTheModelAndWeightsOptionOverridesIt) {
+  const std::string a = noise_png("a.png", 128, 128).string();
+  const std::string b = noise_png("b.png", 128, 128, 2).string();
+  auto flow = [&](const std::string& name, const std::string& env,
+                  const std::vector<std::string>& extra = {}) {
+    std::vector<std::string> args = {"flow", a, b, "-o", path(name).string(), "--iters", "2"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const CliRun r = run(args, env);
+    EXPECT_EQ(r.status, 0) << name << ": " << r.err;
+    auto flo = io::read_flo(path(name));
+    EXPECT_TRUE(flo.ok()) << name;
+    return flo.ok() ? std::move(flo->uv) : std::vector<float>{};
+  };
+  auto max_diff = [](const std::vector<float>& x, const std::vector<float>& y) {
+    if (x.empty() || x.size() != y.size()) return INFINITY;
+    float m = 0;
+    for (size_t i = 0; i < x.size(); ++i) m = std::max(m, std::abs(x[i] - y[i]));
+    return m;
+  };
+  const std::string source_model = (testing::source_dir() / "weights/default.safetensors").string();
+  const std::string small = small_weights().string();
+  const auto built_in = flow("built_in.flo", "env -u VKFLOW_WEIGHTS");
+  const auto variable_default =
+      flow("variable_default.flo", "env VKFLOW_WEIGHTS=" + shell_quoted(source_model));
+  const auto variable_small =
+      flow("variable_small.flo", "env VKFLOW_WEIGHTS=" + shell_quoted(small));
+  const auto option_small = flow(
+      "option_small.flo", "env VKFLOW_WEIGHTS=" + shell_quoted(path("nope.safetensors").string()),
+      {"--weights", small});
+  // Same model, same device: the same flow up to float noise (1e-5 px).
+  EXPECT_LE(max_diff(variable_default, built_in), 1e-5f) << "the built-in default is not weights/";
+  EXPECT_LE(max_diff(variable_small, option_small), 1e-5f)
+      << "--weights does not beat the variable";
+  // The two models differ by far more than that (measured: over 1 px).
+  EXPECT_GT(max_diff(variable_small, built_in), 0.1f) << "VKFLOW_WEIGHTS was not used";
 }
 
 TEST_F(CliTest, VolumeTooLargeForTheDeviceSuggestsOnTheFly) {
-  // 1024×1024 needs a 1 GiB level-0 volume; lavapipe binds at most 128 MiB per buffer.
+  // 1024×1024 -> a 128×128 grid: a 1 GiB level-0 volume. The device's limit decides whether
+  // the refusal can be tested here (lavapipe binds at most 128 MiB per buffer), never the run.
+  constexpr uint64_t kVolumeBytes = uint64_t{128 * 128} * (128 * 128) * sizeof(float);
+  {
+    const auto ctx = rt::Context::create();
+    ASSERT_TRUE(ctx.ok()) << ctx.error().message;
+    if ((*ctx)->info().max_storage_buffer_range >= kVolumeBytes)
+      GTEST_SKIP() << "this device binds a 1 GiB buffer (a device property, not a failure)";
+  }
   const std::string a = noise_png("big.png", 1024, 1024).string();
   const CliRun r = run({"flow", a, a, "-o", path("x.flo").string(), "--weights",
                         small_weights().string(), "--corr", "volume", "--iters", "1"});
-  if (r.status == 0) GTEST_SKIP() << "this device binds a 1 GiB buffer";
-  expect_failure(r, 1, {"--corr onthefly"});
+  expect_failure(r, 1, {"1024x1024", "1024 MiB", "--corr onthefly"});
 }
 
 TEST_F(CliTest, MemoryBudgetIsEnforcedAndNamed) {

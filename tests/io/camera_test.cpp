@@ -184,9 +184,12 @@ TEST(Camera, InvalidRaysAndPixelsGiveNoResult) {
   EXPECT_EQ(axis->u, 639.5);
   EXPECT_EQ(axis->v, 482.5);
 
-  auto mei = read_fisheye_calibration(testing::shared_dir() /
-                                      "data/fisheye/kitti360/kitti360_sample.json");
-  if (!mei.ok()) GTEST_SKIP() << mei.error().message;
+  // The MEI half needs a calibration from ../shared: missing, it fails under CI=true and skips
+  // otherwise; present, it must parse (a parser regression is a failure, never a skip).
+  const std::string mei_file = "data/fisheye/kitti360/kitti360_sample.json";
+  VKFLOW_REQUIRE_SHARED(mei_file);
+  auto mei = read_fisheye_calibration(testing::shared_dir() / mei_file);
+  ASSERT_TRUE(mei.ok()) << mei.error().message;
   // ξ ≈ 2.213: the unit sphere folds back at cos θ = −1/ξ (θ ≈ 116.8°).
   EXPECT_TRUE(mei->project(at_angle(116.0 / kDegreesPerRadian)));
   EXPECT_FALSE(mei->project(at_angle(117.5 / kDegreesPerRadian)));

@@ -34,7 +34,12 @@ def test_default_weights_are_shipped_as_f16_raft_small():
 def test_readme_command_path_estimates_the_example_motion(tmp_path):
     binary = os.environ.get("VKFLOW_BIN")
     if not binary or not os.path.exists(binary):
-        pytest.skip("VKFLOW_BIN (the built vkflow tool) is not set; ctest sets it")
+        # CI builds the tool and runs this through ctest, which sets VKFLOW_BIN: never a skip there.
+        state = f"{binary}, which is not a file" if binary else "unset"
+        message = f"VKFLOW_BIN (the built vkflow tool; ctest sets it) is {state}"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(message)
+        pytest.skip(message)
     env = {k: v for k, v in os.environ.items() if k != "VKFLOW_WEIGHTS"}
     out = tmp_path / "example.flo"
     # No --weights: the tool must find weights/default.safetensors by itself.

@@ -32,6 +32,19 @@ def require_shared(relative: str) -> Path:
     return path
 
 
+def require_vkflow_bin() -> str:
+    """The built vkflow tool, which ctest passes as VKFLOW_BIN: a test without it fails under
+    CI=true (CI builds the tool and runs these tests through ctest) and is skipped otherwise."""
+    binary = os.environ.get("VKFLOW_BIN")
+    if not binary or not os.path.exists(binary):
+        state = f"{binary}, which is not a file" if binary else "unset"
+        message = f"VKFLOW_BIN (the built vkflow tool; ctest sets it) is {state}"
+        if in_ci():
+            pytest.fail(message)
+        pytest.skip(message)
+    return binary
+
+
 def pytest_configure(config):
     config.addinivalue_line(
         "markers", "slow: longer than a few seconds per test; skipped when CI=true"

@@ -8,7 +8,7 @@ import pytest
 
 from training import fisheye, flow_io
 
-from .conftest import require_shared
+from .conftest import require_shared, require_vkflow_bin
 
 CALIBRATIONS = {
     # file: (horizontal FOV through the principal point, largest ray angle at a corner), degrees
@@ -209,14 +209,11 @@ def test_sintel_pair_converted_warps_as_well_as_the_original():
 )
 def test_python_twin_matches_vkflow_fisheye_convert(tmp_path, calibration, size, fov):
     """The C++ converter (`vkflow fisheye-convert`) and this module on the same inputs."""
-    import os
     import subprocess
 
     from training import synthetic
 
-    binary = os.environ.get("VKFLOW_BIN")
-    if not binary or not os.path.exists(binary):
-        pytest.skip("VKFLOW_BIN (the built vkflow tool) is not set; ctest sets it")
+    binary = require_vkflow_bin()
     camera_file = require_shared(f"data/fisheye/{calibration}")
     sample = synthetic.generate(5, 1, synthetic.SceneConfig(height=150, width=200))
     flow = sample["flow"].copy()

@@ -1,5 +1,6 @@
 import csv
 import json
+import math
 import os
 import socket
 import subprocess
@@ -8,9 +9,10 @@ import sys
 import numpy as np
 import torch
 
+from training import losses
 from training.config import load_config
 from training.models import load_trusted
-from training.train import train
+from training.train import build_dataset, build_optimizer, train
 
 from .conftest import REPO
 
@@ -72,7 +74,92 @@ def test_a_few_hundred_steps_lower_the_training_loss(tmp_path):
     assert first / last > 2.5, (first, last)
     val = {int(r["step"]): float(r["val_gen_epe"]) for r in rows if r["val_gen_epe"]}
     assert sorted(val) == [150, 300]
-    assert val[300] < 2.0, "held-out EPE: shifts are up to 2√2 px, so a learnt net beats ~2"
+    # The bound comes from the same held-out pairs: zero flow scores ≈ 2.18 px there, and a
+    # net that learnt nothing scores about that. Measured with this config: 0.38× zero flow
+    # (seed 0, the test's); seeds 1 and 2 reach 0.35× and 0.65×, so 0.75× still separates a
+    # trained net from an untrained one without depending on one lucky seed.
+    zero = zero_flow_epe(held_out, cfg["seed"])
+    assert val[300] < 0.75 * zero, (val[300], zero)
+
+
+def zero_flow_epe(entry, seed):
+    """The held-out EPE of a net that predicts no motion, computed like training.train.validate."""
+    ds = build_dataset(entry, None, None, seed)
+    epes = []
+    for i in range(len(ds)):
+        gt, valid = ds[i]["flow"][None], ds[i]["valid"][None]
+        epes.append(losses.flow_metrics(torch.zeros_like(gt), gt, valid)["epe"])
+    return float(np.nanmean(epes))
+
+
+def test_one_cycle_schedule_shapes_the_parameter_updates(tmp_path):
+    # One parameter with a constant gradient: AdamW's bias-corrected step is then lr·g/(|g|+ε)
+    # = lr (no weight decay), so each step's update is the learning rate that step used.
+    cfg = tiny_config(tmp_path, "schedule", "optim.steps=100", "optim.weight_decay=0")
+    param = torch.nn.Parameter(torch.zeros(()))
+    optimizer, scheduler = build_optimizer(cfg, torch.nn.ParameterList([param]))
+    updates = []
+    for _ in range(cfg["optim"]["steps"]):
+        before = float(param)
+        optimizer.zero_grad()
+        param.grad = torch.ones(())
+        optimizer.step()
+        scheduler.step()
+        updates.append(before - float(param))
+    updates = np.array(updates)
+    max_lr = cfg["optim"]["lr"]
+    peak = int(np.argmax(updates))
+    # Warm-up from max_lr/25 (OneCycleLR's start) to max_lr within the first 5 % of the
+    # steps + 100, then a linear decay that has not reached zero at the last step.
+    assert abs(updates[0] - max_lr / 25) < 0.02 * max_lr / 25, updates[:3]
+    assert abs(updates[peak] - max_lr) < 1e-3 * max_lr, updates[peak]
+    assert 0 < peak <= 0.05 * (cfg["optim"]["steps"] + 100), peak
+    assert np.all(np.diff(updates[: peak + 1]) > 0), "the warm-up rises every step"
+    decay = updates[peak:]
+    assert np.all(np.diff(decay) < 0), "the decay falls every step"
+    assert np.allclose(np.diff(decay, 2), 0, atol=1e-3 * max_lr), "the decay is linear"
+    assert 0.3 * max_lr < updates[-1] < 0.7 * max_lr, updates[-1]
+
+
+class GradientNormRecordingAdamW(torch.optim.AdamW):
+    """AdamW that notes the gradient norm and learning rate it is given at each step (module
+    level: the trainer's checkpoints pickle the scheduler, which refers to its optimiser)."""
+
+    norms: list = []
+    lrs: list = []
+
+    def step(self, closure=None):
+        grads = [
+            p.grad.detach().flatten()
+            for group in self.param_groups
+            for p in group["params"]
+            if p.grad is not None
+        ]
+        GradientNormRecordingAdamW.norms.append(float(torch.cat(grads).norm()))
+        GradientNormRecordingAdamW.lrs.append(self.param_groups[0]["lr"])
+        return super().step(closure)
+
+
+def gradient_norms_seen_by_the_optimiser(tmp_path, monkeypatch, clip):
+    """Trains 3 tiny steps with optim.clip=`clip`; the gradient norm at each optimiser step."""
+    GradientNormRecordingAdamW.norms, GradientNormRecordingAdamW.lrs = [], []
+    monkeypatch.setattr(torch.optim, "AdamW", GradientNormRecordingAdamW)
+    train(tiny_config(tmp_path, f"clip{clip}", "optim.steps=3", f"optim.clip={clip}"))
+    assert len(GradientNormRecordingAdamW.norms) == 3
+    return GradientNormRecordingAdamW.norms
+
+
+def test_the_trainer_clips_gradients_and_steps_the_schedule(tmp_path, monkeypatch):
+    unclipped = gradient_norms_seen_by_the_optimiser(tmp_path, monkeypatch, 1e9)
+    limit = 0.01
+    # The tiny net's gradients are far above the limit, so clipping has something to do.
+    assert min(unclipped) > 10 * limit, unclipped
+    clipped = gradient_norms_seen_by_the_optimiser(tmp_path, monkeypatch, limit)
+    assert max(clipped) <= limit * (1 + 1e-4), clipped
+    assert min(clipped) >= limit * (1 - 1e-4), "clipping scales to the limit, not below it"
+    # The trainer steps the schedule: the warm-up's rising learning rate reaches the optimiser.
+    lrs = GradientNormRecordingAdamW.lrs
+    assert math.isclose(lrs[0], TINY["optim"]["lr"] / 25, rel_tol=1e-6) and lrs[0] < lrs[1] < lrs[2]
 
 
 def test_resume_gives_the_parameters_of_an_uninterrupted_run(tmp_path):
