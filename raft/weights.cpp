@@ -29,12 +29,44 @@ Architecture arch_from_file(const st::File& file) {
                                stem + (tensor ? " has an unknown shape" : " is missing"));
 }
 
+std::string value_string(float value) {
+  std::ostringstream out;
+  out << value;
+  return out.str();
+}
+
+// A NaN, an infinity or an absurd magnitude would otherwise load and give finite but wrong
+// flow (or be masked by a later ReLU), so every value is checked before it is used.
+void check_values(const std::string& name, std::span<const float> values) {
+  const bool is_variance = name.ends_with(".running_var");
+  for (size_t i = 0; i < values.size(); ++i) {
+    const float value = values[i];
+    const std::string where =
+        "tensor '" + name + "' element " + std::to_string(i) + " is " + value_string(value);
+    if (!std::isfinite(value)) fail(ErrorCode::kFormat, where + ": weights must be finite");
+    if (std::abs(value) > kMaxWeightMagnitude)
+      fail(ErrorCode::kFormat,
+           where + ": weights must satisfy |w| <= " + value_string(kMaxWeightMagnitude));
+    if (is_variance && value < 0.f)
+      fail(ErrorCode::kFormat, where + ": a batch-norm variance cannot be negative");
+  }
+}
+
+void check_finite(const std::string& what, std::span<const float> values) {
+  for (size_t i = 0; i < values.size(); ++i)
+    if (!std::isfinite(values[i]))
+      fail(ErrorCode::kFormat, what + ": element " + std::to_string(i) + " is " +
+                                   value_string(values[i]) + ", not finite");
+}
+
 std::vector<float> read_floats(const st::File& file, const std::string& name) {
   const st::Tensor& tensor = file.tensors.at(name);
   if (tensor.dtype != st::DType::kF32 && tensor.dtype != st::DType::kF16)
     fail(ErrorCode::kFormat, "tensor '" + name + "' has dtype " + st::to_string(tensor.dtype) +
                                  "; weights must be F32 or F16");
-  return unwrap(st::to_float32(tensor, name));
+  auto values = unwrap(st::to_float32(tensor, name));
+  check_values(name, values);
+  return values;
 }
 
 Weights build(const st::File& file, std::optional<Architecture> expected_arch) {
@@ -79,6 +111,10 @@ Weights build(const st::File& file, std::optional<Architecture> expected_arch) {
       const auto mean = read_floats(file, spec.batch_norm + ".running_mean");
       const auto var = read_floats(file, spec.batch_norm + ".running_var");
       unwrap(fold_batch_norm(conv, gamma, beta, mean, var));
+      // Folding divides by sqrt(var + eps), so it may grow values past the stored bound
+      // legitimately; only finiteness is required of the result.
+      check_finite(spec.name + ".weight after folding " + spec.batch_norm, conv.weight);
+      check_finite(spec.name + ".bias after folding " + spec.batch_norm, conv.bias);
     }
     weights.convs.emplace(spec.name, std::move(conv));
   }

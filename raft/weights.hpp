@@ -38,8 +38,16 @@ struct Weights {
   size_t parameter_count() const;                        // conv weights + biases, after folding
 };
 
+// The largest |value| a weight file may hold. The official RAFT-small checkpoint peaks at 5.4
+// and weights/default.safetensors at 1.5; 1e4 leaves three orders of magnitude for other
+// trainings and batch-norm running variances while refusing the 1e30-style values of a
+// corrupted or hostile file.
+inline constexpr float kMaxWeightMagnitude = 1e4f;
+
 // Errors: whatever st::read_safetensors reports (kIo, kFormat, kUnsupported); kFormat for a
-// missing, unknown, misshapen or non-float tensor or an unknown arch; kInvalidArgument when the
+// missing, unknown, misshapen or non-float tensor, an unknown arch, or a value that is not
+// finite, exceeds kMaxWeightMagnitude or is a negative batch-norm variance (the message names
+// the tensor, the element's index and its value); kInvalidArgument when the
 // file's arch differs from `expected`.
 Result<Weights> load_weights(const std::filesystem::path& file,
                              std::optional<Architecture> expected = {});

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -514,6 +515,76 @@ TEST(LoadWeightsRejects, WhateverTheReaderRejects) {
   bytes.resize(bytes.size() / 2);
   expect_error(load_weights(std::span<const uint8_t>(bytes)), ErrorCode::kFormat, {"truncated"});
   expect_error(load_weights(scratch_dir() / "absent.safetensors"), ErrorCode::kIo, {"cannot open"});
+}
+
+// --- values: every weight finite and within kMaxWeightMagnitude ---------------------------
+
+// `arch`'s synthetic tensors with element `index` of `name` set to `value` (stored as F32).
+std::map<std::string, st::Tensor> with_value(Architecture arch, const std::string& name,
+                                             size_t index, float value) {
+  auto tensors = synthetic_tensors(arch);
+  auto values = floats_of(tensors.at(name));
+  values.at(index) = value;
+  tensors[name] = st::make_f32(tensors.at(name).shape, values).value();
+  return tensors;
+}
+
+void expect_value_refused(Architecture arch, const std::string& name, size_t index, float value,
+                          const std::string& value_text) {
+  expect_error(load(with_value(arch, name, index, value), metadata_for(arch)), ErrorCode::kFormat,
+               {"'" + name + "'", "element " + std::to_string(index), value_text});
+}
+
+TEST(LoadWeightsRejects, NonFiniteValues) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  expect_value_refused(Architecture::kSmall, "feature_encoder.convnormrelu.0.bias", 3, nan, "nan");
+  expect_value_refused(Architecture::kSmall, "feature_encoder.convnormrelu.0.bias", 0, inf, "inf");
+  expect_value_refused(Architecture::kSmall, "feature_encoder.convnormrelu.0.bias", 5, -inf,
+                       "-inf");
+  // Behind a ReLU a NaN bias can be masked in the output: still refused.
+  expect_value_refused(Architecture::kSmall, "update_block.flow_head.conv1.bias", 7, nan, "nan");
+  expect_value_refused(Architecture::kSmall, "update_block.recurrent_block.convgru1.convq.weight",
+                       1234, nan, "finite");
+}
+
+TEST(LoadWeightsRejects, NonFiniteHalfValues) {
+  auto tensors = synthetic_tensors(Architecture::kSmall);
+  const std::string name = "update_block.flow_head.conv2.weight";
+  auto values = floats_of(tensors.at(name));
+  values[10] = std::numeric_limits<float>::infinity();
+  tensors[name] = st::make_f16(tensors.at(name).shape, values).value();
+  expect_error(load(tensors, metadata_for(Architecture::kSmall)), ErrorCode::kFormat,
+               {"'" + name + "'", "element 10", "inf"});
+}
+
+TEST(LoadWeightsRejects, AbsurdMagnitudes) {
+  expect_value_refused(Architecture::kSmall, "feature_encoder.convnormrelu.0.bias", 2, 3e38f,
+                       "3e+38");
+  expect_value_refused(Architecture::kSmall, "context_encoder.conv.weight", 0, -2e4f,
+                       "|w| <= 10000");
+  // The bound itself is accepted.
+  auto at_bound =
+      with_value(Architecture::kSmall, "context_encoder.conv.weight", 0, -kMaxWeightMagnitude);
+  EXPECT_TRUE(load(at_bound, metadata_for(Architecture::kSmall)).ok());
+}
+
+TEST(LoadWeightsRejects, BadBatchNormStatisticsBeforeFolding) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const std::string var = "context_encoder.layer2.0.downsample.1.running_var";
+  expect_value_refused(Architecture::kLarge, var, 4, nan, "nan");
+  expect_value_refused(Architecture::kLarge, var, 4, -0.5f, "negative");
+  expect_value_refused(Architecture::kLarge, "context_encoder.convnormrelu.1.running_mean", 1,
+                       std::numeric_limits<float>::infinity(), "inf");
+  expect_value_refused(Architecture::kLarge, "context_encoder.convnormrelu.1.weight", 1, 5e5f,
+                       "500000");
+}
+
+// The published weights are well inside the bound.
+TEST(LoadWeights, DefaultWeightsAreWithinTheBound) {
+  auto weights =
+      load_weights(std::filesystem::path(VKFLOW_SOURCE_DIR) / "weights" / "default.safetensors");
+  ASSERT_TRUE(weights.ok()) << weights.error().message;
 }
 
 // --- batch-norm folding against the scalar reference ------------------------------------
