@@ -3,7 +3,11 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
+
+#include "cli/cli_args.hpp"
+#include "vkflow/io/file_bytes.hpp"
 
 namespace vkflow::cli {
 
@@ -60,6 +64,26 @@ io::Image read_input_image(const fs::path& path) {
   if (Status size = check_image_size(image.width, image.height); !size.ok())
     fail(size.error().code, path.string() + ": " + size.error().message);
   return image;
+}
+
+void check_output_file(std::string_view option, const std::string& path,
+                       std::span<const std::string_view> extensions) {
+  std::string extension = fs::path(path).extension().string();
+  std::transform(extension.begin(), extension.end(), extension.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (Status usable = io::check_output_path(path); !usable.ok())
+    fail(usable.error().code, std::string(option) + ": " + usable.error().message);
+  if (std::find(extensions.begin(), extensions.end(), extension) == extensions.end()) {
+    std::string known;
+    for (const auto& candidate : extensions)
+      known += (known.empty() ? "" : ", ") + std::string(candidate);
+    usage_error(std::string(option) + " " + path + ": unknown file extension '" + extension +
+                "' (want " + known + ")");
+  }
+}
+
+void check_written(const Status& written) {
+  if (!written.ok()) fail(written.error().code, written.error().message, written.error().hint);
 }
 
 void check_same_size(const io::Image& first, const std::string& first_name, const io::Image& second,

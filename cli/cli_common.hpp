@@ -6,7 +6,9 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "vkflow/io/flow_io.hpp"
@@ -44,6 +46,15 @@ io::Image read_input_image(const std::filesystem::path& path);
 // Throws when the two images differ in size.
 void check_same_size(const io::Image& first, const std::string& first_name, const io::Image& second,
                      const std::string& second_name);
+
+// Checks an output path before any computation, so a bad one fails at once and nothing is
+// written: a usage error unless its extension is one of `extensions` (lower case, with the
+// dot; compared case-insensitively); an error unless io::check_output_path accepts it (an
+// existing, writable folder; not a folder, symlink or other non-regular file itself).
+void check_output_file(std::string_view option, const std::string& path,
+                       std::span<const std::string_view> extensions);
+// Throws a failed write's error (which names the file and the OS reason) as is.
+void check_written(const Status& written);
 
 ImageView view_of(const io::Image& image);
 io::FlowField to_flow_field(const Flow& flow);

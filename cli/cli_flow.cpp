@@ -97,6 +97,15 @@ int run_flow(std::span<const std::string> arg_list) {
   if (const auto mib = args.integer("--memory-budget", 1, 1 << 20))
     request.memory_budget_bytes = uint64_t(*mib) << 20;
 
+  // Every output is checked before the inputs are read or the device opened,
+  // so a bad path fails at once and nothing is written.
+  constexpr std::string_view kFlowExtensions[] = {".flo", ".pfm", ".png"};
+  constexpr std::string_view kPngExtension[] = {".png"};
+  if (output) check_output_file("-o", *output, kFlowExtensions);
+  if (kitti_png) check_output_file("--kitti-png", *kitti_png, kPngExtension);
+  if (viz) check_output_file("--viz", *viz, kPngExtension);
+  if (figure) check_output_file("--figure", *figure, kPngExtension);
+
   // Inputs first: a bad image should not wait for the device.
   const fs::path path1 = args.positionals[0], path2 = args.positionals[1];
   const io::Image image1 = read_input_image(path1);
@@ -118,14 +127,12 @@ int run_flow(std::span<const std::string> arg_list) {
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 
   const io::FlowField field = to_flow_field(flow);
-  if (output) unwrap_with(io::write_flow(*output, field), "cannot write " + *output);
-  if (kitti_png) unwrap_with(io::write_kitti_png(*kitti_png, field), "cannot write " + *kitti_png);
+  if (output) check_written(io::write_flow(*output, field));
+  if (kitti_png) check_written(io::write_kitti_png(*kitti_png, field));
   if (viz || figure) {
     const io::Image color = io::flow_to_color(field);
-    if (viz) unwrap_with(io::write_png(*viz, color), "cannot write " + *viz);
-    if (figure)
-      unwrap_with(io::write_png(*figure, figure_of(image1, image2, field, color)),
-                  "cannot write " + *figure);
+    if (viz) check_written(io::write_png(*viz, color));
+    if (figure) check_written(io::write_png(*figure, figure_of(image1, image2, field, color)));
   }
 
   std::printf("%dx%d, RAFT-%s, %d iterations, %s correlation, on %s; max |flow| %.2f px\n",

@@ -1,0 +1,122 @@
+// `vkflow flow` checks every output path before it reads the inputs or opens the device: a bad
+// extension, a folder, a symbolic link or a missing folder fails at once, with a message and a
+// non-zero status, and nothing is written.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "support/test_support.hpp"
+#include "tool_runner.hpp"
+#include "vkflow/io/image_io.hpp"
+
+namespace vkflow {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Far below what estimating 256x256 with 24 iterations takes on a CPU driver.
+constexpr double kFastSeconds = 5.0;
+
+class OutputPathsTest : public testing::ToolTest {
+ protected:
+  void SetUp() override {
+    ToolTest::SetUp();
+    for (const char* name : {"a.png", "b.png"}) {
+      io::Image image = io::make_image(256, 256);
+      std::mt19937 rng(static_cast<uint32_t>(name[0]));
+      for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
+      ASSERT_TRUE(io::write_png(path(name), image).ok());
+    }
+  }
+
+  // `vkflow flow a.png b.png --iters 24 --weights W <outputs>`; how long it took in `seconds`.
+  testing::ToolResult flow(const std::vector<std::string>& outputs, double& seconds) const {
+    std::vector<std::string> args = {
+        "flow",
+        path("a.png").string(),
+        path("b.png").string(),
+        "--iters",
+        "24",
+        "--weights",
+        (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string()};
+    args.insert(args.end(), outputs.begin(), outputs.end());
+    const auto start = std::chrono::steady_clock::now();
+    auto result = run(args);
+    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  }
+
+  // Only the inputs and the runner's captured streams are in the folder.
+  void expect_nothing_written() const {
+    std::vector<std::string> names;
+    for (const auto& entry : fs::directory_iterator(dir_))
+      names.push_back(entry.path().filename().string());
+    std::sort(names.begin(), names.end());
+    EXPECT_EQ(names, (std::vector<std::string>{"a.png", "b.png", "stderr.txt", "stdout.txt"}));
+  }
+};
+
+TEST_F(OutputPathsTest, UnknownExtensionFailsBeforeComputing) {
+  double seconds = 0;
+  expect_failure(flow({"-o", path("out.xyz").string()}, seconds), 2,
+                 {"-o", "unknown file extension '.xyz'", ".flo, .pfm, .png"});
+  EXPECT_LT(seconds, kFastSeconds);
+  expect_failure(flow({"--viz", path("v.flo").string()}, seconds), 2,
+                 {"--viz", "unknown file extension '.flo'"});
+  expect_failure(flow({"--kitti-png", path("k.pfm").string()}, seconds), 2, {"--kitti-png"});
+  expect_failure(flow({"--figure", path("f").string()}, seconds), 2, {"--figure", "''"});
+  expect_nothing_written();
+}
+
+TEST_F(OutputPathsTest, FolderAsOutputFailsBeforeComputing) {
+  fs::create_directory(path("dir.flo"));
+  double seconds = 0;
+  const auto as_folder = flow({"-o", path("dir.flo").string()}, seconds);
+  EXPECT_NE(as_folder.status, 0);
+  EXPECT_NE(as_folder.err.find("is a directory"), std::string::npos) << as_folder.err;
+  EXPECT_LT(seconds, kFastSeconds);
+  const auto trailing_slash = flow({"-o", path("dir.flo").string() + "/"}, seconds);
+  EXPECT_NE(trailing_slash.status, 0);
+  EXPECT_NE(trailing_slash.err.find("not a file name"), std::string::npos) << trailing_slash.err;
+  EXPECT_LT(seconds, kFastSeconds);
+  EXPECT_TRUE(fs::is_empty(path("dir.flo")));
+  fs::remove(path("dir.flo"));
+  expect_nothing_written();
+}
+
+TEST_F(OutputPathsTest, MissingFolderForALaterOutputWritesNothing) {
+  double seconds = 0;
+  expect_failure(flow({"-o", path("a.flo").string(), "--viz", "/nonexistent/x.png"}, seconds), 1,
+                 {"--viz", "/nonexistent/x.png", std::strerror(ENOENT)});
+  EXPECT_LT(seconds, kFastSeconds);
+  EXPECT_FALSE(fs::exists(path("a.flo"))) << "the first output was written before the check";
+  expect_nothing_written();
+}
+
+TEST_F(OutputPathsTest, SymbolicLinkIsRefused) {
+  const fs::path victim = path("victim.txt");
+  std::ofstream(victim) << "keep me";
+  fs::create_symlink(victim, path("link.flo"));
+  double seconds = 0;
+  expect_failure(flow({"-o", path("link.flo").string()}, seconds), 1, {"symbolic link"});
+  EXPECT_LT(seconds, kFastSeconds);
+  EXPECT_EQ(testing::file_text(victim), "keep me");
+  EXPECT_TRUE(fs::is_symlink(path("link.flo")));
+}
+
+TEST_F(OutputPathsTest, GoodPathsAreWritten) {
+  double seconds = 0;
+  const auto ok = flow({"-o", path("a.FLO").string(), "--viz", path("v.png").string()}, seconds);
+  ASSERT_EQ(ok.status, 0) << ok.err;
+  EXPECT_TRUE(fs::is_regular_file(path("a.FLO")));
+  EXPECT_TRUE(fs::is_regular_file(path("v.png")));
+}
+
+}  // namespace
+}  // namespace vkflow
