@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <sstream>
+#include <tuple>
 
 #include "cli/cli_args.hpp"
 #include "cli/cli_commands.hpp"
@@ -46,6 +47,10 @@ std::pair<int, int> parse_size(const std::string& text) {
   if (width <= 0 || height <= 0 || width > io::kMaxFlowSide || height > io::kMaxFlowSide)
     usage_error("--size sides must be between 1 and " + std::to_string(io::kMaxFlowSide) +
                 ", got " + text);
+  // Checked here, before any input is read or buffer allocated.
+  if (int64_t{width} * height > io::kMaxImagePixels)
+    usage_error("--size " + text + " is " + std::to_string(int64_t{width} * height) +
+                " pixels, above the limit of " + std::to_string(io::kMaxImagePixels));
   return {width, height};
 }
 
@@ -100,11 +105,12 @@ PinholeChoice parse_pinhole_choice(const ParsedArgs& args) {
 io::FisheyeCamera load_camera(const ParsedArgs& args) {
   const auto path = args.value("--camera");
   if (!path) usage_error("missing --camera CALIB.json (a WoodScape or KITTI-360 MEI calibration)");
+  // The requested size is checked before the calibration or any image is read.
+  const auto size = args.value("--size");
+  int width = 0, height = 0;
+  if (size) std::tie(width, height) = parse_size(*size);
   io::FisheyeCamera camera = unwrap_with(io::read_fisheye_calibration(*path), "bad calibration");
-  if (const auto size = args.value("--size")) {
-    const auto [width, height] = parse_size(*size);
-    camera = unwrap_with(camera.resized(width, height), "cannot resize " + *path);
-  }
+  if (size) camera = unwrap_with(camera.resized(width, height), "cannot resize " + *path);
   return camera;
 }
 

@@ -9,6 +9,8 @@
 
 #include "io/camera_checks.hpp"
 #include "vkflow/io/camera.hpp"
+#include "vkflow/io/file_bytes.hpp"
+#include "vkflow/io/image_io.hpp"
 
 namespace vkflow::io {
 namespace {
@@ -94,18 +96,17 @@ Status check_pair(const Image& first, const Image& second, const FlowField& flow
 
 Status write_mask_png(const std::filesystem::path& path, const std::vector<uint8_t>& mask,
                       int width, int height) {
-  cv::Mat gray(height, width, CV_8U);
-  for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x)
-      gray.at<uint8_t>(y, x) = mask[static_cast<size_t>(y) * width + x] ? 255 : 0;
-  bool written = false;
-  try {
-    written = cv::imwrite(path.string(), gray);
-  } catch (const cv::Exception&) {
-    written = false;
-  }
-  if (!written) return Error{ErrorCode::kIo, "cannot write " + path.string()};
-  return {};
+  auto png = capture([&] {
+    cv::Mat gray(height, width, CV_8U);
+    for (int y = 0; y < height; ++y)
+      for (int x = 0; x < width; ++x)
+        gray.at<uint8_t>(y, x) = mask[static_cast<size_t>(y) * width + x] ? 255 : 0;
+    std::vector<uint8_t> encoded;
+    if (!cv::imencode(".png", gray, encoded)) fail(ErrorCode::kInternal, "PNG encoding failed");
+    return encoded;
+  });
+  if (!png) return png.error();
+  return write_file_bytes(path, *png);  // atomically replaced, symlinks refused
 }
 
 }  // namespace
@@ -122,6 +123,11 @@ Result<FisheyeConversion> convert_to_fisheye(const Image& image1, const Image& i
     return invalid("the pinhole focal lengths must be positive and its parameters finite");
 
   const int width = fisheye.width(), height = fisheye.height();
+  // Checked before the four full-size buffers are allocated.
+  if (width <= 0 || height <= 0 || int64_t{width} * height > kMaxImagePixels)
+    return Error{ErrorCode::kTooLarge, "the fisheye size " + size_of(width, height) +
+                                           " is outside 1 .. " + std::to_string(kMaxImagePixels) +
+                                           " pixels"};
   FisheyeConversion out;
   out.image1 = make_image(width, height);
   out.image2 = make_image(width, height);

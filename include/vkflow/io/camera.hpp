@@ -196,7 +196,8 @@ struct FisheyeConversion {
 };
 
 // kInvalidArgument for inconsistent or differently sized inputs, a pinhole camera whose size
-// differs from the images', or non-positive / non-finite focal lengths.
+// differs from the images', or non-positive / non-finite focal lengths; kTooLarge when the
+// fisheye camera has more than kMaxImagePixels pixels (image_io.hpp).
 Result<FisheyeConversion> convert_to_fisheye(const Image& image1, const Image& image2,
                                              const FlowField& flow, const PinholeCamera& pinhole,
                                              const FisheyeCamera& fisheye);

@@ -21,13 +21,22 @@ Image make_image(int width, int height, uint8_t r = 0, uint8_t g = 0, uint8_t b 
 // True when rgb matches width × height × 3 (and the sizes are positive).
 bool is_consistent(const Image& image);
 
-// PNG, JPEG, PPM/PGM and whatever else OpenCV decodes. Gray and alpha images become RGB
-// (alpha dropped), 16-bit samples become 8-bit (x / 257, rounded). Missing file: kIo; not
-// an image: kFormat; float or other sample types: kUnsupported.
-Result<Image> decode_image(std::span<const uint8_t> bytes, std::string_view name = "<memory>");
-Result<Image> read_image(const std::filesystem::path& path);
+// Default cap on an image's pixel count, the same as the KITTI flow reader's (2^26, 67 M:
+// twice an 8K frame), so a small compressed file cannot make the decoder allocate gigabytes.
+inline constexpr int64_t kMaxImagePixels = int64_t{1} << 26;
 
-// kInvalidArgument for an inconsistent image, kIo when the file cannot be written.
+// PNG, JPEG, PBM/PGM/PPM and BMP, decoded with OpenCV. The size is read from the file's
+// header and checked against `max_pixels` before decoding (kTooLarge above it, naming the
+// size and the cap); other formats (TIFF, WebP, ...) are kUnsupported, since their size is
+// not known before decoding. Gray and alpha images become RGB (alpha dropped), 16-bit samples
+// become 8-bit (x / 257, rounded). Missing file: kIo; not an image or a malformed header:
+// kFormat; float or other sample types: kUnsupported.
+Result<Image> decode_image(std::span<const uint8_t> bytes, std::string_view name = "<memory>",
+                           int64_t max_pixels = kMaxImagePixels);
+Result<Image> read_image(const std::filesystem::path& path, int64_t max_pixels = kMaxImagePixels);
+
+// kInvalidArgument for an inconsistent image; otherwise as write_file_bytes (file_bytes.hpp):
+// written to a temporary file and renamed, symlinks refused, kIo with the OS reason.
 Status write_png(const std::filesystem::path& path, const Image& image);
 
 }  // namespace vkflow::io
