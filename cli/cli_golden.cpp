@@ -111,6 +111,63 @@ T field(const json& object, const char* key, const std::string& where) {
   }
 }
 
+// A file named by the manifest, confined to the recording's folder: a relative path without
+// ".." that resolves (symbolic links included) inside `dir`, so a hand-edited manifest cannot
+// make the check read /etc/passwd or ../../x.png.
+fs::path file_in(const fs::path& dir, const std::string& name, const std::string& where) {
+  const fs::path relative(name);
+  const auto refuse = [&](const std::string& why) {
+    fail(ErrorCode::kFormat, where + ": refusing the path \"" + name + "\": " + why);
+  };
+  if (name.empty()) refuse("it is empty");
+  if (relative.is_absolute() || relative.has_root_name() || relative.has_root_directory())
+    refuse("absolute paths are not allowed; paths are relative to the recording's folder");
+  for (const auto& part : relative)
+    if (part == "..") refuse("\"..\" would leave the recording's folder");
+  std::error_code ec;
+  const fs::path root = fs::weakly_canonical(dir, ec);
+  const fs::path resolved = ec ? fs::path() : fs::weakly_canonical(dir / relative, ec);
+  if (ec) refuse("cannot resolve it: " + ec.message());
+  // `root` must be a prefix of `resolved`, component by component.
+  if (std::mismatch(root.begin(), root.end(), resolved.begin(), resolved.end()).first != root.end())
+    refuse("it resolves outside the recording's folder");
+  return dir / relative;
+}
+
+// A recorded case, read and checked against the manifest before anything is computed.
+struct RecordedCase {
+  std::string name;
+  io::Image image1, image2;
+  io::FlowField expected_low, expected_full;
+};
+
+RecordedCase read_case(const fs::path& dir, const json& entry, const std::string& where) {
+  RecordedCase c;
+  c.name = field<std::string>(entry, "name", where);
+  const std::string at = where + ": case \"" + c.name + "\"";
+  const int width = field<int>(entry, "width", at), height = field<int>(entry, "height", at);
+  const fs::path path1 = file_in(dir, field<std::string>(entry, "image1", at), at);
+  const fs::path path2 = file_in(dir, field<std::string>(entry, "image2", at), at);
+  const json outputs = field<json>(entry, "outputs", at);
+  const fs::path low = file_in(dir, field<std::string>(outputs, "flow_low", at), at);
+  const fs::path full = file_in(dir, field<std::string>(outputs, "flow_full", at), at);
+  c.image1 = read_input_image(path1);
+  c.image2 = read_input_image(path2);
+  c.expected_low = unwrap_with(io::read_flo(low), "bad recording");
+  c.expected_full = unwrap_with(io::read_flo(full), "bad recording");
+  const auto check_size = [&](const fs::path& file, int actual_width, int actual_height) {
+    if (actual_width != width || actual_height != height)
+      fail(ErrorCode::kFormat, at + ": the manifest says " + std::to_string(width) + "x" +
+                                   std::to_string(height) + " but " + file.filename().string() +
+                                   " is " + std::to_string(actual_width) + "x" +
+                                   std::to_string(actual_height));
+  };
+  check_size(path1, c.image1.width, c.image1.height);
+  check_size(path2, c.image2.width, c.image2.height);
+  check_size(full, c.expected_full.width, c.expected_full.height);
+  return c;
+}
+
 struct Difference {
   double max = 0, mean = 0;
 };
@@ -250,7 +307,8 @@ int golden_check(std::span<const std::string> arg_list) {
   const std::string where = (dir / kManifest).string();
 
   const json weights_entry = field<json>(manifest, "weights", where);
-  const fs::path weights_path = dir / field<std::string>(weights_entry, "file", where);
+  const fs::path weights_path =
+      file_in(dir, field<std::string>(weights_entry, "file", where), where);
   const auto weights = unwrap_with(io::read_file_bytes(weights_path), "cannot read weights");
   if (fnv1a64_hex(weights) != field<std::string>(weights_entry, "fnv1a64", where))
     fail(ErrorCode::kFormat,
@@ -266,6 +324,12 @@ int golden_check(std::span<const std::string> arg_list) {
   if (field<std::string>(options_entry, "padding", where) == "kitti")
     estimate.padding = PaddingMode::kKittiBottom;
 
+  // Every case is read and checked before the device is opened.
+  std::vector<RecordedCase> cases;
+  for (const json& entry : field<json>(manifest, "cases", where))
+    cases.push_back(read_case(dir, entry, where));
+  if (cases.empty()) fail(ErrorCode::kFormat, where + ": no cases");
+
   EngineRequest request;
   request.weights = weights_path;
   request.architecture =
@@ -278,16 +342,15 @@ int golden_check(std::span<const std::string> arg_list) {
               manifest.value("recorded_on", "?").c_str(), engine->device().name.c_str(), tolerance);
 
   int checked = 0, failed = 0;
-  for (const json& entry : field<json>(manifest, "cases", where)) {
-    const std::string name = field<std::string>(entry, "name", where);
-    const io::Image image1 = read_input_image(dir / field<std::string>(entry, "image1", where));
-    const io::Image image2 = read_input_image(dir / field<std::string>(entry, "image2", where));
+  for (const RecordedCase& c : cases) {
+    const std::string& name = c.name;
+    const io::Image& image1 = c.image1;
+    const io::Image& image2 = c.image2;
     check_same_size(image1, "image1", image2, "image2");
-    const json outputs = field<json>(entry, "outputs", where);
     for (const auto resolution : {OutputResolution::kLow, OutputResolution::kFull}) {
       const char* output = resolution == OutputResolution::kLow ? "flow_low" : "flow_full";
-      const fs::path file = dir / field<std::string>(outputs, output, where);
-      const io::FlowField expected = unwrap_with(io::read_flo(file), "bad recording");
+      const io::FlowField& expected =
+          resolution == OutputResolution::kLow ? c.expected_low : c.expected_full;
       EstimateOptions options = estimate;
       options.resolution = resolution;
       const Flow flow = unwrap_with(session->estimate(view_of(image1), view_of(image2), options),
@@ -306,7 +369,6 @@ int golden_check(std::span<const std::string> arg_list) {
       failed += ok ? 0 : 1;
     }
   }
-  if (checked == 0) fail(ErrorCode::kFormat, where + ": no cases");
   if (failed) {
     std::printf("golden check FAILED: %d of %d outputs over %g px\n", failed, checked, tolerance);
     std::fprintf(stderr, "vkflow golden check: %d of %d outputs over the tolerance of %g px\n",
