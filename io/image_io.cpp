@@ -117,11 +117,40 @@ std::optional<ImageSize> bmp_size(std::span<const uint8_t> bytes) {
   return ImageSize{width, height == INT32_MIN ? int64_t{1} << 31 : std::abs(int64_t{height})};
 }
 
+// TIFF: ImageWidth (256) and ImageLength (257) from the first image file directory, SHORT or
+// LONG, in the file's byte order. (OpenCV decodes the first page.)
+std::optional<ImageSize> tiff_size(std::span<const uint8_t> bytes) {
+  if (bytes.size() < 8) return std::nullopt;
+  const bool little = bytes[0] == 'I';
+  const auto u16 = [&](size_t at) {
+    return little ? load_le16(&bytes[at]) : load_be16(&bytes[at]);
+  };
+  const auto u32 = [&](size_t at) {
+    return little ? load_le32(&bytes[at]) : load_be32(&bytes[at]);
+  };
+  const size_t directory = u32(4);
+  if (directory > bytes.size() || bytes.size() - directory < 2) return std::nullopt;
+  const size_t entries = u16(directory);
+  if ((bytes.size() - directory - 2) / 12 < entries) return std::nullopt;
+  int64_t width = -1, height = -1;
+  for (size_t i = 0; i < entries; ++i) {
+    const size_t entry = directory + 2 + 12 * i;
+    const uint32_t tag = u16(entry), type = u16(entry + 2), count = u32(entry + 4);
+    if ((tag != 256 && tag != 257) || count != 1) continue;
+    int64_t value = -1;
+    if (type == 3) value = u16(entry + 8);  // SHORT, left-justified in the value field
+    if (type == 4) value = u32(entry + 8);  // LONG
+    (tag == 256 ? width : height) = value;
+  }
+  if (width < 0 || height < 0) return std::nullopt;
+  return ImageSize{width, height};
+}
+
 // The format's name, and its header's size when the header is whole; kFormat when the bytes
 // are no image vkflow reads, kUnsupported for an image format whose size is not read here
 // (such a file cannot be decoded safely).
 Result<ImageSize> header_size(std::span<const uint8_t> bytes, const std::string& label) {
-  const std::string supported = " (vkflow reads PNG, JPEG, PBM/PGM/PPM and BMP)";
+  const std::string supported = " (vkflow reads PNG, JPEG, PBM/PGM/PPM, BMP and TIFF)";
   std::optional<ImageSize> size;
   const char* format = nullptr;
   if (starts_with(bytes, "\x89PNG\r\n\x1a\n")) {
@@ -137,8 +166,10 @@ Result<ImageSize> header_size(std::span<const uint8_t> bytes, const std::string&
   } else if (starts_with(bytes, "BM")) {
     format = "BMP";
     size = bmp_size(bytes);
-  } else if (starts_with(bytes, "II*\0"sv) || starts_with(bytes, "MM\0*"sv) ||
-             (starts_with(bytes, "RIFF") && bytes.size() >= 12 &&
+  } else if (starts_with(bytes, "II*\0"sv) || starts_with(bytes, "MM\0*"sv)) {
+    format = "TIFF";
+    size = tiff_size(bytes);
+  } else if ((starts_with(bytes, "RIFF") && bytes.size() >= 12 &&
               std::memcmp(bytes.data() + 8, "WEBP", 4) == 0) ||
              starts_with(bytes, "\0\0\0\x0cjP"sv) || starts_with(bytes, "P7")) {
     return Error{ErrorCode::kUnsupported, label + ": image format not supported" + supported};

@@ -111,6 +111,11 @@ TEST(ImageLimits, OtherFormatsAreRefusedFromTheirHeaders) {
   for (int i = 0; i < 4; ++i) bmp[18 + i] = (uint32_t{50000} >> (8 * i)) & 0xFF;   // width
   for (int i = 0; i < 4; ++i) bmp[22 + i] = (uint32_t(-50000) >> (8 * i)) & 0xFF;  // top-down
   expect_too_large(decode_image(bmp), "50000x50000");
+  // Little-endian TIFF, first directory at 8: ImageWidth and ImageLength as LONG.
+  std::vector<uint8_t> tiff = {'I', 'I', 42, 0, 8, 0, 0, 0, 2, 0};
+  for (const uint8_t tag : {uint8_t{0}, uint8_t{1}})
+    tiff.insert(tiff.end(), {tag, 1, 4, 0, 1, 0, 0, 0, 0x50, 0xC3, 0, 0});  // 50000
+  expect_too_large(decode_image(tiff), "50000x50000");
 }
 
 TEST(ImageLimits, CapIsAParameter) {
@@ -129,6 +134,12 @@ TEST(ImageLimits, CapIsAParameter) {
   ASSERT_TRUE(cv::imencode(".jpg", small, jpeg));
   EXPECT_EQ(decode_image(jpeg, "small.jpg", 99).error().code, ErrorCode::kTooLarge);
   EXPECT_TRUE(decode_image(jpeg, "small.jpg", 100).ok());
+  std::vector<uint8_t> tiff;
+  ASSERT_TRUE(cv::imencode(".tiff", small, tiff));
+  EXPECT_EQ(decode_image(tiff, "small.tiff", 99).error().code, ErrorCode::kTooLarge);
+  const auto tiff_image = decode_image(tiff, "small.tiff", 100);
+  ASSERT_TRUE(tiff_image.ok()) << tiff_image.error().message;
+  EXPECT_EQ(tiff_image->rgb[0], 3);  // BGR (1, 2, 3) read as RGB
   EXPECT_EQ(decode_image(png, "small.png", 0).error().code, ErrorCode::kInvalidArgument);
 }
 

@@ -25,11 +25,11 @@ bool is_consistent(const Image& image);
 // twice an 8K frame), so a small compressed file cannot make the decoder allocate gigabytes.
 inline constexpr int64_t kMaxImagePixels = int64_t{1} << 26;
 
-// PNG, JPEG, PBM/PGM/PPM and BMP, decoded with OpenCV. The size is read from the file's
-// header and checked against `max_pixels` before decoding (kTooLarge above it, naming the
-// size and the cap); other formats (TIFF, WebP, ...) are kUnsupported, since their size is
-// not known before decoding. Gray and alpha images become RGB (alpha dropped), 16-bit samples
-// become 8-bit (x / 257, rounded). Missing file: kIo; not an image or a malformed header:
+// PNG, JPEG, PBM/PGM/PPM, BMP and TIFF, decoded with OpenCV. The size is read from the
+// file's header and checked against `max_pixels` before decoding (kTooLarge above it, naming
+// the size and the cap); other formats (WebP, JPEG 2000, PAM, ...) are kUnsupported, since their
+// size is not known before decoding. Gray and alpha images become RGB (alpha dropped), 16-bit
+// samples become 8-bit (x / 257, rounded). Missing file: kIo; not an image or a malformed header:
 // kFormat; float or other sample types: kUnsupported.
 Result<Image> decode_image(std::span<const uint8_t> bytes, std::string_view name = "<memory>",
                            int64_t max_pixels = kMaxImagePixels);
