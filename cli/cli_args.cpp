@@ -1,10 +1,23 @@
 #include "cli/cli_args.hpp"
 
+#include <cctype>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 
 namespace vkflow::cli {
+
+namespace {
+
+// A bound as people write it: 0.001, 1e+06, 5 (not 0.001000 or 1000000.000000).
+std::string shortest(double value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", value);
+  return text;
+}
+
+}  // namespace
 
 std::optional<std::string> ParsedArgs::value(const std::string& name) const {
   const auto it = values_.find(name);
@@ -24,11 +37,12 @@ std::optional<int> ParsedArgs::integer(const std::string& name, int min, int max
   int parsed = 0;
   const char* end = text->data() + text->size();
   const auto [ptr, ec] = std::from_chars(text->data(), end, parsed);
+  const std::string range = std::to_string(min) + " and " + std::to_string(max);
   if (ec != std::errc() || ptr != end)
-    usage_error(name + " expects an integer, got '" + *text + "'");
+    usage_error(name + " expects an integer (a whole number between " + range + "), got '" + *text +
+                "'");
   if (parsed < min || parsed > max)
-    usage_error(name + " must be between " + std::to_string(min) + " and " + std::to_string(max) +
-                ", got " + *text);
+    usage_error(name + " must be between " + range + " (a whole number), got " + *text);
   return parsed;
 }
 
@@ -37,11 +51,11 @@ std::optional<double> ParsedArgs::real(const std::string& name, double min, doub
   if (!text) return std::nullopt;
   char* end = nullptr;
   const double parsed = std::strtod(text->c_str(), &end);
+  const std::string range = shortest(min) + " and " + shortest(max);
   if (text->empty() || end != text->c_str() + text->size() || !std::isfinite(parsed))
-    usage_error(name + " expects a number, got '" + *text + "'");
+    usage_error(name + " expects a number (between " + range + "), got '" + *text + "'");
   if (parsed < min || parsed > max)
-    usage_error(name + " must be between " + std::to_string(min) + " and " + std::to_string(max) +
-                ", got " + *text);
+    usage_error(name + " must be between " + range + ", got " + *text);
   return parsed;
 }
 
@@ -70,9 +84,12 @@ const OptionSpec* find_spec(std::string_view name, std::span<const OptionSpec> s
   return nullptr;
 }
 
-// "-" alone is a positional (stdin-style names), as is anything after "--".
+// "-" alone is a positional (stdin-style names), as is anything after "--". A negative number
+// ("-3", "-.5") is a value, so that `--iters -3` is reported as out of range, not as missing.
 bool looks_like_option(const std::string& arg) {
-  return arg.size() > 1 && arg[0] == '-';
+  if (arg.size() < 2 || arg[0] != '-') return false;
+  const auto next = static_cast<unsigned char>(arg[1]);
+  return !(std::isdigit(next) || (next == '.' && arg.size() > 2));
 }
 
 }  // namespace

@@ -77,8 +77,12 @@ void check_output_file(std::string_view option, const std::string& path,
     std::string known;
     for (const auto& candidate : extensions)
       known += (known.empty() ? "" : ", ") + std::string(candidate);
+    // The io library encodes pictures as PNG only: say so rather than write PNG bytes
+    // under another format's name.
+    const bool picture = extension == ".jpg" || extension == ".jpeg" || extension == ".bmp" ||
+                         extension == ".tif" || extension == ".tiff" || extension == ".webp";
     usage_error(std::string(option) + " " + path + ": unknown file extension '" + extension +
-                "' (want " + known + ")");
+                "' (want " + known + ")" + (picture ? "; pictures are written as PNG only" : ""));
   }
 }
 
@@ -110,6 +114,14 @@ io::FlowField to_flow_field(const Flow& flow) {
   return field;
 }
 
+std::string rate_text(double per_second) {
+  // A CPU driver does 0.05 pairs/s, a GPU hundreds: the same two decimals fit neither.
+  const int decimals = per_second >= 100 ? 0 : per_second >= 10 ? 1 : per_second >= 1 ? 2 : 3;
+  char text[32];
+  std::snprintf(text, sizeof text, "%.*f", decimals, per_second);
+  return text;
+}
+
 Progress::Progress(size_t total, std::string items, std::string rate_unit)
     : total_(total),
       items_(std::move(items)),
@@ -128,9 +140,9 @@ void Progress::update(size_t done, const std::string& log_line) {
   const double eta = rate > 0 && total_ > done ? static_cast<double>(total_ - done) / rate : 0;
   constexpr size_t kWidth = 30;
   const size_t filled = total_ ? std::min(kWidth, done * kWidth / total_) : kWidth;
-  std::fprintf(stderr, "\r[%s%s] %zu/%zu %s  %.2f %s/s  ETA %.0f s ",
+  std::fprintf(stderr, "\r[%s%s] %zu/%zu %s  %s %s/s  ETA %.0f s ",
                std::string(filled, '#').c_str(), std::string(kWidth - filled, '.').c_str(), done,
-               total_, items_.c_str(), rate, rate_unit_.c_str(), eta);
+               total_, items_.c_str(), rate_text(rate).c_str(), rate_unit_.c_str(), eta);
   std::fflush(stderr);
 }
 

@@ -70,6 +70,9 @@ T unwrap_with(Result<T> result, const std::string& context) {
   if constexpr (!std::is_void_v<T>) return std::move(result).value();
 }
 
+// A rate with three significant digits at most and no exponent: 0.0412, 3.57, 42.5, 125.
+std::string rate_text(double per_second);
+
 // Progress over a known number of items: a bar with items/s and ETA when stderr is a
 // terminal, the caller's log line per item otherwise.
 class Progress {

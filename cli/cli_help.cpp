@@ -10,8 +10,10 @@ constexpr const char* kOverview = R"(vkflow: dense optical flow (RAFT) on Vulkan
 
 usage: vkflow COMMAND [ARGS]
   flow            estimate the flow between two images
-  devices         list the Vulkan devices
+  epe             score a flow file against a ground-truth flow file (EPE, Fl-all)
+  viz             render a flow file as the Middlebury colour coding
   video           flow for every consecutive pair of a video, folder or glob
+  devices         list the Vulkan devices
   eval            evaluate weights on datasets (Table 2 layout, CSV, JSON)
   fisheye-convert a pinhole pair or data set as a fisheye camera sees it, with exact flow
   flow-direction  whether a flow file maps IMG1 to IMG2 or back, by warping error
@@ -19,6 +21,9 @@ usage: vkflow COMMAND [ARGS]
   golden check    re-run a recording on this device and compare
   help [COMMAND]  this text, or a command's options (also COMMAND --help)
   --version       print the version
+
+Iterations: flow and video refine 12 times unless --iters says otherwise (RAFT's default at
+inference); eval follows RAFT's published protocol per dataset (32 Sintel, 24 KITTI/Chairs).
 
 Exit status: 0 success, 1 error (files, weights, device), 2 wrong command line,
 3 golden check over the tolerance.
@@ -30,17 +35,21 @@ Estimates the flow from IMG1 to IMG2 (u right, v down, in pixels). Both images m
 the same size, at least 128x128.
 
 outputs (at least one):
-  -o, --output OUT      flow file by extension: .flo (Middlebury), .pfm, .png (KITTI 16-bit)
-  --kitti-png OUT.png   the flow as a KITTI 16-bit PNG (1/64 px steps, +-512 px)
-  --viz OUT.png         Middlebury colour coding of the flow
+  -o, --output OUT      flow file by extension: .flo (Middlebury), .pfm, or .png, which is
+                        the KITTI 16-bit flow format (1/64 px steps, +-512 px), not a
+                        picture: use --viz for one
+  --kitti-png OUT.png   the flow as a KITTI 16-bit PNG, whatever -o is
+  --viz OUT.png         Middlebury colour coding of the flow (PNG only)
   --figure OUT.png      2x2 figure: IMG1 | IMG2 over colour coding (with legend) | arrows
+                        (PNG only)
 options:
   --weights W           vkflow .safetensors weights (default: $VKFLOW_WEIGHTS, then
                         <exe dir>/../share/vkflow/default.safetensors, then the source
                         tree's weights/default.safetensors). Official RAFT checkpoints
                         convert with: python3 -m weights.convert raft-small.pth -o W
   --model large|small   fail unless the weights are of this architecture
-  --iters N             refinement iterations (default 12; RAFT uses 24 for KITTI, 32 Sintel)
+  --iters N             refinement iterations, 1 to 1000 (default 12, RAFT's default at
+                        inference; its benchmark protocol uses 24 KITTI/Chairs, 32 Sintel)
   --corr MODE           correlation: auto (default; the full volume when it fits the
                         device), volume, onthefly (less memory, for large images)
   --kitti               pad at the bottom only (KITTI evaluation) instead of centred
@@ -52,6 +61,31 @@ options:
                         included): an error naming the budget instead of exhausting the
                         device
   --validation          enable the Vulkan validation layer
+)";
+
+constexpr const char* kEpe = R"(usage: vkflow epe FLOW GT [--valid MASK]
+
+Scores the flow file FLOW against the ground-truth flow file GT and prints
+  EPE      the mean end-point error |f - gt| in pixels
+  Fl-all   KITTI's outlier rate: pixels with an error over 3 px and over 5 % of |gt|
+  <1px, <3px, <5px  the share of pixels with an error below 1, 3, 5 px
+  and how many pixels were scored.
+Both files by extension: .flo, .pfm, .png (KITTI 16-bit). Only pixels valid in GT count
+(KITTI's valid bit; .flo values over 1e9 and non-finite .pfm values are unknown).
+
+options:
+  --valid MASK          an image of GT's size; its black pixels are left out as well
+)";
+
+constexpr const char* kViz = R"(usage: vkflow viz FLOW -o OUT.png [--max-flow R]
+
+Renders the flow file FLOW (.flo, .pfm or KITTI .png) as the Middlebury colour coding: hue is
+the direction, saturation the length; zero flow is white, unknown pixels black.
+
+options:
+  -o, --output OUT.png  the picture (PNG only)
+  --max-flow R          the length in pixels drawn at full saturation (default: the
+                        largest valid vector of FLOW); longer vectors are dimmed
 )";
 
 constexpr const char* kDevices = R"(usage: vkflow devices
@@ -87,20 +121,23 @@ folder of images (sorted by name) or a glob ('frames/*.png', quoted).
 options:
   -o, --output DIR      output folder (created)
   --step N              use every N-th frame (flow between frames i and i+N)
-  --flo                 write DIR/flow_NNNNNN.flo (the default when no output is chosen)
-  --png                 write DIR/flow_NNNNNN.png, the colour coding
+  --flo                 write a .flo per pair (the default when no output is chosen)
+  --png                 write a .png per pair, the colour coding
   --mp4 FILE            an MP4 of the 2x2 figure (frames, colour coding, arrows)
   --max-flow R          radius of full saturation for the colours (default: the first
                         pair's maximum, kept for the whole video so colours do not flicker)
   --warm-start          start each pair from the previous pair's flow, forward-splatted
-  --iters N             refinement iterations per pair (default 12)
+  --iters N             refinement iterations per pair (default 12, as for `vkflow flow`)
   --weights W           weights, as for `vkflow flow`
   --corr MODE           auto, volume or onthefly
   --device N|UUID       Vulkan device
   --validation          enable the Vulkan validation layer
 
-A progress bar with frames/s and ETA on a terminal, one log line per pair otherwise. At the
-end it prints the device allocations made after the first pair (0: buffers are reused).
+Outputs are named after the pair's first frame for image files (frame_0016.png ->
+DIR/flow_frame_0016.flo), by pair number for a video file (DIR/flow_000000.flo).
+A progress bar with pairs/s and ETA on a terminal, one log line per pair otherwise. At the
+end it prints pairs/s and the device allocations made after the first pair (0: buffers are
+reused).
 )";
 
 constexpr const char* kEval =
@@ -118,7 +155,8 @@ averaging: sintel pools all valid pixels of the set; kitti15 averages per-image 
 
 options:
   --weights W [W ...]   weights files (default as for `vkflow flow`)
-  --iters N             iterations (default: 32 Sintel/Middlebury, 24 the others)
+  --iters N             iterations for every dataset (default: RAFT's published protocol,
+                        32 Sintel and Middlebury, 24 KITTI, Chairs and the others)
   --limit N             only the first N samples of each dataset
   --csv FILE            the table as CSV (weights,dataset,samples,epe,px1,px3,px5,fl_all)
   --json FILE           the table and every sample's numbers as JSON
@@ -167,6 +205,8 @@ the verdict: forward, backward, or undecided when they are within 5 % of each ot
 const char* help_text(std::string_view command) {
   if (command.empty() || command == "help") return kOverview;
   if (command == "flow") return kFlow;
+  if (command == "epe") return kEpe;
+  if (command == "viz") return kViz;
   if (command == "devices") return kDevices;
   if (command == "golden") return kGolden;
   if (command == "video") return kVideo;

@@ -71,17 +71,29 @@ class FrameSource {
   // Frames in the input (a video's count is the container's estimate; 0 if unknown).
   int total() const { return total_; }
 
+  // Image files carry names worth keeping in the outputs, unless two share a stem (a glob over
+  // several folders); a video's frames only have numbers.
+  bool has_file_names() const {
+    std::vector<std::string> stems;
+    for (const auto& file : files_) stems.push_back(file.stem().string());
+    std::sort(stems.begin(), stems.end());
+    return !stems.empty() && std::adjacent_find(stems.begin(), stems.end()) == stems.end();
+  }
+
   // The next frame as RGB, or nullopt at the end; `name` describes it for logs.
-  std::optional<io::Image> next(std::string& name) {
+  // `stem` is the file name without its extension, or the frame number for a video.
+  std::optional<io::Image> next(std::string& name, std::string& stem) {
     const int index = position_++;
     if (!files_.empty()) {
       if (index >= static_cast<int>(files_.size())) return std::nullopt;
       name = files_[index].filename().string();
+      stem = files_[index].stem().string();
       return read_input_image(files_[index]);
     }
     cv::Mat bgr;
     if (!video_.read(bgr) || bgr.empty()) return std::nullopt;
     name = "frame " + std::to_string(index);
+    stem = std::to_string(index);
     if (bgr.type() != CV_8UC3) fail(ErrorCode::kUnsupported, "video frames must be 8-bit colour");
     io::Image image = io::make_image(bgr.cols, bgr.rows);
     cv::Mat rgb(bgr.rows, bgr.cols, CV_8UC3, image.rgb.data());
@@ -132,6 +144,14 @@ std::string numbered(const char* prefix, int index, const char* extension) {
   return name;
 }
 
+// The output of one pair: flow_<first frame's stem> for image files (so frame_0016.png gives
+// flow_frame_0016.flo), flow_<pair number, 6 digits> for a video.
+std::string output_name(bool named_frames, const std::string& first_stem, int pair,
+                        const char* extension) {
+  if (named_frames) return "flow_" + first_stem + extension;
+  return numbered("flow_", pair, extension);
+}
+
 }  // namespace
 
 int run_video(std::span<const std::string> arg_list) {
@@ -157,8 +177,8 @@ int run_video(std::span<const std::string> arg_list) {
   fs::create_directories(*output, ec);
   if (ec) fail(ErrorCode::kIo, "cannot create " + *output + ": " + ec.message());
 
-  std::string name1;
-  auto first = source.next(name1);
+  std::string name1, stem1;
+  auto first = source.next(name1, stem1);
   if (!first) fail(ErrorCode::kFormat, "no frames in " + args.positionals[0]);
   io::Image previous = std::move(*first);
 
@@ -170,7 +190,7 @@ int run_video(std::span<const std::string> arg_list) {
   auto session = unwrap_with(engine->create_session(), "cannot create a session");
 
   const int total_pairs = source.total() > 1 ? (source.total() - 1) / step : 0;
-  Progress progress(size_t(total_pairs), "pairs", "frames");
+  Progress progress(size_t(total_pairs), "pairs", "pairs");
   // One result buffer for the whole run: estimate_into writes into it without allocating.
   io::FlowField field = io::make_flow_field(previous.width, previous.height);
   FlowView out{field.uv.data(), field.width, field.height, 0};
@@ -179,12 +199,13 @@ int run_video(std::span<const std::string> arg_list) {
   cv::VideoWriter writer;
   SessionStats after_first{};
   int pairs = 0;
+  const bool named = source.has_file_names();
   const auto start = std::chrono::steady_clock::now();
 
   for (;;) {
     if (step > 1 && !source.skip(step - 1)) break;
-    std::string name2;
-    auto next = source.next(name2);
+    std::string name2, stem2;
+    auto next = source.next(name2, stem2);
     if (!next) break;
     check_same_size(previous, name1, *next, name2);
     const auto pair_start = std::chrono::steady_clock::now();
@@ -197,13 +218,13 @@ int run_video(std::span<const std::string> arg_list) {
     // Without --max-flow, the first pair's radius stays for the whole video (no flicker).
     if (!radius) radius = std::max(1.f, io::max_flow_radius(field));
     if (write_flo) {
-      const fs::path path = fs::path(*output) / numbered("flow_", pairs, ".flo");
+      const fs::path path = fs::path(*output) / output_name(named, stem1, pairs, ".flo");
       unwrap_with(io::write_flo(path, field), "cannot write " + path.string());
     }
     if (write_png || mp4) {
       const io::Image color = io::flow_to_color(field, radius);
       if (write_png) {
-        const fs::path path = fs::path(*output) / numbered("flow_", pairs, ".png");
+        const fs::path path = fs::path(*output) / output_name(named, stem1, pairs, ".png");
         unwrap_with(io::write_png(path, color), "cannot write " + path.string());
       }
       if (mp4) {
@@ -225,6 +246,7 @@ int run_video(std::span<const std::string> arg_list) {
     progress.update(size_t(pairs), line);
     previous = std::move(*next);
     name1 = name2;
+    stem1 = stem2;
   }
   progress.finish();
   if (pairs == 0) fail(ErrorCode::kFormat, "fewer than two frames in " + args.positionals[0]);
@@ -232,9 +254,9 @@ int run_video(std::span<const std::string> arg_list) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const SessionStats stats = session->stats();
-  std::printf("%d pairs, %dx%d, RAFT-%s, %d iterations%s, %.2f frames/s\n", pairs, field.width,
+  std::printf("%d pairs, %dx%d, RAFT-%s, %d iterations%s, %s pairs/s\n", pairs, field.width,
               field.height, to_string(engine->architecture()), estimate.iterations,
-              estimate.warm_start ? ", warm start" : "", pairs / seconds);
+              estimate.warm_start ? ", warm start" : "", rate_text(pairs / seconds).c_str());
   // The steady-state check: everything is allocated during the first pair.
   std::printf(
       "device allocations %llu, buffers %llu; after the first pair: %llu allocations, "

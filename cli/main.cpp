@@ -1,7 +1,9 @@
 // The vkflow command-line tool: see `vkflow help`.
 #include <algorithm>
 #include <cstdio>
+#include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "cli/cli_args.hpp"
@@ -18,6 +20,31 @@ bool asks_for_help(const std::vector<std::string>& args) {
                      [](const std::string& a) { return a == "--help" || a == "-h"; });
 }
 
+struct Command {
+  std::string_view name;
+  int (*run)(std::span<const std::string>);
+};
+
+// Every command, in the order `vkflow help` lists them.
+constexpr Command kCommands[] = {
+    {"flow", run_flow},
+    {"epe", run_epe},
+    {"viz", run_viz},
+    {"video", run_video},
+    {"eval", run_eval},
+    {"devices", run_devices},
+    {"golden", run_golden},
+    {"fisheye-convert", run_fisheye_convert},
+    {"flow-direction", run_flow_direction},
+};
+
+std::string command_names() {
+  std::string names;
+  for (const auto& command : kCommands)
+    names.append(names.empty() ? "" : ", ").append(command.name);
+  return names + ", help";
+}
+
 int print_help(const std::string& command) {
   const char* text = help_text(command);
   if (!text) {
@@ -30,14 +57,9 @@ int print_help(const std::string& command) {
 }
 
 int dispatch(const std::string& command, const std::vector<std::string>& args) {
-  if (command == "flow") return run_flow(args);
-  if (command == "devices") return run_devices(args);
-  if (command == "golden") return run_golden(args);
-  if (command == "video") return run_video(args);
-  if (command == "eval") return run_eval(args);
-  if (command == "fisheye-convert") return run_fisheye_convert(args);
-  if (command == "flow-direction") return run_flow_direction(args);
-  usage_error("unknown command '" + command + "'");
+  for (const auto& known : kCommands)
+    if (known.name == command) return known.run(args);
+  usage_error("unknown command '" + command + "'; the commands are " + command_names());
 }
 
 }  // namespace
@@ -62,8 +84,9 @@ int main(int argc, char** argv) {
   try {
     return dispatch(command, args);
   } catch (const UsageError& e) {
-    std::fprintf(stderr, "vkflow %s: %s\nsee 'vkflow help %s'\n", command.c_str(), e.what(),
-                 help_text(command) ? command.c_str() : "");
+    // An unknown command has no help of its own: point to the overview.
+    const std::string help = help_text(command) ? "vkflow help " + command : "vkflow help";
+    std::fprintf(stderr, "vkflow %s: %s\nsee '%s'\n", command.c_str(), e.what(), help.c_str());
     return kExitUsage;
   } catch (const vkflow::Exception& e) {
     std::fprintf(stderr, "vkflow %s: error: %s\n", command.c_str(), e.what());

@@ -27,6 +27,6 @@ if [ $# -ge 1 ]; then
 fi
 pair=assets/example_pair
 "$build"/cli/vkflow flow "$pair/frame_1.png" "$pair/frame_2.png" "${weights_args[@]}" \
-  --iters 24 -o out/example.flo --viz out/example_viz.png --figure out/example_figure.png --timing
+  -o out/example.flo --viz out/example_viz.png --figure out/example_figure.png --timing
 echo "wrote out/example.flo, out/example_viz.png, out/example_figure.png" \
   "(ground truth: $pair/flow.flo)"
