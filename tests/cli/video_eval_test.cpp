@@ -75,9 +75,10 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
                          "--mp4", path("out/figure.mp4").string(), "--iters", "2", "--weights",
                          golden_weights().string(), "--warm-start", "--max-flow", "5"});
   ASSERT_EQ(r.status, 0) << r.err;
-  for (const char* name : {"flow_000000.flo", "flow_000002.flo", "flow_000002.png", "figure.mp4"})
+  for (const char* name :
+       {"flow_frame_0016.flo", "flow_frame_0018.flo", "flow_frame_0018.png", "figure.mp4"})
     EXPECT_GT(fs::file_size(path("out") / name), 1000u) << name;
-  EXPECT_FALSE(fs::exists(path("out/flow_000003.flo"))) << "4 frames make 3 pairs";
+  EXPECT_FALSE(fs::exists(path("out/flow_frame_0019.flo"))) << "4 frames make 3 pairs";
   EXPECT_NE(r.out.find("3 pairs, 256x128"), std::string::npos) << r.out;
   // The steady-state claim: nothing allocated and no buffer created after the first pair.
   EXPECT_NE(r.out.find("after the first pair: 0 allocations, 0 new buffers"), std::string::npos)
@@ -90,8 +91,8 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
            "--iters", "1", "--weights", golden_weights().string()});
   ASSERT_EQ(stepped.status, 0) << stepped.err;
   EXPECT_NE(stepped.err.find("frame_0016.png -> frame_0018.png"), std::string::npos) << stepped.err;
-  EXPECT_TRUE(fs::exists(path("step/flow_000000.flo"))) << ".flo is the default output";
-  EXPECT_FALSE(fs::exists(path("step/flow_000001.flo")));
+  EXPECT_TRUE(fs::exists(path("step/flow_frame_0016.flo"))) << ".flo is the default output";
+  EXPECT_FALSE(fs::exists(path("step/flow_frame_0018.flo")));
 
   // A video file as input: the MP4 written above (512x256, 3 frames).
   const ToolRun from_video =
@@ -100,7 +101,7 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
   ASSERT_EQ(from_video.status, 0) << from_video.err;
   EXPECT_NE(from_video.out.find("2 pairs, 512x256"), std::string::npos) << from_video.out;
 
-  // On a terminal (script(1) provides one) the log lines become a bar with frames/s and ETA.
+  // On a terminal (script(1) provides one) the log lines become a bar with pairs/s and ETA.
   if (fs::exists("/usr/bin/script")) {
     const std::string inner = quoted(VKFLOW_CLI) + " video " + quoted(clip.string()) + " -o " +
                               quoted(path("tty").string()) + " --iters 1 --weights " +
@@ -110,7 +111,7 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
     ASSERT_EQ(std::system(cmd.c_str()), 0);
     const std::string shown = file_text(path("tty.txt"));
     EXPECT_NE(shown.find("3/3 pairs"), std::string::npos) << shown;
-    EXPECT_NE(shown.find("frames/s  ETA"), std::string::npos) << shown;
+    EXPECT_NE(shown.find("pairs/s  ETA"), std::string::npos) << shown;
     EXPECT_EQ(shown.find("pair 1/3 "), std::string::npos) << "no log lines on a terminal";
   }
 
@@ -152,7 +153,8 @@ TEST_F(VideoEvalTest, WarmStartOnSintelDemoAgainstColdStart) {
 
   const auto flo = [&](const std::string& run_name, int pair) {
     char name[32];
-    std::snprintf(name, sizeof name, "flow_%06d.flo", pair);
+    // Outputs are named after the pair's first frame; the clip starts at frame_0016.
+    std::snprintf(name, sizeof name, "flow_frame_%04d.flo", 16 + pair);
     return path(run_name) / name;
   };
   // Same shaders, same inputs, no warm-start state yet: equal up to float noise.
