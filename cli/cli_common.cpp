@@ -79,8 +79,10 @@ void check_output_file(std::string_view option, const std::string& path,
       known += (known.empty() ? "" : ", ") + std::string(candidate);
     // The io library encodes pictures as PNG only: say so rather than write PNG bytes
     // under another format's name.
-    const bool picture = extension == ".jpg" || extension == ".jpeg" || extension == ".bmp" ||
-                         extension == ".tif" || extension == ".tiff" || extension == ".webp";
+    const bool wants_picture = extensions.size() == 1 && extensions[0] == ".png";
+    const bool picture =
+        wants_picture && (extension == ".jpg" || extension == ".jpeg" || extension == ".bmp" ||
+                          extension == ".tif" || extension == ".tiff" || extension == ".webp");
     usage_error(std::string(option) + " " + path + ": unknown file extension '" + extension +
                 "' (want " + known + ")" + (picture ? "; pictures are written as PNG only" : ""));
   }
