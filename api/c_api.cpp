@@ -1,21 +1,82 @@
-// The C API (include/vkflow/vkflow.h) over the C++ API: handles own the C++ objects, errors
-// become status codes plus a thread-local message.
+// The C API (include/vkflow/vkflow.h) over the C++ API: handles name C++ objects in a
+// registry, errors become status codes plus a thread-local message.
 #include "vkflow/vkflow.h"
 
 #include <algorithm>
 #include <cstring>
+#include <memory>
+#include <mutex>
 #include <string>
+#include <unordered_map>
 
 #include "vkflow/vkflow.hpp"
 
-struct vkflow_engine_t {
-  std::shared_ptr<vkflow::Engine> engine;
-};
-struct vkflow_session_t {
-  std::unique_ptr<vkflow::Session> session;
+namespace {
+
+// Handles. A C caller can pass a destroyed handle, or anything at all; dereferencing it would
+// be a use-after-free. So a handle is not a pointer to the object but a number the registry
+// hands out once and never again (the generation: a 64-bit count, so a stale handle never
+// names a newer object), tagged with a magic per kind, so an engine passed as a session, or a
+// stray value, is recognised. A lookup shares ownership for the length of the call, so a
+// destroy on another thread during a call frees the object only when the call ends.
+//
+// This registry is the library's one piece of process-wide mutable state, and it lives in the
+// C API only: C has no ownership to check a handle with, and the C++ API needs none of it.
+template <class Object>
+class HandleRegistry {
+ public:
+  explicit HandleRegistry(uint64_t magic) : magic_(magic) {}
+
+  uint64_t add(std::shared_ptr<Object> object) {
+    std::lock_guard lock(mutex_);
+    const uint64_t handle = ((++generation_) << kTagBits) | magic_;
+    live_.emplace(handle, std::move(object));
+    return handle;
+  }
+  std::shared_ptr<Object> find(uint64_t handle) const {
+    if ((handle & kTagMask) != magic_) return nullptr;
+    std::lock_guard lock(mutex_);
+    auto it = live_.find(handle);
+    return it == live_.end() ? nullptr : it->second;
+  }
+  // The object, for its last owner to drop outside the lock (its destructor may wait).
+  std::shared_ptr<Object> remove(uint64_t handle) {
+    if ((handle & kTagMask) != magic_) return nullptr;
+    std::lock_guard lock(mutex_);
+    auto it = live_.find(handle);
+    if (it == live_.end()) return nullptr;
+    std::shared_ptr<Object> object = std::move(it->second);
+    live_.erase(it);
+    return object;
+  }
+
+ private:
+  static constexpr int kTagBits = 12;
+  static constexpr uint64_t kTagMask = (uint64_t{1} << kTagBits) - 1;
+  const uint64_t magic_;
+  mutable std::mutex mutex_;
+  uint64_t generation_ = 0;
+  std::unordered_map<uint64_t, std::shared_ptr<Object>> live_;
 };
 
-namespace {
+HandleRegistry<vkflow::Engine>& engines() {
+  static HandleRegistry<vkflow::Engine> registry(0xE61);
+  return registry;
+}
+HandleRegistry<vkflow::Session>& sessions() {
+  static HandleRegistry<vkflow::Session> registry(0x5E5);
+  return registry;
+}
+
+uint64_t id_of(const void* handle) {
+  return static_cast<uint64_t>(reinterpret_cast<uintptr_t>(handle));
+}
+template <class Handle>
+Handle handle_of(uint64_t id) {
+  return reinterpret_cast<Handle>(static_cast<uintptr_t>(id));
+}
+
+static_assert(sizeof(uintptr_t) >= sizeof(uint64_t), "handles are 64-bit numbers");
 
 using vkflow::ErrorCode;
 
@@ -32,6 +93,9 @@ static_assert(int(ErrorCode::kFormat) + 1 == VKFLOW_ERROR_FORMAT);
 static_assert(int(ErrorCode::kUnsupported) + 1 == VKFLOW_ERROR_UNSUPPORTED);
 static_assert(int(ErrorCode::kValidation) + 1 == VKFLOW_ERROR_VALIDATION);
 static_assert(int(ErrorCode::kInternal) + 1 == VKFLOW_ERROR_INTERNAL);
+static_assert(int(ErrorCode::kTimeout) + 1 == VKFLOW_ERROR_TIMEOUT);
+static_assert(int(ErrorCode::kBusy) + 1 == VKFLOW_ERROR_BUSY);
+static_assert(int(ErrorCode::kInvalidHandle) + 1 == VKFLOW_ERROR_INVALID_HANDLE);
 
 using vkflow::ErrorHint;
 
@@ -90,6 +154,7 @@ vkflow::EngineOptions to_cpp(const vkflow_engine_options& o) {
   out.device = o.device ? o.device : "";
   out.validation = o.validation != 0;
   out.device_memory_budget = o.device_memory_budget;
+  out.fence_timeout_ms = o.fence_timeout_ms;
   if (o.expected_architecture == VKFLOW_ARCHITECTURE_LARGE)
     out.expected_architecture = vkflow::Architecture::kLarge;
   else if (o.expected_architecture == VKFLOW_ARCHITECTURE_SMALL)
@@ -168,6 +233,25 @@ void require(const void* pointer, const char* what) {
   if (!pointer) vkflow::fail(ErrorCode::kInvalidArgument, std::string(what) + " is NULL");
 }
 
+std::shared_ptr<vkflow::Engine> live(vkflow_engine engine) {
+  require(engine, "engine");
+  auto found = engines().find(id_of(engine));
+  if (!found)
+    vkflow::fail(ErrorCode::kInvalidHandle,
+                 "engine is not a live handle (destroyed, or never "
+                 "returned by vkflow_engine_create_*)");
+  return found;
+}
+std::shared_ptr<vkflow::Session> live(vkflow_session session) {
+  require(session, "session");
+  auto found = sessions().find(id_of(session));
+  if (!found)
+    vkflow::fail(ErrorCode::kInvalidHandle,
+                 "session is not a live handle (destroyed, or never "
+                 "returned by vkflow_session_create)");
+  return found;
+}
+
 template <class Fn>
 vkflow_status guarded(Fn&& fn) {
   return report(vkflow::capture(std::forward<Fn>(fn)));
@@ -203,7 +287,7 @@ vkflow_status create_engine(const WeightsSource& source, const vkflow_engine_opt
       created =
           from_file ? vkflow::Engine::create(file, cpp) : vkflow::Engine::create(source.bytes, cpp);
     }
-    *engine = new vkflow_engine_t{vkflow::unwrap(std::move(created))};
+    *engine = handle_of<vkflow_engine>(engines().add(vkflow::unwrap(std::move(created))));
   });
 }
 
@@ -211,13 +295,13 @@ template <class Image>
 vkflow_status estimate(vkflow_session session, const Image* image1, const Image* image2,
                        const vkflow_estimate_options* options, const vkflow_flow_buffer* out) {
   return guarded([&] {
-    require(session, "session");
+    const std::shared_ptr<vkflow::Session> live_session = live(session);
     require(image1, "image1");
     require(image2, "image2");
     require(out, "out");
     const vkflow::EstimateOptions o = to_cpp(read_struct(options, default_estimate_options()));
     const vkflow::FlowView view{out->data, out->width, out->height, out->row_stride_floats};
-    vkflow::unwrap(session->session->estimate_into(to_cpp(*image1), to_cpp(*image2), o, view));
+    vkflow::unwrap(live_session->estimate_into(to_cpp(*image1), to_cpp(*image2), o, view));
   });
 }
 
@@ -246,7 +330,7 @@ int32_t vkflow_last_error_hint(void) {
 
 const char* vkflow_status_string(vkflow_status status) {
   if (status == VKFLOW_OK) return "ok";
-  if (status < VKFLOW_ERROR_INVALID_ARGUMENT || status > VKFLOW_ERROR_INTERNAL)
+  if (status < VKFLOW_ERROR_INVALID_ARGUMENT || status > VKFLOW_ERROR_INVALID_HANDLE)
     return "unknown status";
   return vkflow::to_string(static_cast<ErrorCode>(int(status) - 1));
 }
@@ -290,31 +374,33 @@ vkflow_status vkflow_engine_create_default(const vkflow_engine_options* options,
 }
 
 void vkflow_engine_destroy(vkflow_engine engine) {
-  delete engine;
+  if (engine) engines().remove(id_of(engine));  // a stale or unknown handle is ignored
 }
 
 int32_t vkflow_engine_architecture(vkflow_engine engine) {
-  if (!engine) return VKFLOW_ARCHITECTURE_ANY;
-  return engine->engine->architecture() == vkflow::Architecture::kLarge ? VKFLOW_ARCHITECTURE_LARGE
-                                                                        : VKFLOW_ARCHITECTURE_SMALL;
+  const auto found = engine ? engines().find(id_of(engine)) : nullptr;
+  if (!found) return VKFLOW_ARCHITECTURE_ANY;
+  return found->architecture() == vkflow::Architecture::kLarge ? VKFLOW_ARCHITECTURE_LARGE
+                                                               : VKFLOW_ARCHITECTURE_SMALL;
 }
 
 const char* vkflow_engine_device_name(vkflow_engine engine) {
-  return engine ? engine->engine->device().name.c_str() : "";
+  const auto found = engine ? engines().find(id_of(engine)) : nullptr;
+  return found ? found->device().name.c_str() : "";  // the engine's own storage
 }
 
 vkflow_status vkflow_session_create(vkflow_engine engine, vkflow_session* session) {
   return guarded([&] {
-    require(engine, "engine");
     require(session, "session");
     *session = nullptr;
-    auto created = vkflow::unwrap(engine->engine->create_session());
-    *session = new vkflow_session_t{std::move(created)};
+    const std::shared_ptr<vkflow::Engine> live_engine = live(engine);
+    std::shared_ptr<vkflow::Session> created = vkflow::unwrap(live_engine->create_session());
+    *session = handle_of<vkflow_session>(sessions().add(std::move(created)));
   });
 }
 
 void vkflow_session_destroy(vkflow_session session) {
-  delete session;
+  if (session) sessions().remove(id_of(session));  // a stale or unknown handle is ignored
 }
 
 vkflow_status vkflow_session_estimate(vkflow_session session, const vkflow_image* image1,
@@ -333,16 +419,17 @@ vkflow_status vkflow_session_estimate_device(vkflow_session session,
 }
 
 void vkflow_session_reset_warm_start(vkflow_session session) {
-  if (session) session->session->reset_warm_start();
+  const auto found = session ? sessions().find(id_of(session)) : nullptr;
+  if (found) found->reset_warm_start();
 }
 
 vkflow_status vkflow_session_get_stats(vkflow_session session, vkflow_session_stats* stats) {
   return guarded([&] {
-    require(session, "session");
+    const std::shared_ptr<vkflow::Session> live_session = live(session);
     require(stats, "stats");
     if (stats->struct_size < sizeof(uint32_t))
       vkflow::fail(ErrorCode::kInvalidArgument, "stats->struct_size is not set");
-    const vkflow::SessionStats s = session->session->stats();
+    const vkflow::SessionStats s = live_session->stats();
     vkflow_session_stats full{sizeof(vkflow_session_stats), s.frames, s.device_allocations,
                               s.buffers_created, s.recordings};
     const uint32_t size = std::min<uint32_t>(stats->struct_size, sizeof full);

@@ -3,6 +3,7 @@
 #include <dlfcn.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdlib>
 #include <map>
 #include <system_error>
@@ -45,6 +46,7 @@ rt::ContextOptions context_options(const EngineOptions& options) {
   o.device = options.device;
   o.validation = options.validation;
   o.device_memory_budget = options.device_memory_budget;
+  o.fence_timeout_ms = options.fence_timeout_ms;
   return o;
 }
 
@@ -75,6 +77,11 @@ struct Engine::Impl {
   DeviceDescription device;
   std::map<std::string, std::string> metadata;
 
+  // The model's buffers may go with this engine: work that timed out must end first.
+  ~Impl() {
+    if (context) context->settle();
+  }
+
   using WeightsSource = std::variant<std::filesystem::path, std::span<const uint8_t>>;
 
   // Every Engine::create ends here: the weights from a file or memory, a context on vkflow's
@@ -99,11 +106,44 @@ struct Engine::Impl {
 };
 
 struct Session::Impl {
-  explicit Impl(std::shared_ptr<const raft::Model> model) : estimator(std::move(model)) {}
+  explicit Impl(std::shared_ptr<const raft::Model> model)
+      : context(model->context()), estimator(std::move(model)) {}
+  // The estimator's buffers go after this body: work that timed out must end first.
+  ~Impl() { context.settle(); }
 
+  rt::Context& context;  // kept alive by the estimator's model
   raft::Estimator estimator;
   raft::WarmStart warm_start;
   uint64_t frames = 0;
+  // Set for the length of a call: a second thread on the same session gets kBusy instead of
+  // racing on its buffers and command buffers.
+  std::atomic<bool> busy{false};
+
+  class BusyGuard {
+   public:
+    explicit BusyGuard(std::atomic<bool>& busy) : busy_(busy) {
+      if (busy_.exchange(true))
+        fail(ErrorCode::kBusy, "session is in use by another thread (one thread at a time)");
+      held_ = true;
+    }
+    ~BusyGuard() {
+      if (held_) busy_.store(false);
+    }
+    BusyGuard(const BusyGuard&) = delete;
+    BusyGuard& operator=(const BusyGuard&) = delete;
+
+   private:
+    std::atomic<bool>& busy_;
+    bool held_ = false;
+  };
+
+  // Before a frame may touch (or reallocate) buffers: work that timed out must have ended.
+  void require_settled() {
+    if (context.has_unfinished_work())
+      fail(ErrorCode::kTimeout,
+           "the device is still running work that timed out earlier; retry later, or destroy "
+           "the session or engine (which waits for it)");
+  }
 
   template <class Image>
   Status run(const Image& image1, const Image& image2, const EstimateOptions& options,
@@ -127,6 +167,8 @@ struct Session::Impl {
   Status run(const Image& image1, const Image& image2, const EstimateOptions& options,
              const raft::FlowTarget& out) {
     return capture([&] {
+      const BusyGuard guard(busy);
+      require_settled();
       raft::EstimateOptions o;
       o.iterations = options.iterations;
       o.corr = options.correlation;
@@ -315,7 +357,10 @@ Status Session::estimate_into(const DeviceImage& image1, const DeviceImage& imag
 }
 
 void Session::reset_warm_start() {
+  // A call in flight on another thread owns the state; it is left alone then.
+  if (impl_->busy.exchange(true)) return;
   impl_->warm_start.reset();
+  impl_->busy.store(false);
 }
 
 std::vector<StageTime> Session::last_timings() const {

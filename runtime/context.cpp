@@ -21,6 +21,22 @@ bool env_flag(const char* name) {
   return v && *v && std::string(v) != "0";
 }
 
+// The fence timeout: VKFLOW_FENCE_TIMEOUT_MS, else the option, else the default.
+uint64_t resolve_fence_timeout_ms(uint64_t option) {
+  uint64_t ms = option;
+  if (const char* env = std::getenv("VKFLOW_FENCE_TIMEOUT_MS"); env && *env) {
+    const std::string text(env);
+    const bool digits = text.size() <= 12 && std::all_of(text.begin(), text.end(), [](char c) {
+                          return std::isdigit(static_cast<unsigned char>(c));
+                        });
+    if (!digits)
+      fail(ErrorCode::kInvalidArgument,
+           "VKFLOW_FENCE_TIMEOUT_MS is '" + text + "', not a number of milliseconds");
+    ms = std::stoull(text);
+  }
+  return ms == 0 ? kDefaultFenceTimeoutMs : ms;
+}
+
 std::string hex_uuid(const uint8_t* bytes) {
   std::string s;
   char buf[3];
@@ -250,6 +266,7 @@ Result<std::shared_ptr<Context>> Context::create(const ContextOptions& options_i
     ctx->options_ = options_in;
     if (const char* env = std::getenv("VKFLOW_DEVICE"); env && *env) ctx->options_.device = env;
     if (env_flag("VKFLOW_VALIDATION")) ctx->options_.validation = true;
+    ctx->fence_timeout_ms_ = resolve_fence_timeout_ms(ctx->options_.fence_timeout_ms);
     ctx->owns_handles_ = true;
     ctx->instance_ = create_instance(ctx->options_.validation);
 
@@ -305,6 +322,7 @@ Result<std::shared_ptr<Context>> Context::create(const ExternalDevice& external,
            "external device: instance, physical device, device and queue must all be given");
     std::shared_ptr<Context> ctx(new Context());
     ctx->options_ = options;
+    ctx->fence_timeout_ms_ = resolve_fence_timeout_ms(options.fence_timeout_ms);
     ctx->owns_handles_ = false;
     ctx->instance_ = external.instance;
     ctx->physical_device_ = external.physical_device;
@@ -336,6 +354,7 @@ void Context::init_device_objects() {
 }
 
 Context::~Context() {
+  settle();
   if (device_) vkDeviceWaitIdle(device_);
   pipelines_.reset();
   allocator_.reset();
@@ -361,12 +380,54 @@ void Context::submit_and_wait(VkCommandBuffer command_buffer, VkFence fence) {
     if (unlock_queue_) unlock_queue_();
     vk_check(r, "vkQueueSubmit");
   }
-  // A generous bound: a hung dispatch must become an error, not a hang.
-  constexpr uint64_t kTimeoutNs = 600ull * 1000 * 1000 * 1000;
-  VkResult r = vkWaitForFences(device_, 1, &fence, VK_TRUE, kTimeoutNs);
-  if (r == VK_TIMEOUT)
-    fail(ErrorCode::kDeviceLost, "the device did not finish the submitted work within 600 s");
+  // A bound, so that a hung dispatch becomes an error rather than a hang.
+  const uint64_t wait_number = fence_waits_.fetch_add(1) + 1;
+  const bool injected = options_.fault_injection.time_out_fence_wait == wait_number;
+  VkResult r =
+      injected
+          ? VK_TIMEOUT
+          : vkWaitForFences(device_, 1, &fence, VK_TRUE,
+                            std::min<uint64_t>(fence_timeout_ms_, UINT64_MAX / 1000000) * 1000000);
+  if (r == VK_TIMEOUT) {
+    {
+      std::lock_guard lock(unfinished_mutex_);
+      unfinished_.push_back(fence);
+      any_unfinished_.store(true);
+    }
+    fail(ErrorCode::kTimeout, "the device did not finish the submitted work within " +
+                                  std::to_string(fence_timeout_ms_) +
+                                  " ms (VKFLOW_FENCE_TIMEOUT_MS or the engine's "
+                                  "fence_timeout_ms raise the limit)");
+  }
   vk_check(r, "vkWaitForFences");
+}
+
+bool Context::has_unfinished_work() {
+  if (!any_unfinished_.load()) return false;
+  std::lock_guard lock(unfinished_mutex_);
+  std::erase_if(unfinished_,
+                [&](VkFence f) { return vkGetFenceStatus(device_, f) != VK_NOT_READY; });
+  any_unfinished_.store(!unfinished_.empty());
+  return !unfinished_.empty();
+}
+
+void Context::settle() noexcept {
+  if (!any_unfinished_.load()) return;
+  std::lock_guard lock(unfinished_mutex_);
+  // Device lost or any other failure also ends the wait: nothing then runs any more.
+  for (VkFence f : unfinished_) vkWaitForFences(device_, 1, &f, VK_TRUE, UINT64_MAX);
+  unfinished_.clear();
+  any_unfinished_.store(false);
+}
+
+void Context::settle(VkFence fence) noexcept {
+  if (!any_unfinished_.load()) return;
+  std::lock_guard lock(unfinished_mutex_);
+  auto it = std::find(unfinished_.begin(), unfinished_.end(), fence);
+  if (it == unfinished_.end()) return;
+  vkWaitForFences(device_, 1, &fence, VK_TRUE, UINT64_MAX);
+  unfinished_.erase(it);
+  any_unfinished_.store(!unfinished_.empty());
 }
 
 void Context::record_validation_message(std::string message) {

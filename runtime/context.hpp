@@ -58,7 +58,18 @@ struct ContextOptions {
   // Always go through staging buffers, even where device memory is host visible (tests the
   // discrete-GPU path on a unified-memory device).
   bool force_staging = false;
+  // How long one submission may run before it fails with ErrorCode::kTimeout, in
+  // milliseconds (0 = kDefaultFenceTimeoutMs). VKFLOW_FENCE_TIMEOUT_MS overrides.
+  uint64_t fence_timeout_ms = 0;
+  // Tests only: make the N-th fence wait (1-based, counted per context) report a timeout
+  // without waiting, while the device still runs the work (0 = never).
+  struct FaultInjection {
+    uint64_t time_out_fence_wait = 0;
+  } fault_injection;
 };
+
+// Sized for a slow CPU driver under load: a large model at a large size on lavapipe.
+inline constexpr uint64_t kDefaultFenceTimeoutMs = 600'000;
 
 class Context {
  public:
@@ -81,8 +92,22 @@ class Context {
   Allocator& allocator() { return *allocator_; }
   PipelineCache& pipelines() { return *pipelines_; }
 
-  // Submits and waits; serialised with every other submit on this queue. Throws on failure.
+  // Submits and waits; serialised with every other submit on this queue. Throws on failure;
+  // kTimeout when the fence is not signalled within the timeout. The work may then still be
+  // running: the fence is remembered, and settle() must run before anything it uses is freed
+  // or re-recorded (CommandBuffer does so; the API's Session and Engine do before their
+  // buffers go).
   void submit_and_wait(VkCommandBuffer command_buffer, VkFence fence);
+  // The fence timeout in effect (options, environment, default), in milliseconds.
+  uint64_t fence_timeout_ms() const { return fence_timeout_ms_; }
+
+  // After a timeout: true while work that timed out is still running (never blocks).
+  bool has_unfinished_work();
+  // Waits, without a bound, for every submission that timed out (the driver turns a truly hung
+  // device into VK_ERROR_DEVICE_LOST). Cheap when nothing timed out. Never throws.
+  void settle() noexcept;
+  // settle() for one fence only: before its command buffer is reset or destroyed.
+  void settle(VkFence fence) noexcept;
 
   // Validation layer messages seen so far (debug mode only).
   uint64_t validation_message_count() const { return validation_count_.load(); }
@@ -105,6 +130,13 @@ class Context {
   VkPhysicalDeviceMemoryProperties memory_properties_{};
   std::function<void()> lock_queue_, unlock_queue_;
   std::mutex queue_mutex_;
+  uint64_t fence_timeout_ms_ = kDefaultFenceTimeoutMs;
+  std::atomic<uint64_t> fence_waits_{0};
+
+  // Fences of submissions that timed out and may still be running.
+  std::mutex unfinished_mutex_;
+  std::vector<VkFence> unfinished_;
+  std::atomic<bool> any_unfinished_{false};
 
   std::unique_ptr<Allocator> allocator_;
   std::unique_ptr<PipelineCache> pipelines_;

@@ -30,6 +30,12 @@ const char* to_string(ErrorCode code) {
       return "validation error";
     case ErrorCode::kInternal:
       return "internal error";
+    case ErrorCode::kTimeout:
+      return "timeout";
+    case ErrorCode::kBusy:
+      return "busy";
+    case ErrorCode::kInvalidHandle:
+      return "invalid handle";
   }
   return "unknown error";
 }

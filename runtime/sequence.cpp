@@ -37,7 +37,13 @@ CommandBuffer::CommandBuffer(Context& context) : context_(context) {
   fence_ = own<VkFence, vkDestroyFence>(device, fence);
 }
 
+CommandBuffer::~CommandBuffer() {
+  if (fence_) context_.settle(fence_.get());
+}
+
 void CommandBuffer::begin(VkCommandBufferUsageFlags flags) {
+  // Resetting a buffer the device still executes is undefined: wait for a timed-out run.
+  context_.settle(fence_.get());
   vk_check(vkResetCommandBuffer(cmd_, 0), "vkResetCommandBuffer");
   VkCommandBufferBeginInfo bi{VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO};
   bi.flags = flags;
@@ -66,9 +72,13 @@ Sequence::Sequence(Context& context)
   }
 }
 
-Sequence::~Sequence() = default;
+// The descriptor and query pools go before commands_: a timed-out run must end first.
+Sequence::~Sequence() {
+  context_.settle(commands_.fence());
+}
 
 void Sequence::begin() {
+  context_.settle(commands_.fence());  // the pools below may still be in use after a timeout
   for (auto& p : descriptor_pools_)
     vk_check(vkResetDescriptorPool(context_.device(), p.get(), 0), "vkResetDescriptorPool");
   // Keep one pool for reuse; the rest are released.

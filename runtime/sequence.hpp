@@ -50,10 +50,13 @@ inline BufferArg texels4(const Buffer& b) {
 class CommandBuffer {
  public:
   explicit CommandBuffer(Context& context);
+  // Waits for a submission of this buffer that timed out: the device may still read it.
+  ~CommandBuffer();
   CommandBuffer(const CommandBuffer&) = delete;
   CommandBuffer& operator=(const CommandBuffer&) = delete;
 
   VkCommandBuffer handle() const { return cmd_; }
+  VkFence fence() const { return fence_.get(); }
   // Resets and begins a new recording.
   void begin(VkCommandBufferUsageFlags flags = 0);
   void end();

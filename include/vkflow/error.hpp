@@ -29,6 +29,9 @@ enum class ErrorCode {
   kUnsupported,        // the device or the file asks for something not implemented
   kValidation,         // the Vulkan validation layer reported a message (debug mode)
   kInternal,           // a bug in vkflow
+  kTimeout,            // the device did not finish within the fence timeout (work may still run)
+  kBusy,               // a session was called while another thread was using it
+  kInvalidHandle,      // a C API handle that is not live (destroyed, or never created)
 };
 
 const char* to_string(ErrorCode code);

@@ -11,7 +11,12 @@
  * lets an exception escape.
  *
  * Threads: one engine serves any number of sessions; sessions may be used from different
- * threads at the same time, each session by one thread at a time.
+ * threads at the same time, each session by one thread at a time (an overlapping call on the
+ * same session returns VKFLOW_ERROR_BUSY).
+ *
+ * Handles are checked: a destroyed or unknown engine or session passed to a function that
+ * returns a status gives VKFLOW_ERROR_INVALID_HANDLE (functions without a status ignore it);
+ * a handle value is never reused. Destroying a handle twice is harmless.
  */
 #ifndef VKFLOW_VKFLOW_H
 #define VKFLOW_VKFLOW_H
@@ -42,7 +47,10 @@ typedef enum vkflow_status {
   VKFLOW_ERROR_FORMAT = 10,
   VKFLOW_ERROR_UNSUPPORTED = 11,
   VKFLOW_ERROR_VALIDATION = 12,
-  VKFLOW_ERROR_INTERNAL = 13
+  VKFLOW_ERROR_INTERNAL = 13,
+  VKFLOW_ERROR_TIMEOUT = 14,       /* the device did not finish within the fence timeout */
+  VKFLOW_ERROR_BUSY = 15,          /* the session is in use by another thread */
+  VKFLOW_ERROR_INVALID_HANDLE = 16 /* a destroyed (or never created) engine or session */
 } vkflow_status;
 
 /* Mirrors vkflow::ErrorHint: what the caller can do about the most recent failure. */
@@ -105,6 +113,7 @@ typedef struct vkflow_engine_options {
   uint64_t device_memory_budget; /* bytes; 0: the device's limit */
   int32_t expected_architecture; /* vkflow_architecture; fail if the weights differ */
   const vkflow_external_device* external_device; /* NULL: vkflow creates its own device */
+  uint64_t fence_timeout_ms; /* one submission's limit; 0: 600 s. VKFLOW_FENCE_TIMEOUT_MS wins */
 } vkflow_engine_options;
 
 typedef struct vkflow_estimate_options {

@@ -3,7 +3,11 @@
 // An Engine holds one model's weights on one device and is shared by any number of Sessions,
 // one per camera stream. A Session owns its buffers and warm-start state; after the first frame
 // of a given size it allocates nothing. Sessions of one engine may run on different threads at
-// the same time; one session is used by one thread at a time.
+// the same time; one session is used by one thread at a time (a call that overlaps another on
+// the same session fails with ErrorCode::kBusy and changes nothing).
+//
+// Lifetimes: a session holds shared ownership of the engine's model and device, so it keeps
+// working after its Engine is destroyed; the device goes when the last of them goes.
 //
 // Errors: every function returns a Result / Status carrying an ErrorCode, a message and an
 // ErrorHint (the remedy, if one applies). No exception leaves the library and nothing in it
@@ -56,6 +60,12 @@ struct EngineOptions {
   uint64_t device_memory_budget = 0;
   // Fail unless the weights are of this architecture.
   std::optional<Architecture> expected_architecture;
+  // How long one submission may run, in milliseconds, before the call fails with
+  // ErrorCode::kTimeout (0 = 600 s, sized for a slow CPU driver). VKFLOW_FENCE_TIMEOUT_MS
+  // overrides. After a timeout the device may still be running that work: nothing it uses is
+  // freed until it ends (destroying the session or engine waits for it), and calls on the
+  // engine's sessions fail with kTimeout until it has ended.
+  uint64_t fence_timeout_ms = 0;
 };
 
 // An interleaved 8-bit image in host memory.
@@ -157,7 +167,8 @@ class Engine {
   static Result<std::shared_ptr<Engine>> create(std::span<const uint8_t> weights,
                                                 const ExternalDevice& device,
                                                 const EngineOptions& options = {});
-  // Sessions keep what they need alive: an engine may be destroyed before its sessions.
+  // Sessions keep what they need alive: an engine may be destroyed before its sessions, which
+  // keep working. Waits for work that timed out before freeing anything.
   ~Engine();
 
   // The architecture of the loaded weights.
@@ -186,6 +197,7 @@ class Engine {
 
 class Session {
  public:
+  // Waits for work of this session that timed out before freeing its buffers.
   ~Session();
   // Estimates the flow from image1 to image2 (same size, each side >= kMinImageSide) into a new
   // Flow: the input size, or the padded size / 8 for OutputResolution::kLow. Allocates it.

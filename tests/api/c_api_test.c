@@ -164,6 +164,37 @@ int main(int argc, char** argv) {
   CHECK(stats.buffers_created > 0);
 
   vkflow_session_destroy(session);
+
+  /* Destroyed and made-up handles are refused, not dereferenced; destroying twice is harmless. */
+  CHECK(vkflow_session_estimate(session, &a, &b, NULL, &out) == VKFLOW_ERROR_INVALID_HANDLE);
+  CHECK(strstr(vkflow_last_error_message(), "not a live handle") != NULL);
+  CHECK(vkflow_session_get_stats(session, &stats) == VKFLOW_ERROR_INVALID_HANDLE);
+  vkflow_session_reset_warm_start(session);
+  vkflow_session_destroy(session);
+  vkflow_session made_up = (vkflow_session)(void*)&stats;
+  CHECK(vkflow_session_estimate(made_up, &a, &b, NULL, &out) == VKFLOW_ERROR_INVALID_HANDLE);
+  vkflow_session_destroy(made_up);
+  vkflow_session no_session = NULL;
+  CHECK(vkflow_session_create(engine, &no_session) == VKFLOW_ERROR_INVALID_HANDLE);
+  CHECK(no_session == NULL);
+  CHECK(vkflow_engine_architecture(engine) == VKFLOW_ARCHITECTURE_ANY);
+  CHECK(strcmp(vkflow_engine_device_name(engine), "") == 0);
+  vkflow_engine_destroy(engine);
+  /* An engine handle is not a session handle, and the reverse. */
+  vkflow_engine other = NULL;
+  CHECK(vkflow_engine_create_from_file(argv[1], NULL, &other) == VKFLOW_OK);
+  CHECK(vkflow_session_estimate((vkflow_session)(void*)other, &a, &b, NULL, &out) ==
+        VKFLOW_ERROR_INVALID_HANDLE);
+  vkflow_session second = NULL;
+  CHECK(vkflow_session_create(other, &second) == VKFLOW_OK);
+  CHECK(vkflow_session_create((vkflow_engine)(void*)second, &session) ==
+        VKFLOW_ERROR_INVALID_HANDLE);
+  CHECK(second != session);
+  vkflow_session_destroy(second);
+  vkflow_engine_destroy(other);
+  CHECK(strcmp(vkflow_status_string(VKFLOW_ERROR_INVALID_HANDLE), "invalid handle") == 0);
+  CHECK(strcmp(vkflow_status_string(VKFLOW_ERROR_TIMEOUT), "timeout") == 0);
+  CHECK(strcmp(vkflow_status_string(VKFLOW_ERROR_BUSY), "busy") == 0);
   free(flow);
   free(fixture);
   if (failures) fprintf(stderr, "%d check(s) failed\n", failures);

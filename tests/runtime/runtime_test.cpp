@@ -160,5 +160,58 @@ TEST(RuntimeErrors, VkResultsMapToActionableCodes) {
   EXPECT_NE(r.error().message.find("VK_ERROR_DEVICE_LOST"), std::string::npos);
 }
 
+TEST(RuntimeErrors, FenceTimeoutFromOptionsAndEnvironment) {
+  ContextOptions opts;
+  opts.fence_timeout_ms = 1234;
+  auto ctx = Context::create(opts);
+  ASSERT_TRUE(ctx.ok()) << ctx.error().message;
+  EXPECT_EQ((*ctx)->fence_timeout_ms(), 1234u);
+  auto by_default = Context::create();
+  ASSERT_TRUE(by_default.ok());
+  EXPECT_EQ((*by_default)->fence_timeout_ms(), kDefaultFenceTimeoutMs);
+  setenv("VKFLOW_FENCE_TIMEOUT_MS", "250", 1);
+  auto by_env = Context::create(opts);
+  setenv("VKFLOW_FENCE_TIMEOUT_MS", "soon", 1);
+  auto bad = Context::create(opts);
+  unsetenv("VKFLOW_FENCE_TIMEOUT_MS");
+  ASSERT_TRUE(by_env.ok()) << by_env.error().message;
+  EXPECT_EQ((*by_env)->fence_timeout_ms(), 250u);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(bad.error().message.find("VKFLOW_FENCE_TIMEOUT_MS"), std::string::npos);
+}
+
+TEST_F(RuntimeTest, InjectedFenceTimeoutIsKTimeoutAndTheContextRecovers) {
+  ContextOptions opts;
+  opts.fault_injection.time_out_fence_wait = 1;
+  auto ctx = Context::create(opts);
+  ASSERT_TRUE(ctx.ok()) << ctx.error().message;
+  Context& c = **ctx;
+  constexpr uint32_t kCount = 1 << 16;
+  Buffer b = c.allocator().create(kCount * 4, MemoryKind::kDevice, "b");
+  const Pipeline& p = c.pipelines().get({"noop", shaders::spirv_noop(), 1, 8, {64, 1, 1}, {}});
+  struct {
+    uint32_t count;
+    float value;
+  } push{kCount, 2.5f};
+  Sequence seq(c);
+  Status first = capture([&] {
+    seq.begin();
+    seq.dispatch(p, {out(b)}, Sequence::bytes_of(push), {kCount / 64, 1, 1});
+    seq.end();
+    seq.submit_and_wait();
+  });
+  ASSERT_FALSE(first.ok());
+  EXPECT_EQ(first.error().code, ErrorCode::kTimeout);
+  EXPECT_STREQ(to_string(ErrorCode::kTimeout), "timeout");
+  c.settle();
+  EXPECT_FALSE(c.has_unfinished_work());
+  Status second = capture([&] { seq.submit_and_wait(); });  // the 2nd wait is not injected
+  EXPECT_TRUE(second.ok()) << second.error().message;
+  auto v = download_floats(c, b, kCount);
+  EXPECT_EQ(v.front(), 2.5f);
+  EXPECT_EQ(v.back(), 2.5f);
+}
+
 }  // namespace
 }  // namespace vkflow::rt
