@@ -404,7 +404,9 @@ void Context::submit_and_wait(VkCommandBuffer command_buffer, VkFence fence) {
 
 bool Context::has_unfinished_work() {
   if (!any_unfinished_.load()) return false;
-  std::lock_guard lock(unfinished_mutex_);
+  // Another thread holding the list is settling it, i.e. waiting for that work: unfinished.
+  std::unique_lock lock(unfinished_mutex_, std::try_to_lock);
+  if (!lock.owns_lock()) return true;
   std::erase_if(unfinished_,
                 [&](VkFence f) { return vkGetFenceStatus(device_, f) != VK_NOT_READY; });
   any_unfinished_.store(!unfinished_.empty());
