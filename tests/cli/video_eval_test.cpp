@@ -1,12 +1,15 @@
 // `vkflow video` and `vkflow eval` end to end: outputs, steady-state allocations, warm start
-// against cold start on a real sequence, and eval's numbers against `vkflow flow` + metrics.
+// against cold start on a real sequence, each pair's flow and eval's numbers against `vkflow flow`.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -123,6 +126,63 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
   EXPECT_NE(missing.err.find("no such file, folder or glob match"), std::string::npos);
 }
 
+// Largest |a - b| over the components of two flow files, or infinity when they cannot be
+// compared (unreadable, different sizes).
+double max_difference(const fs::path& a, const fs::path& b) {
+  const auto fa = io::read_flo(a);
+  const auto fb = io::read_flo(b);
+  EXPECT_TRUE(fa.ok() && fb.ok()) << a << " " << b;
+  if (!fa.ok() || !fb.ok() || fa->uv.size() != fb->uv.size())
+    return std::numeric_limits<double>::infinity();
+  double largest = 0;
+  for (size_t i = 0; i < fa->uv.size(); ++i)
+    largest = std::max(largest, static_cast<double>(std::fabs(fa->uv[i] - fb->uv[i])));
+  return largest;
+}
+
+// The values of `vkflow video`, not just its files: every pair's flow must be the one
+// `vkflow flow` computes on the same two frames (same engine, weights, iterations and inputs,
+// no warm start), so a frame-order, pairing or naming bug shows. The reversed pair gives a
+// clearly different flow, so the comparison can tell the order apart.
+TEST_F(VideoEvalTest, VideoFlowEqualsFlowOfEachConsecutivePair) {
+  VKFLOW_REQUIRE_SHARED("data/sintel_demo/frame_0019.png");
+  const fs::path clip = small_sintel_clip(path("clip"), 4);
+  const std::string w = golden_weights().string();
+  const ToolRun video = run({"video", clip.string(), "-o", path("video").string(), "--flo",
+                             "--iters", "2", "--weights", w});
+  ASSERT_EQ(video.status, 0) << video.err;
+
+  const auto frame = [&](int index) {
+    char name[32];
+    std::snprintf(name, sizeof name, "frame_%04d.png", 16 + index);
+    return clip / name;
+  };
+  const auto pair_flow = [&](int first, int second, const std::string& out) {
+    const fs::path file = path(out);
+    const ToolRun r = run({"flow", frame(first).string(), frame(second).string(), "-o",
+                           file.string(), "--iters", "2", "--weights", w});
+    EXPECT_EQ(r.status, 0) << r.err;
+    return file;
+  };
+  for (int pair = 0; pair < 3; ++pair) {
+    char name[32];
+    // Folder outputs are named after the pair's first frame.
+    std::snprintf(name, sizeof name, "flow_frame_%04d.flo", 16 + pair);
+    const fs::path from_video = path("video") / name;
+    const fs::path from_flow = pair_flow(pair, pair + 1, "flow_" + std::to_string(pair) + ".flo");
+    EXPECT_EQ(max_difference(from_video, from_flow), 0.0) << "pair " << pair << " (" << name << ")";
+  }
+  // The same pair the other way round is far from the forward flow (measured with these
+  // weights on lavapipe: mean 0.347 px, max 1.303 px apart), so the exact match above pins
+  // the order.
+  const fs::path reversed = pair_flow(1, 0, "reversed.flo");
+  const fs::path forward = path("video/flow_frame_0016.flo");
+  const double reversed_mean = mean_difference(forward, reversed);
+  std::printf("flow(16, 17) vs flow(17, 16): mean %.4f px, max %.4f px\n", reversed_mean,
+              max_difference(forward, reversed));
+  EXPECT_GT(reversed_mean, 0.1) << "a swapped pair would go unnoticed";
+}
+
 // Warm start on 5 frames of sintel_demo at 256x128 with the official RAFT-small, every flow
 // compared with cold start at 24 iterations (the reference). Measured (lavapipe): mean
 // difference from the reference over pairs 2-4: cold 12 iterations 0.062 px, cold 4
@@ -132,7 +192,7 @@ TEST_F(VideoEvalTest, VideoWritesEveryOutputAndReusesItsBuffers) {
 // cold 32) it is the same: cold 12 0.087, cold 8 0.120, warm 8 0.124, cold 6 0.152, warm 6
 // 0.148 px; with --step 2 (mean motion 6.2 px) cold 8 0.232, warm 8 0.247. The test pins what
 // holds: the first pair is a cold start (identical to cold 4), later pairs change and are no worse
-// than cold 4.
+// than cold 4 (better is fine).
 TEST_F(VideoEvalTest, WarmStartOnSintelDemoAgainstColdStart) {
   VKFLOW_REQUIRE_SHARED("data/sintel_demo/frame_0020.png");
   VKFLOW_REQUIRE_SHARED("weights/raft-small.pth");
@@ -169,9 +229,9 @@ TEST_F(VideoEvalTest, WarmStartOnSintelDemoAgainstColdStart) {
   }
   std::printf("mean |flow - cold 24| over pairs 2-4: cold 12 %.3f, cold 4 %.3f, warm 4 %.3f px\n",
               cold12, cold4, warm4);
-  // Not worse than a cold start (measured 2 % better; the margin allows driver noise).
+  // One-sided: warm start may be at most 2 % worse than a cold start (measured 2 % better; the
+  // margin allows driver noise). Any improvement, up to beating cold 12, passes.
   EXPECT_LT(warm4, cold4 * 1.02) << "warm start should start at least as close as zero flow";
-  EXPECT_LT(cold12, warm4) << "if this fails, warm start got better: update the comment";
 }
 
 // The top-left 192x160 of two images and their ground truth, written as `names` in `dir` (a
