@@ -233,23 +233,24 @@ void require(const void* pointer, const char* what) {
   if (!pointer) vkflow::fail(ErrorCode::kInvalidArgument, std::string(what) + " is NULL");
 }
 
-std::shared_ptr<vkflow::Engine> live(vkflow_engine engine) {
-  require(engine, "engine");
-  auto found = engines().find(id_of(engine));
+// The object behind a live handle; kInvalidHandle for a destroyed or made-up one.
+template <class Object>
+std::shared_ptr<Object> live(HandleRegistry<Object>& registry, const void* handle, const char* kind,
+                             const char* creator) {
+  require(handle, kind);
+  auto found = registry.find(id_of(handle));
   if (!found)
-    vkflow::fail(ErrorCode::kInvalidHandle,
-                 "engine is not a live handle (destroyed, or never "
-                 "returned by vkflow_engine_create_*)");
+    vkflow::fail(ErrorCode::kInvalidHandle, std::string(kind) +
+                                                " is not a live handle (destroyed, or never "
+                                                "returned by " +
+                                                creator + ")");
   return found;
 }
+std::shared_ptr<vkflow::Engine> live(vkflow_engine engine) {
+  return live(engines(), engine, "engine", "vkflow_engine_create_*");
+}
 std::shared_ptr<vkflow::Session> live(vkflow_session session) {
-  require(session, "session");
-  auto found = sessions().find(id_of(session));
-  if (!found)
-    vkflow::fail(ErrorCode::kInvalidHandle,
-                 "session is not a live handle (destroyed, or never "
-                 "returned by vkflow_session_create)");
-  return found;
+  return live(sessions(), session, "session", "vkflow_session_create");
 }
 
 template <class Fn>

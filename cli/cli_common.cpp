@@ -88,10 +88,6 @@ void check_output_file(std::string_view option, const std::string& path,
   }
 }
 
-void check_written(const Status& written) {
-  if (!written.ok()) fail(written.error().code, written.error().message, written.error().hint);
-}
-
 void check_same_size(const io::Image& first, const std::string& first_name, const io::Image& second,
                      const std::string& second_name) {
   if (first.width != second.width || first.height != second.height)

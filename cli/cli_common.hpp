@@ -53,8 +53,6 @@ void check_same_size(const io::Image& first, const std::string& first_name, cons
 // existing, writable folder; not a folder, symlink or other non-regular file itself).
 void check_output_file(std::string_view option, const std::string& path,
                        std::span<const std::string_view> extensions);
-// Throws a failed write's error (which names the file and the OS reason) as is.
-void check_written(const Status& written);
 
 ImageView view_of(const io::Image& image);
 io::FlowField to_flow_field(const Flow& flow);

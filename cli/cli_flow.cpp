@@ -127,12 +127,12 @@ int run_flow(std::span<const std::string> arg_list) {
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 
   const io::FlowField field = to_flow_field(flow);
-  if (output) check_written(io::write_flow(*output, field));
-  if (kitti_png) check_written(io::write_kitti_png(*kitti_png, field));
+  if (output) unwrap(io::write_flow(*output, field));
+  if (kitti_png) unwrap(io::write_kitti_png(*kitti_png, field));
   if (viz || figure) {
     const io::Image color = io::flow_to_color(field);
-    if (viz) check_written(io::write_png(*viz, color));
-    if (figure) check_written(io::write_png(*figure, figure_of(image1, image2, field, color)));
+    if (viz) unwrap(io::write_png(*viz, color));
+    if (figure) unwrap(io::write_png(*figure, figure_of(image1, image2, field, color)));
   }
 
   std::printf("%dx%d, RAFT-%s, %d iterations, %s correlation, on %s; max |flow| %.2f px\n",

@@ -77,7 +77,7 @@ int run_viz(std::span<const std::string> arg_list) {
   // Without --max-flow the largest valid vector saturates (flow_to_color's own choice).
   std::optional<float> fixed;
   if (fixed_radius) fixed = static_cast<float>(*fixed_radius);
-  check_written(io::write_png(*output, io::flow_to_color(flow, fixed)));
+  unwrap(io::write_png(*output, io::flow_to_color(flow, fixed)));
   const float radius = fixed.value_or(max_radius);
   std::printf("%s, max |flow| %.2f px, full colour at %.2f px\n", size_of(flow).c_str(), max_radius,
               radius);

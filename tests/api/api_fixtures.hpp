@@ -94,4 +94,17 @@ inline std::shared_ptr<Engine> make_engine(const std::string& model) {
   return engine.ok() ? *engine : nullptr;
 }
 
+// The flow of a case on a fresh engine of vkflow's own (the baseline other paths must equal).
+inline std::vector<float> own_engine_flow(const std::string& model, const GoldenCase& c,
+                                          const EstimateOptions& options) {
+  auto engine = make_engine(model);
+  if (!engine) return {};
+  auto session = engine->create_session();
+  EXPECT_TRUE(session.ok()) << (session.ok() ? "" : session.error().message);
+  if (!session.ok()) return {};
+  auto r = (*session)->estimate(c.view1(), c.view2(), options);
+  EXPECT_TRUE(r.ok()) << (r.ok() ? "" : r.error().message);
+  return r.ok() ? r->uv : std::vector<float>{};
+}
+
 }  // namespace vkflow::api_test

@@ -85,16 +85,8 @@ TEST(FenceTimeout, EngineTimeoutIsAnErrorAndANewEngineWorks) {
   const GoldenCase c = load_case("raft_small", 128, 160);
   EstimateOptions options;
   options.iterations = 2;
-  std::vector<float> reference;
-  {
-    auto engine = make_engine("raft_small");
-    ASSERT_TRUE(engine);
-    auto session = engine->create_session();
-    ASSERT_TRUE(session.ok());
-    auto r = (*session)->estimate(c.view1(), c.view2(), options);
-    ASSERT_TRUE(r.ok()) << r.error().message;
-    reference = r->uv;
-  }
+  const std::vector<float> reference = own_engine_flow("raft_small", c, options);
+  ASSERT_FALSE(reference.empty());
 
   EngineOptions hasty;
   hasty.fence_timeout_ms = 1;

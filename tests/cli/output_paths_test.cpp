@@ -3,7 +3,6 @@
 // non-zero status, and nothing is written.
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -19,9 +18,6 @@ namespace vkflow {
 namespace {
 
 namespace fs = std::filesystem;
-
-// Far below what estimating 256x256 with 24 iterations takes on a CPU driver.
-constexpr double kFastSeconds = 5.0;
 
 class OutputPathsTest : public testing::ToolTest {
  protected:
@@ -46,10 +42,7 @@ class OutputPathsTest : public testing::ToolTest {
         "--weights",
         (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string()};
     args.insert(args.end(), outputs.begin(), outputs.end());
-    const auto start = std::chrono::steady_clock::now();
-    auto result = run(args);
-    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    return result;
+    return timed_run(args, seconds);
   }
 
   // Only the inputs and the runner's captured streams are in the folder.

@@ -3,7 +3,6 @@
 // message naming the size and the limit.
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -19,17 +18,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr double kFastSeconds = 5.0;
-
-class SizeLimitsTest : public testing::ToolTest {
- protected:
-  testing::ToolResult timed_run(const std::vector<std::string>& args, double& seconds) const {
-    const auto start = std::chrono::steady_clock::now();
-    auto result = run(args);
-    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    return result;
-  }
-};
+using SizeLimitsTest = testing::ToolTest;
 
 // A PNG signature and an IHDR claiming 20000x20000 RGB (CRC unchecked by the size check).
 std::vector<uint8_t> png_header_claiming_20000_squared() {
