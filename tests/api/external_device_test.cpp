@@ -7,6 +7,7 @@
 #include <mutex>
 
 #include "api_fixtures.hpp"
+#include "vkflow/vkflow.h"
 
 namespace vkflow::api_test {
 namespace {
@@ -218,6 +219,90 @@ TEST(ApiExternalDevice, SharesTheCallersDeviceAndBuffers) {
   }
   // The engine is gone; the caller's handles are still theirs (destroyed by ~OwnDevice).
   EXPECT_EQ(vkDeviceWaitIdle(host.device), VK_SUCCESS);
+}
+
+// The same through the C API: vkflow_external_device_init, options.external_device with lock
+// hooks (user_data passed through), and vkflow_session_estimate_device on the caller's buffers.
+struct HookCounts {
+  std::mutex queue_mutex;
+  int locks = 0, unlocks = 0;
+};
+void lock_hook(void* user) {
+  auto* counts = static_cast<HookCounts*>(user);
+  counts->queue_mutex.lock();
+  ++counts->locks;
+}
+void unlock_hook(void* user) {
+  auto* counts = static_cast<HookCounts*>(user);
+  ++counts->unlocks;
+  counts->queue_mutex.unlock();
+}
+
+TEST(ApiExternalDevice, CApiEstimatesFromTheCallersBuffers) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 130, 197);
+  EstimateOptions cpp_options;
+  cpp_options.iterations = 3;
+  const std::vector<float> want = own_engine_flow("raft_small", c, cpp_options);
+  ASSERT_FALSE(want.empty());
+
+  vkflow_external_device external;
+  std::memset(&external, 0x7F, sizeof external);  // init must set every field
+  vkflow_external_device_init(&external);
+  EXPECT_EQ(external.struct_size, sizeof(vkflow_external_device));
+  EXPECT_EQ(external.instance, VK_NULL_HANDLE);
+  EXPECT_EQ(external.device, VK_NULL_HANDLE);
+  EXPECT_EQ(external.lock_queue, nullptr);
+  EXPECT_EQ(external.user_data, nullptr);
+
+  OwnDevice host;
+  std::string why;
+  ASSERT_TRUE(host.create(why)) << why;
+  HookCounts counts;
+  external.instance = host.instance;
+  external.physical_device = host.physical;
+  external.device = host.device;
+  external.queue_family = host.family;
+  external.queue = host.queue;
+  external.lock_queue = lock_hook;
+  external.unlock_queue = unlock_hook;
+  external.user_data = &counts;
+  vkflow_engine_options engine_options;
+  vkflow_engine_options_init(&engine_options);
+  engine_options.external_device = &external;
+  vkflow_engine engine = nullptr;
+  ASSERT_EQ(vkflow_engine_create_from_file(weights_path("raft_small").c_str(), &engine_options,
+                                           &engine),
+            VKFLOW_OK)
+      << vkflow_last_error_message();
+  vkflow_session session = nullptr;
+  ASSERT_EQ(vkflow_session_create(engine, &session), VKFLOW_OK) << vkflow_last_error_message();
+
+  const size_t stride = size_t(c.width) * 3 + 5, lead = 32;
+  VkBuffer b1 = host.buffer_with(bgr_rows(c.image1, c.width, c.height, stride, lead));
+  VkBuffer b2 = host.buffer_with(bgr_rows(c.image2, c.width, c.height, stride, lead));
+  const vkflow_device_image d1{b1, lead, c.width, c.height, stride, VKFLOW_PIXEL_BGR8};
+  const vkflow_device_image d2{b2, lead, c.width, c.height, stride, VKFLOW_PIXEL_BGR8};
+  vkflow_estimate_options options;
+  vkflow_estimate_options_init(&options);
+  options.iterations = 3;
+  std::vector<float> out(want.size(), -1.f);
+  const vkflow_flow_buffer view{out.data(), c.width, c.height, 0};
+  ASSERT_EQ(vkflow_session_estimate_device(session, &d1, &d2, &options, &view), VKFLOW_OK)
+      << vkflow_last_error_message();
+  EXPECT_TRUE(out == want) << "the C API on the caller's device gives another result";
+  EXPECT_GT(counts.locks, 0) << "the lock hook was not called";
+  EXPECT_EQ(counts.locks, counts.unlocks);
+
+  const vkflow_device_image null_buffer{VK_NULL_HANDLE, 0, c.width, c.height, 0,
+                                        VKFLOW_PIXEL_BGR8};
+  EXPECT_EQ(vkflow_session_estimate_device(session, &null_buffer, &d2, &options, &view),
+            VKFLOW_ERROR_INVALID_ARGUMENT);
+  EXPECT_EQ(vkflow_session_estimate_device(session, &d1, nullptr, &options, &view),
+            VKFLOW_ERROR_INVALID_ARGUMENT);
+  vkflow_session_destroy(session);
+  vkflow_engine_destroy(engine);
+  EXPECT_EQ(vkDeviceWaitIdle(host.device), VK_SUCCESS);  // still the caller's
 }
 
 TEST(ApiExternalDevice, RejectsIncompleteHandles) {

@@ -1,0 +1,131 @@
+// Public functions no other test reaches: Engine::weights_metadata, KITTI padding through the
+// public API (against a padding done by hand), and the C API's warm-start reset.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "api_fixtures.hpp"
+#include "vkflow/vkflow.h"
+
+namespace vkflow::api_test {
+namespace {
+
+// The metadata the test itself writes into a copy of the golden weights comes back verbatim;
+// keys the file does not have give "".
+TEST(ApiPublic, WeightsMetadataReturnsTheFilesEntries) {
+  VKFLOW_REQUIRE_GOLDEN();
+  auto file = st::read_safetensors(weights_path("raft_small"));
+  ASSERT_TRUE(file.ok()) << file.error().message;
+  std::map<std::string, std::string> metadata = file->metadata;
+  metadata["note"] = "written by public_api_test, 42";
+  metadata["empty"] = "";
+  const std::vector<uint8_t> bytes = st::serialize_safetensors(file->tensors, metadata);
+  auto engine = Engine::create(std::span<const uint8_t>(bytes));
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  EXPECT_EQ((*engine)->weights_metadata("note"), "written by public_api_test, 42");
+  EXPECT_EQ((*engine)->weights_metadata("empty"), "");
+  EXPECT_EQ((*engine)->weights_metadata("no such key"), "");
+  ASSERT_FALSE(file->metadata.empty()) << "the golden weights carry metadata";
+  for (const auto& [key, value] : file->metadata)
+    EXPECT_EQ((*engine)->weights_metadata(key), value) << key;
+}
+
+// Edge replication to a multiple of 8: `left` columns on the left, the rest on the right, and
+// `top` rows on top, the rest at the bottom.
+std::vector<uint8_t> pad_by_hand(const std::vector<uint8_t>& rgb, int w, int h, int left, int top,
+                                 int padded_w, int padded_h) {
+  std::vector<uint8_t> out(size_t(padded_w) * padded_h * 3);
+  for (int y = 0; y < padded_h; ++y)
+    for (int x = 0; x < padded_w; ++x) {
+      const int sy = std::clamp(y - top, 0, h - 1), sx = std::clamp(x - left, 0, w - 1);
+      for (int k = 0; k < 3; ++k)
+        out[(size_t(y) * padded_w + x) * 3 + k] = rgb[(size_t(sy) * w + sx) * 3 + k];
+    }
+  return out;
+}
+
+// The flow of the padded pair, cropped back to w x h.
+std::vector<float> crop(const std::vector<float>& uv, int padded_w, int w, int h, int left,
+                        int top) {
+  std::vector<float> out(size_t(2) * w * h);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int k = 0; k < 2; ++k)
+        out[(size_t(y) * w + x) * 2 + k] = uv[((size_t(y) + top) * padded_w + x + left) * 2 + k];
+  return out;
+}
+
+// 130x197 needs 6 rows and 3 columns. KITTI padding puts every row at the bottom (columns as
+// centred: 1 left, 2 right); the network then sees exactly the hand-padded images, which need
+// no padding, so the cropped flow must be equal to float rounding (measured: identical).
+TEST(ApiPublic, KittiPaddingEqualsPaddingByHand) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 130, 197);
+  auto engine = make_engine("raft_small");
+  ASSERT_TRUE(engine);
+  auto session = engine->create_session();
+  ASSERT_TRUE(session.ok());
+  EstimateOptions options;
+  options.iterations = 3;
+  options.padding = PaddingMode::kKittiBottom;
+  auto kitti = (*session)->estimate(c.view1(), c.view2(), options);
+  ASSERT_TRUE(kitti.ok()) << kitti.error().message;
+  ASSERT_EQ(kitti->width, c.width);
+  ASSERT_EQ(kitti->height, c.height);
+
+  const int pw = 200, ph = 136;
+  const auto a = pad_by_hand(c.image1, c.width, c.height, 1, 0, pw, ph);
+  const auto b = pad_by_hand(c.image2, c.width, c.height, 1, 0, pw, ph);
+  options.padding = PaddingMode::kCentered;  // nothing to pad: the mode must not matter
+  auto padded = (*session)->estimate(ImageView{a.data(), pw, ph, 0, PixelFormat::kRgb8},
+                                     ImageView{b.data(), pw, ph, 0, PixelFormat::kRgb8}, options);
+  ASSERT_TRUE(padded.ok()) << padded.error().message;
+  const auto want = crop(padded->uv, pw, c.width, c.height, 1, 0);
+  EXPECT_LE(max_abs_diff(kitti->uv, want, "kitti vs padded by hand"), 1e-5);
+
+  // Centred padding (3 rows on top) gives another flow: the comparison above can fail.
+  auto centred = (*session)->estimate(c.view1(), c.view2(), options);
+  ASSERT_TRUE(centred.ok()) << centred.error().message;
+  EXPECT_GT(max_abs_diff(centred->uv, want, "centred vs kitti padded by hand"), 1e-3);
+}
+
+// Through the C API: warm start changes the second frame; after the reset the next frame is
+// the cold one again, bit for bit.
+TEST(ApiPublic, CApiResetWarmStartMakesTheNextFrameCold) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 128, 160);
+  vkflow_engine engine = nullptr;
+  ASSERT_EQ(vkflow_engine_create_from_file(weights_path("raft_small").c_str(), nullptr, &engine),
+            VKFLOW_OK)
+      << vkflow_last_error_message();
+  vkflow_session session = nullptr;
+  ASSERT_EQ(vkflow_session_create(engine, &session), VKFLOW_OK) << vkflow_last_error_message();
+  vkflow_engine_destroy(engine);
+
+  vkflow_estimate_options options;
+  vkflow_estimate_options_init(&options);
+  options.iterations = 3;
+  options.warm_start = 1;
+  const vkflow_image a{c.image1.data(), c.width, c.height, 0, VKFLOW_PIXEL_RGB8};
+  const vkflow_image b{c.image2.data(), c.width, c.height, 0, VKFLOW_PIXEL_RGB8};
+  std::vector<std::vector<float>> flows(4, std::vector<float>(size_t(2) * c.width * c.height));
+  const auto frame = [&](int i) {
+    const vkflow_flow_buffer out{flows[i].data(), c.width, c.height, 0};
+    return vkflow_session_estimate(session, &a, &b, &options, &out);
+  };
+  ASSERT_EQ(frame(0), VKFLOW_OK) << vkflow_last_error_message();  // cold: nothing before
+  ASSERT_EQ(frame(1), VKFLOW_OK) << vkflow_last_error_message();  // warm
+  vkflow_session_reset_warm_start(session);
+  ASSERT_EQ(frame(2), VKFLOW_OK) << vkflow_last_error_message();  // cold again
+  ASSERT_EQ(frame(3), VKFLOW_OK) << vkflow_last_error_message();  // warm again
+  EXPECT_FALSE(flows[1] == flows[0]) << "warm start had no effect";
+  EXPECT_TRUE(flows[2] == flows[0]) << "the reset did not make the next frame cold";
+  EXPECT_TRUE(flows[3] == flows[1]);
+  vkflow_session_destroy(session);
+}
+
+}  // namespace
+}  // namespace vkflow::api_test
