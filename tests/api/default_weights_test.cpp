@@ -177,6 +177,7 @@ TEST(ErrorHints, VolumeTooLargeSuggestsOnTheFly) {
   const auto engine = make_engine("raft_small");
   ASSERT_TRUE(engine);
   // 640x640 -> an 80x80 grid: a 156 MiB level-0 volume, over lavapipe's 128 MiB binding.
+  // A device property, read before the run: not a missing input, so no CI failure.
   if (engine->device().max_storage_buffer_bytes >= (160ull << 20))
     GTEST_SKIP() << "this device binds the whole volume";
   auto session = engine->create_session();

@@ -190,6 +190,7 @@ TEST_F(ApiErrors, WrongOutputSize) {
 TEST_F(ApiErrors, TooLargeForTheVolume) {
   // 640x640 -> an 80x80 grid: a 6400^2 float volume (156 MiB) over lavapipe's 128 MiB binding.
   // The limit is checked before anything is allocated, so this is quick.
+  // A device property, read before the run: not a missing input, so no CI failure.
   if (engine_->device().max_storage_buffer_bytes >= (160ull << 20))
     GTEST_SKIP() << "this device binds the whole volume";
   std::vector<uint8_t> a(640 * 640 * 3);

@@ -271,9 +271,9 @@ TEST(ApiExternalDevice, CApiEstimatesFromTheCallersBuffers) {
   vkflow_engine_options_init(&engine_options);
   engine_options.external_device = &external;
   vkflow_engine engine = nullptr;
-  ASSERT_EQ(vkflow_engine_create_from_file(weights_path("raft_small").c_str(), &engine_options,
-                                           &engine),
-            VKFLOW_OK)
+  ASSERT_EQ(
+      vkflow_engine_create_from_file(weights_path("raft_small").c_str(), &engine_options, &engine),
+      VKFLOW_OK)
       << vkflow_last_error_message();
   vkflow_session session = nullptr;
   ASSERT_EQ(vkflow_session_create(engine, &session), VKFLOW_OK) << vkflow_last_error_message();
@@ -294,8 +294,7 @@ TEST(ApiExternalDevice, CApiEstimatesFromTheCallersBuffers) {
   EXPECT_GT(counts.locks, 0) << "the lock hook was not called";
   EXPECT_EQ(counts.locks, counts.unlocks);
 
-  const vkflow_device_image null_buffer{VK_NULL_HANDLE, 0, c.width, c.height, 0,
-                                        VKFLOW_PIXEL_BGR8};
+  const vkflow_device_image null_buffer{VK_NULL_HANDLE, 0, c.width, c.height, 0, VKFLOW_PIXEL_BGR8};
   EXPECT_EQ(vkflow_session_estimate_device(session, &null_buffer, &d2, &options, &view),
             VKFLOW_ERROR_INVALID_ARGUMENT);
   EXPECT_EQ(vkflow_session_estimate_device(session, &d1, nullptr, &options, &view),

@@ -1,8 +1,10 @@
 // Public functions no other test reaches: Engine::weights_metadata, KITTI padding through the
-// public API (against a padding done by hand), and the C API's warm-start reset.
+// public API (against a padding done by hand), list_devices and device selection,
+// Session::last_timings, and in the C API the warm-start reset and every estimate option.
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cctype>
 #include <map>
 #include <string>
 #include <vector>
@@ -124,6 +126,153 @@ TEST(ApiPublic, CApiResetWarmStartMakesTheNextFrameCold) {
   EXPECT_FALSE(flows[1] == flows[0]) << "warm start had no effect";
   EXPECT_TRUE(flows[2] == flows[0]) << "the reset did not make the next frame cold";
   EXPECT_TRUE(flows[3] == flows[1]);
+  vkflow_session_destroy(session);
+}
+
+// Every device listed once, in index order, with a 32-digit UUID; an engine asked for a
+// device by UUID or by index runs on that one, and an unknown one is kNoDevice.
+TEST(ApiPublic, ListedDevicesCanBeChosenByUuidAndIndex) {
+  VKFLOW_REQUIRE_GOLDEN();
+  auto devices = list_devices();
+  ASSERT_TRUE(devices.ok()) << devices.error().message;
+  ASSERT_FALSE(devices->empty());
+  for (size_t i = 0; i < devices->size(); ++i) {
+    const DeviceDescription& d = (*devices)[i];
+    EXPECT_EQ(d.index, i);
+    EXPECT_FALSE(d.name.empty());
+    EXPECT_EQ(d.uuid.size(), 32u) << d.uuid;
+    EXPECT_TRUE(std::all_of(d.uuid.begin(), d.uuid.end(), [](char ch) {
+      return std::isxdigit(static_cast<unsigned char>(ch)) != 0;
+    })) << d.uuid;
+    EXPECT_GT(d.max_storage_buffer_bytes, 0u);
+    EXPECT_NE(d.summary.find(d.name), std::string::npos) << d.summary;
+  }
+  const DeviceDescription& last = devices->back();
+  for (const std::string& choice : {last.uuid, std::to_string(last.index)}) {
+    EngineOptions options;
+    options.device = choice;
+    auto engine = Engine::create(weights_path("raft_small"), options);
+    ASSERT_TRUE(engine.ok()) << choice << ": " << engine.error().message;
+    EXPECT_EQ((*engine)->device().uuid, last.uuid) << choice;
+    EXPECT_EQ((*engine)->device().name, last.name) << choice;
+  }
+  EngineOptions unknown;
+  unknown.device = std::to_string(devices->size());  // one past the last index
+  auto engine = Engine::create(weights_path("raft_small"), unknown);
+  ASSERT_FALSE(engine.ok());
+  EXPECT_EQ(engine.error().code, ErrorCode::kNoDevice) << engine.error().message;
+}
+
+// last_timings is the timing list of the latest call: the one the Flow carried, one entry per
+// iteration, none before the first call.
+TEST(ApiPublic, LastTimingsAreThoseOfTheLatestCall) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 128, 160);
+  auto engine = make_engine("raft_small");
+  ASSERT_TRUE(engine);
+  auto session = engine->create_session();
+  ASSERT_TRUE(session.ok());
+  EXPECT_TRUE((*session)->last_timings().empty());
+  for (const int iterations : {2, 4}) {
+    EstimateOptions options;
+    options.iterations = iterations;
+    auto r = (*session)->estimate(c.view1(), c.view2(), options);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    const auto timings = (*session)->last_timings();
+    ASSERT_EQ(timings.size(), r->timings.size());
+    int iteration_entries = 0;
+    for (size_t i = 0; i < timings.size(); ++i) {
+      EXPECT_EQ(timings[i].label, r->timings[i].label);
+      EXPECT_EQ(timings[i].milliseconds, r->timings[i].milliseconds);
+      EXPECT_GE(timings[i].milliseconds, 0.0) << timings[i].label;
+      iteration_entries += timings[i].label.rfind("iteration", 0) == 0;
+    }
+    EXPECT_EQ(iteration_entries, iterations);
+  }
+}
+
+// The C API's estimate options and output stride map onto the C++ API's (itself checked
+// against torchvision and against padding by hand): each option gives the C++ result exactly.
+TEST(ApiPublic, CApiEstimateOptionsMapOntoTheCppOptions) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 130, 197);
+  auto engine = make_engine("raft_small");
+  ASSERT_TRUE(engine);
+  auto cpp_session = engine->create_session();
+  ASSERT_TRUE(cpp_session.ok());
+  vkflow_engine c_engine = nullptr;
+  ASSERT_EQ(vkflow_engine_create_from_file(weights_path("raft_small").c_str(), nullptr, &c_engine),
+            VKFLOW_OK)
+      << vkflow_last_error_message();
+  vkflow_session session = nullptr;
+  ASSERT_EQ(vkflow_session_create(c_engine, &session), VKFLOW_OK);
+  vkflow_engine_destroy(c_engine);
+  const vkflow_image a{c.image1.data(), c.width, c.height, 0, VKFLOW_PIXEL_RGB8};
+  const vkflow_image b{c.image2.data(), c.width, c.height, 0, VKFLOW_PIXEL_RGB8};
+
+  struct Case {
+    const char* what;
+    int32_t correlation, padding, resolution;
+    EstimateOptions cpp;
+  };
+  std::vector<Case> cases(3);
+  cases[0] = {"on the fly",
+              VKFLOW_CORRELATION_ON_THE_FLY,
+              VKFLOW_PADDING_CENTERED,
+              VKFLOW_RESOLUTION_FULL,
+              {}};
+  cases[0].cpp.correlation = CorrelationMode::kOnTheFly;
+  cases[1] = {"kitti padding",
+              VKFLOW_CORRELATION_VOLUME,
+              VKFLOW_PADDING_KITTI_BOTTOM,
+              VKFLOW_RESOLUTION_FULL,
+              {}};
+  cases[1].cpp.correlation = CorrelationMode::kVolume;
+  cases[1].cpp.padding = PaddingMode::kKittiBottom;
+  cases[2] = {"low resolution",
+              VKFLOW_CORRELATION_AUTO,
+              VKFLOW_PADDING_CENTERED,
+              VKFLOW_RESOLUTION_LOW,
+              {}};
+  cases[2].cpp.resolution = OutputResolution::kLow;
+  std::vector<float> previous;
+  for (Case& k : cases) {
+    k.cpp.iterations = 2;
+    auto want = (*cpp_session)->estimate(c.view1(), c.view2(), k.cpp);
+    ASSERT_TRUE(want.ok()) << k.what << ": " << want.error().message;
+    vkflow_estimate_options options;
+    vkflow_estimate_options_init(&options);
+    options.iterations = 2;
+    options.correlation = k.correlation;
+    options.padding = k.padding;
+    options.resolution = k.resolution;
+    // Rows 3 floats wider than the flow: the gaps must stay as they were.
+    const size_t stride = size_t(2) * want->width + 3;
+    std::vector<float> out(stride * want->height, 7.f);
+    const vkflow_flow_buffer view{out.data(), want->width, want->height, stride};
+    ASSERT_EQ(vkflow_session_estimate(session, &a, &b, &options, &view), VKFLOW_OK)
+        << k.what << ": " << vkflow_last_error_message();
+    std::vector<float> packed;
+    bool gaps_kept = true;
+    for (int y = 0; y < want->height; ++y) {
+      packed.insert(packed.end(), out.begin() + y * stride,
+                    out.begin() + y * stride + 2 * want->width);
+      for (size_t x = 2 * size_t(want->width); x < stride; ++x)
+        gaps_kept = gaps_kept && out[y * stride + x] == 7.f;
+    }
+    EXPECT_TRUE(gaps_kept) << k.what;
+    EXPECT_TRUE(packed == want->uv) << k.what;
+    EXPECT_FALSE(packed == previous) << k.what << " gave the previous case's flow";
+    previous = packed;
+  }
+  // The low-resolution grid of a 130x197 input: 136x200 / 8.
+  vkflow_estimate_options low;
+  vkflow_estimate_options_init(&low);
+  low.resolution = VKFLOW_RESOLUTION_LOW;
+  std::vector<float> small(size_t(2) * 25 * 17);
+  const vkflow_flow_buffer small_view{small.data(), 25, 17, 0};
+  EXPECT_EQ(vkflow_session_estimate(session, &a, &b, &low, &small_view), VKFLOW_OK)
+      << vkflow_last_error_message();
   vkflow_session_destroy(session);
 }
 

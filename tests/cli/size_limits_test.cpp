@@ -1,6 +1,7 @@
 // Sizes a user can ask for are checked before anything is allocated: an image whose header
 // claims more than the pixel cap, and a fisheye output size above it, fail at once with a
-// message naming the size and the limit.
+// message naming the size and the limit. "At once" is shown by what the message says (the
+// header's size, not a decoding failure) and by files that are absent and never reached.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -32,29 +33,23 @@ TEST_F(SizeLimitsTest, FlowRefusesAnImageBombBeforeDecoding) {
   const auto bomb = png_header_claiming_20000_squared();
   std::ofstream(path("bomb.png"), std::ios::binary)
       .write(reinterpret_cast<const char*>(bomb.data()), static_cast<std::streamsize>(bomb.size()));
-  double seconds = 0;
-  const auto result = timed_run(
-      {"flow", path("bomb.png").string(), path("bomb.png").string(), "-o", path("x.flo").string()},
-      seconds);
+  // The header has no pixel data: a decoder that ran would fail with another message.
+  const auto result =
+      run({"flow", path("bomb.png").string(), path("bomb.png").string(), "-o",
+           path("x.flo").string(), "--weights", path("absent.safetensors").string()});
   expect_failure(result, 1, {"bomb.png", "20000x20000", std::to_string(io::kMaxImagePixels)});
-  EXPECT_LT(seconds, kFastSeconds);
+  EXPECT_EQ(result.err.find("decodable"), std::string::npos) << result.err;
+  EXPECT_EQ(result.err.find("absent"), std::string::npos) << result.err;
   EXPECT_FALSE(fs::exists(path("x.flo")));
 }
 
 TEST_F(SizeLimitsTest, FisheyeConvertRefusesAHugeSizeUpFront) {
-  VKFLOW_REQUIRE_SHARED("data/fisheye/woodscape/front.json");
-  for (const char* name : {"img1.png", "img2.png"})
-    ASSERT_TRUE(io::write_png(path(name), io::make_image(16, 16)).ok());
-  ASSERT_TRUE(io::write_flo(path("flow.flo"), io::make_flow_field(16, 16)).ok());
-  const fs::path calibration = testing::shared_dir() / "data/fisheye/woodscape/front.json";
-  double seconds = 0;
-  const auto result =
-      timed_run({"fisheye-convert", "--camera", calibration.string(), "--size", "32768x32768", "-o",
-                 path("out").string(), path("img1.png").string(), path("img2.png").string(),
-                 path("flow.flo").string()},
-                seconds);
+  // The calibration and the triple do not exist: the size is refused before either is read.
+  const auto result = run({"fisheye-convert", "--camera", path("absent.json").string(), "--size",
+                           "32768x32768", "-o", path("out").string(), path("absent1.png").string(),
+                           path("absent2.png").string(), path("absent.flo").string()});
   expect_failure(result, 2, {"--size 32768x32768", std::to_string(io::kMaxImagePixels)});
-  EXPECT_LT(seconds, kFastSeconds);
+  EXPECT_EQ(result.err.find("absent"), std::string::npos) << result.err;
   EXPECT_FALSE(fs::exists(path("out")));
 }
 

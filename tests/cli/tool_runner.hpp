@@ -5,7 +5,6 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
-#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -61,16 +60,6 @@ class ToolTest : public ::testing::Test {
     r.err = file_text(path("stderr.txt"));
     return r;
   }
-
-  // run(), and how long it took in `seconds`.
-  ToolResult timed_run(const std::vector<std::string>& args, double& seconds) const {
-    const auto start = std::chrono::steady_clock::now();
-    ToolResult result = run(args);
-    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    return result;
-  }
-  // A refusal before any estimation finishes well within this (a real run takes longer).
-  static constexpr double kFastSeconds = 5.0;
 
   // Expects `status`, and every piece somewhere in stderr.
   static void expect_failure(const ToolResult& r, int status,

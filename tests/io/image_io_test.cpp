@@ -102,7 +102,12 @@ TEST(ImageIo, FloatImagesAreUnsupported) {
     written = cv::imwrite(path.string(), cv::Mat(2, 2, CV_32FC3, cv::Scalar(0.5, 0.5, 0.5)));
   } catch (const cv::Exception&) {
   }
-  if (!written) GTEST_SKIP() << "this OpenCV cannot write float TIFF";
+  // The input is made by the test's own OpenCV; CI's OpenCV writes float TIFF, so there a
+  // failure to write it is a failure, not a skip.
+  if (!written) {
+    if (vkflow::testing::in_ci()) FAIL() << "this OpenCV cannot write float TIFF";
+    GTEST_SKIP() << "this OpenCV cannot write float TIFF";
+  }
   auto read = read_image(path);
   ASSERT_FALSE(read.ok());
   EXPECT_EQ(read.error().code, ErrorCode::kUnsupported);

@@ -6,7 +6,6 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include <chrono>
 #include <cstdint>
 #include <fstream>
 #include <string>
@@ -91,13 +90,10 @@ TEST(ImageLimits, PngBombIsRefusedFromItsHeader) {
     out.write(reinterpret_cast<const char*>(bomb.data()),
               static_cast<std::streamsize>(bomb.size()));
   }
-  const auto start = std::chrono::steady_clock::now();
+  // The file holds no pixel data: a decoder that ran would fail with kFormat, not kTooLarge.
   const auto result = read_image(dir / "bomb.png");
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   expect_too_large(result, "20000x20000");
   EXPECT_NE(result.error().message.find("bomb.png"), std::string::npos);
-  EXPECT_LT(seconds, 0.5) << "the header check should not decode anything";
 }
 
 TEST(ImageLimits, OtherFormatsAreRefusedFromTheirHeaders) {
@@ -162,14 +158,11 @@ TEST(ImageLimits, FisheyeOutputSizeIsCappedBeforeAllocating) {
   intrinsics.cx = intrinsics.cy = 16384;
   intrinsics.width = intrinsics.height = 32768;
   const FisheyeCamera camera(MeiCamera::create(intrinsics).value());
-  const auto start = std::chrono::steady_clock::now();
+  // kTooLarge, not kOutOfHostMemory or a crash: refused from the size, before any allocation.
   const auto conversion = convert_to_fisheye(image, image, flow, pinhole, camera);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   ASSERT_FALSE(conversion.ok());
   EXPECT_EQ(conversion.error().code, ErrorCode::kTooLarge);
   EXPECT_NE(conversion.error().message.find("32768x32768"), std::string::npos);
-  EXPECT_LT(seconds, 0.5);
 }
 
 }  // namespace

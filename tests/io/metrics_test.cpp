@@ -1,7 +1,10 @@
 #include "vkflow/io/metrics.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
+#include <map>
+#include <string>
 
 #include "io_test_util.hpp"
 #include "support/test_support.hpp"
@@ -66,7 +69,23 @@ TEST(Metrics, BadInputsAreErrors) {
   EXPECT_EQ(evaluate_flow(broken, make_flow_field(4, 4)).error().code, ErrorCode::kInvalidArgument);
 }
 
-TEST(MetricsShared, KittiDevkitDemo) {
+// "name value" lines printed by tests/io/metrics_reference.py (numpy, its own PNG decoding).
+std::map<std::string, double> numpy_metrics(const std::filesystem::path& gt,
+                                            const std::filesystem::path& est) {
+  const auto script = vkflow::testing::source_dir() / "tests/io/metrics_reference.py";
+  const std::string command = std::string("'") + VKFLOW_PYTHON + "' '" + script.string() + "' '" +
+                              gt.string() + "' '" + est.string() + "'";
+  std::map<std::string, double> values;
+  FILE* pipe = ::popen(command.c_str(), "r");
+  if (!pipe) return values;
+  char name[64];
+  double value = 0;
+  while (std::fscanf(pipe, "%63s %lf", name, &value) == 2) values[name] = value;
+  EXPECT_EQ(::pclose(pipe), 0) << command;
+  return values;
+}
+
+TEST(MetricsShared, KittiDevkitDemoEqualsNumpy) {
   VKFLOW_REQUIRE_SHARED("data/kitti15_devkit/flow_gt.png");
   const auto dir = vkflow::testing::shared_dir() / "data/kitti15_devkit";
   auto gt = read_flow(dir / "flow_gt.png");
@@ -75,14 +94,18 @@ TEST(MetricsShared, KittiDevkitDemo) {
   ASSERT_TRUE(est.ok()) << est.error().message;
   auto m = evaluate_flow(*est, *gt);
   ASSERT_TRUE(m.ok()) << m.error().message;
-  // Reference numbers from an independent numpy evaluation of the same PNGs. Flow values
-  // are exact multiples of 1/64, so only summation order differs: 1e-9 is ample.
-  EXPECT_EQ(m->valid_pixels, 111326u);
-  EXPECT_NEAR(m->epe, 12.200722590595454, 1e-9);
-  EXPECT_NEAR(m->px1, 0.5077789555000629, 1e-12);
-  EXPECT_NEAR(m->px3, 0.7139482241345239, 1e-12);
-  EXPECT_NEAR(m->px5, 0.7863032894382265, 1e-12);
-  EXPECT_NEAR(m->fl_all, 0.20687889621472072, 1e-12);  // Fl-all 20.69 %
+  const auto want = numpy_metrics(dir / "flow_gt.png", dir / "flow_est.png");
+  ASSERT_EQ(want.size(), 6u) << "metrics_reference.py printed " << want.size() << " values";
+  // Flow values are exact multiples of 1/64, so only the summation order differs: 1e-9 px is
+  // ample for the mean, and the fractions are ratios of the same integer counts.
+  EXPECT_EQ(double(m->valid_pixels), want.at("valid_pixels"));
+  EXPECT_NEAR(m->epe, want.at("epe"), 1e-9);
+  EXPECT_NEAR(m->px1, want.at("px1"), 1e-12);
+  EXPECT_NEAR(m->px3, want.at("px3"), 1e-12);
+  EXPECT_NEAR(m->px5, want.at("px5"), 1e-12);
+  EXPECT_NEAR(m->fl_all, want.at("fl_all"), 1e-12);
+  std::printf("devkit demo: EPE %.6f px, Fl-all %.2f %% (numpy: %.6f px, %.2f %%)\n", m->epe,
+              100 * m->fl_all, want.at("epe"), 100 * want.at("fl_all"));
 }
 
 }  // namespace

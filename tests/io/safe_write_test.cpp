@@ -132,6 +132,8 @@ TEST(SafeWrite, NamesTheOsReasonForAMissingFolder) {
 }
 
 TEST(SafeWrite, NamesTheOsReasonForAReadOnlyFolder) {
+  // Depends only on the machine: root ignores folder permissions, so there is nothing to test
+  // (CI containers often run as root; not a missing input, so no CI failure).
   if (::geteuid() == 0) GTEST_SKIP() << "root writes into read-only folders";
   ScratchDir dir;
   fs::create_directory(dir / "ro");

@@ -30,8 +30,10 @@ struct Pair {
 };
 
 // The whole table takes ~12 minutes on lavapipe (2 cores), too long for every CI run: by
-// default one pair per dataset runs (plus Sintel clean alley_1 2->3 in its own test below);
-// VKFLOW_FULL_ACCURACY=1 runs every pair.
+// default one pair per dataset is instantiated (Sintel final alley_1 2->3, Middlebury
+// Dimetrodon, Chairs 0000001, KITTI 000000), plus Sintel clean alley_1 2->3 in its own test
+// below: 5 of the 18 pairs. VKFLOW_FULL_ACCURACY=1 instantiates every pair. The choice is made
+// when the tests are registered, so the pairs left out are absent from the list, not skipped.
 bool in_default_subset(const std::string& name) {
   return name == "sintel_final_alley_1_2_3" || name == "middlebury_Dimetrodon" ||
          name == "chairs_0000001" || name == "kitti15_000000";
@@ -102,8 +104,6 @@ class ReferenceTable : public OfficialTest, public ::testing::WithParamInterface
 TEST_P(ReferenceTable, EpeMatchesTorchvision) {
   VKFLOW_REQUIRE_OFFICIAL();
   const Pair& p = GetParam();
-  if (!in_default_subset(p.name) && !full_accuracy_requested())
-    GTEST_SKIP() << "part of the full table only: run with VKFLOW_FULL_ACCURACY=1";
   VKFLOW_REQUIRE_SHARED("data/" + p.gt);
   io::FlowField flow = run(p);
   ASSERT_GT(flow.width, 0);
@@ -159,7 +159,28 @@ std::vector<Pair> reference_pairs() {
   return v;
 }
 
-INSTANTIATE_TEST_SUITE_P(Official, ReferenceTable, ::testing::ValuesIn(reference_pairs()),
+std::vector<Pair> selected_pairs() {
+  std::vector<Pair> all = reference_pairs(), chosen;
+  for (const Pair& p : all)
+    if (full_accuracy_requested() || in_default_subset(p.name)) chosen.push_back(p);
+  return chosen;
+}
+
+TEST(OfficialTable, HasEighteenPairsAndTheDefaultSubsetCoversEachDataset) {
+  const auto all = reference_pairs();
+  EXPECT_EQ(all.size(), 18u);
+  int chosen = 0;
+  for (const char* dataset : {"sintel_", "middlebury_", "chairs_", "kitti15_"}) {
+    int in_subset = 0;
+    for (const Pair& p : all)
+      in_subset += p.name.rfind(dataset, 0) == 0 && in_default_subset(p.name);
+    EXPECT_EQ(in_subset, 1) << dataset;
+    chosen += in_subset;
+  }
+  EXPECT_EQ(chosen, 4);  // README: 5 of 18 by default, with SintelAlleyMatchesTorchvisionFlow
+}
+
+INSTANTIATE_TEST_SUITE_P(Official, ReferenceTable, ::testing::ValuesIn(selected_pairs()),
                          pair_name);
 
 TEST_F(OfficialTest, SintelAlleyMatchesTorchvisionFlow) {
