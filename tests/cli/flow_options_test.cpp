@@ -1,12 +1,15 @@
-// `vkflow flow` options no other test reaches: -o in each flow format (read back with the io
-// library), --kitti (against a padding done by hand), and --warmup (the result of the measured
-// run is the cold one).
+// Options no other test reaches: `vkflow flow` -o in each flow format (read back with the io
+// library), --kitti (against a padding done by hand), --warmup (the measured run's result is
+// the cold one), --corr and --device by their effect; `golden record --kitti`; `eval --limit`.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <sstream>
 #include <string>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include "raft/safetensors.hpp"
@@ -14,6 +17,7 @@
 #include "tool_runner.hpp"
 #include "vkflow/io/flow_io.hpp"
 #include "vkflow/io/image_io.hpp"
+#include "vkflow/io/metrics.hpp"
 
 namespace vkflow {
 namespace {
@@ -37,17 +41,16 @@ class FlowOptionsTest : public testing::ToolTest {
     }
   }
 
+  static std::string weights() {
+    return (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string();
+  }
+
   // `vkflow flow IMAGE1 IMAGE2 --iters 3 --weights W <extra>`, expected to succeed.
   void flow(const std::string& image1, const std::string& image2,
             const std::vector<std::string>& extra) const {
     std::vector<std::string> args = {
-        "flow",
-        path(image1).string(),
-        path(image2).string(),
-        "--iters",
-        "3",
-        "--weights",
-        (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string()};
+        "flow",   path(image1).string(), path(image2).string(), "--iters", "3", "--weights",
+        weights()};
     args.insert(args.end(), extra.begin(), extra.end());
     const auto r = run(args);
     EXPECT_EQ(r.status, 0) << r.err;
@@ -138,6 +141,94 @@ TEST_F(FlowOptionsTest, WarmupDoesNotChangeTheResult) {
   EXPECT_NE(out.find("iteration 3"), std::string::npos) << out;
   EXPECT_EQ(out.find("iteration 4"), std::string::npos) << out;
   EXPECT_EQ(out.find("total"), out.rfind("total")) << out;
+}
+
+// --corr picks the correlation the run reports, and both give the same flow to float rounding
+// (the golden tests bound each against torchvision by 8e-4 px; measured here 1.5e-5 px).
+// --device by index and by the UUID `vkflow devices` prints: the same device and flow.
+TEST_F(FlowOptionsTest, CorrAndDeviceChooseWhatTheRunReports) {
+  flow("image1.png", "image2.png", {"--corr", "volume", "-o", path("volume.flo").string()});
+  const std::string volume_out = testing::file_text(path("stdout.txt"));
+  flow("image1.png", "image2.png", {"--corr", "onthefly", "-o", path("onthefly.flo").string()});
+  const std::string onthefly_out = testing::file_text(path("stdout.txt"));
+  EXPECT_NE(volume_out.find(" volume correlation"), std::string::npos) << volume_out;
+  EXPECT_NE(onthefly_out.find(" onthefly correlation"), std::string::npos) << onthefly_out;
+  const io::FlowField volume = read("volume.flo"), onthefly = read("onthefly.flo");
+  EXPECT_LE(max_abs_diff(volume.uv, onthefly.uv), 8e-4);
+
+  const auto devices = run({"devices"});
+  ASSERT_EQ(devices.status, 0) << devices.err;
+  const size_t at = devices.out.find("uuid ");
+  ASSERT_NE(at, std::string::npos) << devices.out;
+  const std::string uuid = devices.out.substr(at + 5, 32);
+  const size_t name_end = devices.out.find(" (");
+  const std::string name = devices.out.substr(3, name_end - 3);  // "0: NAME (..."
+  for (const std::string& choice : {std::string("0"), uuid}) {
+    flow("image1.png", "image2.png",
+         {"--device", choice, "--corr", "volume", "-o", path("chosen.flo").string()});
+    const std::string out = testing::file_text(path("stdout.txt"));
+    EXPECT_NE(out.find("on " + name), std::string::npos) << choice << ": " << out;
+    EXPECT_TRUE(read("chosen.flo").uv == volume.uv) << choice;
+  }
+}
+
+// golden record --kitti records the KITTI-padded flow: its full-resolution output equals
+// `vkflow flow --kitti` on the same pair (checked above against padding by hand), and the
+// recording checks clean on the device that made it.
+TEST_F(FlowOptionsTest, GoldenRecordKittiRecordsTheKittiPaddedFlow) {
+  const std::string dir = path("recording").string();
+  const auto record =
+      run({"golden", "record", dir, "--weights", weights(), "--inputs", path("image1.png").string(),
+           path("image2.png").string(), "--iters", "3", "--kitti"});
+  ASSERT_EQ(record.status, 0) << record.err;
+  flow("image1.png", "image2.png", {"--kitti", "-o", path("kitti.flo").string()});
+  flow("image1.png", "image2.png", {"-o", path("centred.flo").string()});
+  const io::FlowField recorded = read("recording/case0_flow_full.flo");
+  EXPECT_TRUE(recorded.uv == read("kitti.flo").uv);
+  EXPECT_FALSE(recorded.uv == read("centred.flo").uv);
+  const auto check = run({"golden", "check", dir});
+  EXPECT_EQ(check.status, 0) << check.out << check.err;
+}
+
+// eval --limit N scores only the first N samples (Middlebury: scenes in name order). Two
+// scenes, A (the pair) and B (the pair reversed), against zero ground truth: with --limit 1
+// the table has one sample whose EPE is that of `vkflow flow` on A, scored here.
+TEST_F(FlowOptionsTest, EvalLimitScoresOnlyTheFirstSamples) {
+  io::FlowField zero = io::make_flow_field(kWidth, kHeight);
+  for (const auto& [scene, first, second] : {std::tuple{"A", 0, 1}, std::tuple{"B", 1, 0}}) {
+    const fs::path dir = path(std::string("mb/") + scene);
+    fs::create_directories(dir);
+    ASSERT_TRUE(io::write_png(dir / "frame10.png", images_[first]).ok());
+    ASSERT_TRUE(io::write_png(dir / "frame11.png", images_[second]).ok());
+    ASSERT_TRUE(io::write_flo(dir / "flow10.flo", zero).ok());
+  }
+  const auto samples_and_epe = [&](const std::vector<std::string>& extra) {
+    std::vector<std::string> args = {
+        "eval",    "--dataset", "middlebury", "--root", path("mb").string(),   "--weights",
+        weights(), "--iters",   "3",          "--csv",  path("t.csv").string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto r = run(args);
+    EXPECT_EQ(r.status, 0) << r.err;
+    std::istringstream csv(testing::file_text(path("t.csv")));
+    std::string header, line, cell;
+    std::getline(csv, header);
+    std::getline(csv, line);
+    std::vector<std::string> cells;
+    std::stringstream cells_in(line);
+    while (std::getline(cells_in, cell, ',')) cells.push_back(cell);
+    EXPECT_EQ(cells.size(), 8u) << line;
+    return cells.size() == 8 ? std::pair{std::stoi(cells[2]), std::stod(cells[3])}
+                             : std::pair{-1, 0.0};
+  };
+  const auto [all_samples, all_epe] = samples_and_epe({});
+  const auto [limited_samples, limited_epe] = samples_and_epe({"--limit", "1"});
+  EXPECT_EQ(all_samples, 2);
+  EXPECT_EQ(limited_samples, 1);
+  flow("mb/A/frame10.png", "mb/A/frame11.png", {"-o", path("a.flo").string()});
+  const auto metrics = io::evaluate_flow(read("a.flo"), zero);
+  ASSERT_TRUE(metrics.ok()) << metrics.error().message;
+  EXPECT_NEAR(limited_epe, metrics->epe, 1e-5);  // the CSV has 6 decimals
+  EXPECT_GT(std::abs(all_epe - limited_epe), 1e-3) << "B scores as A: the check cannot fail";
 }
 
 }  // namespace
