@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cctype>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <string>
 #include <vector>
@@ -274,6 +276,79 @@ TEST(ApiPublic, CApiEstimateOptionsMapOntoTheCppOptions) {
   EXPECT_EQ(vkflow_session_estimate(session, &a, &b, &low, &small_view), VKFLOW_OK)
       << vkflow_last_error_message();
   vkflow_session_destroy(session);
+}
+
+// The C API's engine options reach the engine: weights from memory, the device by index (an
+// unknown one is VKFLOW_ERROR_NO_DEVICE), and the memory budget (a budget below the weights'
+// size fails naming it). And a volume over the device's binding limit carries the hint.
+TEST(ApiPublic, CApiEngineOptionsReachTheEngine) {
+  VKFLOW_REQUIRE_GOLDEN();
+  std::ifstream in(weights_path("raft_small"), std::ios::binary);
+  const std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)),
+                                   std::istreambuf_iterator<char>());
+  ASSERT_FALSE(bytes.empty());
+  auto devices = list_devices();
+  ASSERT_TRUE(devices.ok() && !devices->empty());
+
+  vkflow_engine_options options;
+  vkflow_engine_options_init(&options);
+  const std::string last_index = std::to_string(devices->back().index);
+  options.device = last_index.c_str();
+  vkflow_engine engine = nullptr;
+  ASSERT_EQ(vkflow_engine_create_from_memory(bytes.data(), bytes.size(), &options, &engine),
+            VKFLOW_OK)
+      << vkflow_last_error_message();
+  EXPECT_EQ(vkflow_engine_architecture(engine), VKFLOW_ARCHITECTURE_SMALL);
+  EXPECT_EQ(std::string(vkflow_engine_device_name(engine)), devices->back().name);
+
+  // 640x640 -> an 80x80 grid: a 156 MiB level-0 volume. A device property, read before the
+  // run, decides whether the refusal can be seen here (lavapipe binds 128 MiB).
+  if (devices->back().max_storage_buffer_bytes < (156ull << 20)) {
+    vkflow_session session = nullptr;
+    ASSERT_EQ(vkflow_session_create(engine, &session), VKFLOW_OK);
+    const std::vector<uint8_t> big(size_t(640) * 640 * 3, 100);
+    const vkflow_image image{big.data(), 640, 640, 0, VKFLOW_PIXEL_RGB8};
+    std::vector<float> flow(size_t(2) * 640 * 640);
+    const vkflow_flow_buffer out{flow.data(), 640, 640, 0};
+    vkflow_estimate_options volume;
+    vkflow_estimate_options_init(&volume);
+    volume.correlation = VKFLOW_CORRELATION_VOLUME;
+    EXPECT_EQ(vkflow_session_estimate(session, &image, &image, &volume, &out),
+              VKFLOW_ERROR_TOO_LARGE);
+    EXPECT_EQ(vkflow_last_error_hint(), VKFLOW_HINT_USE_ON_THE_FLY_CORRELATION)
+        << vkflow_last_error_message();
+    vkflow_session_destroy(session);
+  }
+  vkflow_engine_destroy(engine);
+
+  const std::string past_the_last = std::to_string(devices->size());
+  options.device = past_the_last.c_str();
+  engine = nullptr;
+  EXPECT_EQ(vkflow_engine_create_from_memory(bytes.data(), bytes.size(), &options, &engine),
+            VKFLOW_ERROR_NO_DEVICE);
+  EXPECT_EQ(engine, nullptr);
+
+  // The RAFT-small weights alone are ~4 MiB of floats: a 1 MiB budget cannot hold them.
+  options.device = nullptr;
+  options.device_memory_budget = 1 << 20;
+  vkflow_status status =
+      vkflow_engine_create_from_memory(bytes.data(), bytes.size(), &options, &engine);
+  if (status == VKFLOW_OK) {  // the budget may bite at the first frame instead
+    vkflow_session session = nullptr;
+    status = vkflow_session_create(engine, &session);
+    if (status == VKFLOW_OK) {
+      const GoldenCase c = load_case("raft_small", 128, 160);
+      const vkflow_image a{c.image1.data(), c.width, c.height, 0, VKFLOW_PIXEL_RGB8};
+      std::vector<float> flow(size_t(2) * c.width * c.height);
+      const vkflow_flow_buffer out{flow.data(), c.width, c.height, 0};
+      status = vkflow_session_estimate(session, &a, &a, nullptr, &out);
+      vkflow_session_destroy(session);
+    }
+    vkflow_engine_destroy(engine);
+  }
+  EXPECT_EQ(status, VKFLOW_ERROR_OUT_OF_DEVICE_MEMORY) << vkflow_last_error_message();
+  EXPECT_NE(std::string(vkflow_last_error_message()).find("budget"), std::string::npos)
+      << vkflow_last_error_message();
 }
 
 }  // namespace
