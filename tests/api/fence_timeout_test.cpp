@@ -96,9 +96,13 @@ TEST(FenceTimeout, EngineTimeoutIsAnErrorAndANewEngineWorks) {
     auto session = (*engine)->create_session();
     ASSERT_TRUE(session.ok());
     auto r = (*session)->estimate(c.view1(), c.view2(), options);
-    // Depends only on the device: one that finishes a frame within the 1 ms limit cannot time
-    // out here (the injected-timeout test covers the path on every device).
-    if (r.ok()) GTEST_SKIP() << "the device finished a frame within 1 ms";
+    // A fast GPU may finish a frame within the 1 ms limit, and then cannot time out here (the
+    // injected-timeout test covers the path on every device). A CPU device (lavapipe, as in
+    // CI) takes hundreds of ms per frame: there a success means the limit was not applied.
+    if (r.ok()) {
+      if ((*engine)->device().is_cpu) FAIL() << "a CPU device finished a frame within 1 ms";
+      GTEST_SKIP() << "the device finished a frame within 1 ms";
+    }
     EXPECT_EQ(r.error().code, ErrorCode::kTimeout) << r.error().message;
     // Destroyed right away, with the work possibly still running: the session waits for it.
   }

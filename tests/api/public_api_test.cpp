@@ -349,6 +349,29 @@ TEST(ApiPublic, CApiEngineOptionsReachTheEngine) {
   EXPECT_EQ(status, VKFLOW_ERROR_OUT_OF_DEVICE_MEMORY) << vkflow_last_error_message();
   EXPECT_NE(std::string(vkflow_last_error_message()).find("budget"), std::string::npos)
       << vkflow_last_error_message();
+
+  // A 1 ms fence timeout: a CPU device (lavapipe, as in CI) takes hundreds of ms per frame, so
+  // the frame must time out; a fast GPU might not, so only CPU devices check it (a device
+  // property, read before the run).
+  if (devices->front().is_cpu) {
+    options.device_memory_budget = 0;
+    options.device = "0";
+    options.fence_timeout_ms = 1;
+    engine = nullptr;
+    ASSERT_EQ(vkflow_engine_create_from_memory(bytes.data(), bytes.size(), &options, &engine),
+              VKFLOW_OK)
+        << vkflow_last_error_message();
+    vkflow_session session = nullptr;
+    ASSERT_EQ(vkflow_session_create(engine, &session), VKFLOW_OK);
+    const GoldenCase c = load_case("raft_small", 128, 160);
+    const vkflow_image a{c.image1.data(), c.width, c.height, 0, VKFLOW_PIXEL_RGB8};
+    std::vector<float> flow(size_t(2) * c.width * c.height);
+    const vkflow_flow_buffer out{flow.data(), c.width, c.height, 0};
+    EXPECT_EQ(vkflow_session_estimate(session, &a, &a, nullptr, &out), VKFLOW_ERROR_TIMEOUT)
+        << vkflow_last_error_message();
+    vkflow_session_destroy(session);
+    vkflow_engine_destroy(engine);
+  }
 }
 
 }  // namespace
