@@ -2,7 +2,9 @@
 // then renamed over the target. A failed write leaves the previous file as it was and no
 // temporary behind; symbolic links and folders are refused; errors carry the OS reason.
 #include <gtest/gtest.h>
+#include <linux/capability.h>
 #include <sys/resource.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -11,7 +13,9 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "io_test_util.hpp"
@@ -131,16 +135,30 @@ TEST(SafeWrite, NamesTheOsReasonForAMissingFolder) {
   EXPECT_FALSE(fs::exists(dir / "absent"));
 }
 
+// Root passes folder permissions through CAP_DAC_OVERRIDE (CI containers often run as root).
+// Capabilities belong to a thread, so a thread that drops it sees what an ordinary user sees.
+Status write_flow_as_ordinary_user(const fs::path& path, const FlowField& flow) {
+  std::optional<Status> status;
+  std::thread([&] {
+    __user_cap_header_struct header{_LINUX_CAPABILITY_VERSION_3, 0};
+    __user_cap_data_struct caps[2]{};
+    ASSERT_EQ(::syscall(SYS_capget, &header, caps), 0) << std::strerror(errno);
+    for (const int cap : {CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH})
+      caps[cap / 32].effective &= ~(1u << (cap % 32));
+    ASSERT_EQ(::syscall(SYS_capset, &header, caps), 0) << std::strerror(errno);
+    status = write_flow(path, flow);
+  }).join();
+  if (!status) return Error{ErrorCode::kInternal, "the writing thread failed"};
+  return *status;
+}
+
 TEST(SafeWrite, NamesTheOsReasonForAReadOnlyFolder) {
-  // Depends only on the machine: root ignores folder permissions, so there is nothing to test
-  // (CI containers often run as root; not a missing input, so no CI failure).
-  if (::geteuid() == 0) GTEST_SKIP() << "root writes into read-only folders";
   ScratchDir dir;
   fs::create_directory(dir / "ro");
   ASSERT_TRUE(write_flow(dir / "ro" / "a.flo", asymmetric_flow(2, 2)).ok());
   const auto old_bytes = bytes_of(dir / "ro" / "a.flo");
   fs::permissions(dir / "ro", fs::perms::owner_read | fs::perms::owner_exec);
-  const Status status = write_flow(dir / "ro" / "a.flo", asymmetric_flow(4, 4));
+  const Status status = write_flow_as_ordinary_user(dir / "ro" / "a.flo", asymmetric_flow(4, 4));
   fs::permissions(dir / "ro", fs::perms::owner_all);
   expect_message_has(status, std::strerror(EACCES));
   EXPECT_EQ(bytes_of(dir / "ro" / "a.flo"), old_bytes);
