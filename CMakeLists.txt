@@ -11,6 +11,14 @@ endif()
 
 option(VKFLOW_BUILD_TESTS "Build the test suite" ON)
 option(VKFLOW_BUILD_BENCHMARKS "Build the benchmarks" ON)
+# The Python package (python/): on when Debian's pybind11 (python3-pybind11) is installed.
+# Built for Debian's Python, the one the tests run (override with -DPython_EXECUTABLE=...).
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3)
+endif()
+set(PYBIND11_FINDPYTHON ON)
+find_package(pybind11 CONFIG QUIET)
+option(VKFLOW_BUILD_PYTHON "Build the Python package vkflow (pybind11)" ${pybind11_FOUND})
 
 find_package(Vulkan REQUIRED COMPONENTS glslc)
 find_package(nlohmann_json REQUIRED)
@@ -39,6 +47,10 @@ include(GNUInstallDirs)
 add_subdirectory(api)  # the core library libvkflow (C++ and C API), its install rules, the package
 add_subdirectory(io)   # libvkflow_io: images, flow files, data sets, cameras (OpenCV)
 add_subdirectory(cli)  # the `vkflow` tool
+if(VKFLOW_BUILD_PYTHON)
+  find_package(pybind11 CONFIG REQUIRED)
+  add_subdirectory(python)  # the Python package vkflow (pybind11 over the public API)
+endif()
 
 if(VKFLOW_BUILD_TESTS)
   enable_testing()

@@ -1,0 +1,350 @@
+// The extension module vkflow._vkflow: pybind11 bindings over the public C++ API
+// (include/vkflow/vkflow.hpp) and the io library (include/vkflow/io.hpp), nothing internal.
+// The Python layer (python/vkflow/*.py) turns numpy inputs of any supported kind into the
+// packed 8-bit images the engine takes; this file only accepts what the C++ API accepts.
+//
+// Errors: every Result / Status that is not ok becomes vkflow.Error (python/vkflow/_error.py)
+// carrying the library's ErrorCode and ErrorHint.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
+
+#include <cstring>
+#include <optional>
+#include <string>
+
+#include "vkflow/io.hpp"
+#include "vkflow/vkflow.hpp"
+
+namespace py = pybind11;
+
+namespace {
+
+// Thrown inside the bindings, translated to vkflow.Error at the boundary.
+struct PythonError {
+  vkflow::Error error;
+};
+
+[[noreturn]] void raise(vkflow::Error error) {
+  throw PythonError{std::move(error)};
+}
+
+void check(const vkflow::Status& status) {
+  if (!status.ok()) raise(status.error());
+}
+
+template <class T>
+T take(vkflow::Result<T> result) {
+  if (!result.ok()) raise(result.error());
+  return std::move(result).value();
+}
+
+[[noreturn]] void invalid(const std::string& message) {
+  raise(vkflow::Error{vkflow::ErrorCode::kInvalidArgument, message});
+}
+
+using Bytes = py::array_t<uint8_t, py::array::c_style>;
+using Floats = py::array_t<float, py::array::c_style>;
+
+std::string shape_text(const py::array& array) {
+  std::string text = "(";
+  for (py::ssize_t i = 0; i < array.ndim(); ++i) {
+    if (i) text += ", ";
+    text += std::to_string(array.shape(i));
+  }
+  text += array.ndim() == 1 ? ",)" : ")";
+  return text;
+}
+
+int side(py::ssize_t extent, const char* what) {
+  if (extent > (1 << 30)) invalid(std::string(what) + " is too large");
+  return static_cast<int>(extent);
+}
+
+// A packed H x W x 3 uint8 array as the engine's image view (no copy).
+vkflow::ImageView image_view(const Bytes& image, vkflow::PixelFormat format, const char* name) {
+  if (image.ndim() != 3 || image.shape(2) != 3)
+    invalid(std::string(name) + " must be H x W x 3 uint8, got shape " + shape_text(image));
+  vkflow::ImageView view;
+  view.data = image.data();
+  view.height = side(image.shape(0), name);
+  view.width = side(image.shape(1), name);
+  view.row_stride = static_cast<size_t>(image.strides(0));
+  view.format = format;
+  return view;
+}
+
+// H x W x 2 float32 (u, v) (+ an optional H x W validity mask) as an io::FlowField.
+vkflow::io::FlowField flow_field(const Floats& flow, const std::optional<Bytes>& valid) {
+  if (flow.ndim() != 3 || flow.shape(2) != 2)
+    invalid("flow must be H x W x 2 float32, got shape " + shape_text(flow));
+  vkflow::io::FlowField field = vkflow::io::make_flow_field(side(flow.shape(1), "flow width"),
+                                                            side(flow.shape(0), "flow height"));
+  std::memcpy(field.uv.data(), flow.data(), field.uv.size() * sizeof(float));
+  if (valid) {
+    if (valid->ndim() != 2 || valid->shape(0) != flow.shape(0) || valid->shape(1) != flow.shape(1))
+      invalid("valid must be H x W like the flow, got shape " + shape_text(*valid));
+    for (size_t i = 0; i < field.valid.size(); ++i) field.valid[i] = valid->data()[i] ? 1 : 0;
+  }
+  return field;
+}
+
+Floats flow_array(const vkflow::io::FlowField& field) {
+  Floats flow({py::ssize_t{field.height}, py::ssize_t{field.width}, py::ssize_t{2}});
+  std::memcpy(flow.mutable_data(), field.uv.data(), field.uv.size() * sizeof(float));
+  return flow;
+}
+
+py::array_t<bool> valid_array(const vkflow::io::FlowField& field) {
+  py::array_t<bool> valid({py::ssize_t{field.height}, py::ssize_t{field.width}});
+  bool* out = valid.mutable_data();
+  for (size_t i = 0; i < field.valid.size(); ++i) out[i] = field.valid[i] != 0;
+  return valid;
+}
+
+py::tuple flow_and_valid(const vkflow::io::FlowField& field) {
+  return py::make_tuple(flow_array(field), valid_array(field));
+}
+
+Bytes image_array(const vkflow::io::Image& image) {
+  Bytes out({py::ssize_t{image.height}, py::ssize_t{image.width}, py::ssize_t{3}});
+  std::memcpy(out.mutable_data(), image.rgb.data(), image.rgb.size());
+  return out;
+}
+
+vkflow::io::Image rgb_image(const Bytes& image) {
+  const vkflow::ImageView view = image_view(image, vkflow::PixelFormat::kRgb8, "image");
+  vkflow::io::Image out = vkflow::io::make_image(view.width, view.height);
+  std::memcpy(out.rgb.data(), image.data(), out.rgb.size());
+  return out;
+}
+
+py::dict device_dict(const vkflow::DeviceDescription& device) {
+  py::dict d;
+  d["index"] = device.index;
+  d["name"] = device.name;
+  d["uuid"] = device.uuid;
+  d["is_cpu"] = device.is_cpu;
+  d["max_storage_buffer_bytes"] = device.max_storage_buffer_bytes;
+  d["device_memory_bytes"] = device.device_memory_bytes;
+  d["summary"] = device.summary;
+  return d;
+}
+
+// The engine and its options for sessions; the Python Engine class wraps this.
+struct EngineHandle {
+  std::shared_ptr<vkflow::Engine> engine;
+};
+
+struct SessionHandle {
+  std::unique_ptr<vkflow::Session> session;
+};
+
+EngineHandle create_engine(const std::optional<std::filesystem::path>& weights,
+                           const std::string& device, bool validation,
+                           uint64_t device_memory_budget,
+                           std::optional<vkflow::Architecture> expected_architecture) {
+  vkflow::EngineOptions options;
+  options.device = device;
+  options.validation = validation;
+  options.device_memory_budget = device_memory_budget;
+  options.expected_architecture = expected_architecture;
+  py::gil_scoped_release unlocked;
+  return {take(weights ? vkflow::Engine::create(*weights, options)
+                       : vkflow::Engine::create(options))};
+}
+
+// One estimate into a new H x W x 2 (or low-resolution) float32 array.
+Floats estimate(SessionHandle& handle, const Bytes& image1, const Bytes& image2,
+                vkflow::PixelFormat format, const vkflow::EstimateOptions& options) {
+  const vkflow::ImageView view1 = image_view(image1, format, "img1");
+  const vkflow::ImageView view2 = image_view(image2, format, "img2");
+  // Sizes are the library's to check (same size, at least kMinImageSide); the output is
+  // allocated from image 1's size and the library refuses a mismatch.
+  int width = view1.width, height = view1.height;
+  if (options.resolution == vkflow::OutputResolution::kLow) {
+    width = (width + 7) / 8;
+    height = (height + 7) / 8;
+  }
+  Floats flow({py::ssize_t{height}, py::ssize_t{width}, py::ssize_t{2}});
+  vkflow::FlowView out;
+  out.data = flow.mutable_data();
+  out.width = width;
+  out.height = height;
+  vkflow::Status status;
+  {
+    py::gil_scoped_release unlocked;
+    status = handle.session->estimate_into(view1, view2, options, out);
+  }
+  check(status);
+  return flow;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_vkflow, m) {
+  m.doc() = "vkflow's C++ API and io library (use the vkflow package, not this module)";
+
+  py::enum_<vkflow::ErrorCode>(m, "ErrorCode")
+      .value("kInvalidArgument", vkflow::ErrorCode::kInvalidArgument)
+      .value("kNoVulkan", vkflow::ErrorCode::kNoVulkan)
+      .value("kNoDevice", vkflow::ErrorCode::kNoDevice)
+      .value("kNoComputeQueue", vkflow::ErrorCode::kNoComputeQueue)
+      .value("kOutOfDeviceMemory", vkflow::ErrorCode::kOutOfDeviceMemory)
+      .value("kOutOfHostMemory", vkflow::ErrorCode::kOutOfHostMemory)
+      .value("kDeviceLost", vkflow::ErrorCode::kDeviceLost)
+      .value("kTooLarge", vkflow::ErrorCode::kTooLarge)
+      .value("kIo", vkflow::ErrorCode::kIo)
+      .value("kFormat", vkflow::ErrorCode::kFormat)
+      .value("kUnsupported", vkflow::ErrorCode::kUnsupported)
+      .value("kValidation", vkflow::ErrorCode::kValidation)
+      .value("kInternal", vkflow::ErrorCode::kInternal)
+      .value("kTimeout", vkflow::ErrorCode::kTimeout)
+      .value("kBusy", vkflow::ErrorCode::kBusy)
+      .value("kInvalidHandle", vkflow::ErrorCode::kInvalidHandle);
+  py::enum_<vkflow::ErrorHint>(m, "ErrorHint")
+      .value("kNone", vkflow::ErrorHint::kNone)
+      .value("kUseOnTheFlyCorrelation", vkflow::ErrorHint::kUseOnTheFlyCorrelation)
+      .value("kPassWeights", vkflow::ErrorHint::kPassWeights);
+  m.def(
+      "describe", [](vkflow::ErrorCode code) { return std::string(vkflow::to_string(code)); },
+      "The library's one-word description of an ErrorCode.");
+
+  // vkflow.Error is defined in Python (so Python code can raise it too); looked up per error.
+  py::register_exception_translator([](std::exception_ptr thrown) {
+    try {
+      if (thrown) std::rethrow_exception(thrown);
+    } catch (const PythonError& e) {
+      const py::object error_class = py::module_::import("vkflow._error").attr("Error");
+      const py::object error =
+          error_class(py::cast(e.error.code), e.error.message, py::cast(e.error.hint));
+      PyErr_SetObject(error_class.ptr(), error.ptr());
+    }
+  });
+
+  m.def("version", [] { return std::string(vkflow::version_string()); });
+  m.attr("min_image_side") = vkflow::kMinImageSide;
+  m.def("list_devices", [] {
+    py::list devices;
+    for (const auto& device : take(vkflow::list_devices())) devices.append(device_dict(device));
+    return devices;
+  });
+  m.def("default_weights_path", [] { return take(vkflow::Engine::default_weights_path()); });
+
+  py::enum_<vkflow::Architecture>(m, "Architecture")
+      .value("small", vkflow::Architecture::kSmall)
+      .value("large", vkflow::Architecture::kLarge);
+  py::enum_<vkflow::CorrelationMode>(m, "CorrelationMode")
+      .value("auto", vkflow::CorrelationMode::kAuto)
+      .value("volume", vkflow::CorrelationMode::kVolume)
+      .value("onthefly", vkflow::CorrelationMode::kOnTheFly);
+  py::enum_<vkflow::PaddingMode>(m, "PaddingMode")
+      .value("centered", vkflow::PaddingMode::kCentered)
+      .value("kitti", vkflow::PaddingMode::kKittiBottom);
+  py::enum_<vkflow::PixelFormat>(m, "PixelFormat")
+      .value("rgb", vkflow::PixelFormat::kRgb8)
+      .value("bgr", vkflow::PixelFormat::kBgr8);
+  py::enum_<vkflow::OutputResolution>(m, "OutputResolution")
+      .value("full", vkflow::OutputResolution::kFull)
+      .value("low", vkflow::OutputResolution::kLow);
+
+  py::class_<vkflow::EstimateOptions>(m, "EstimateOptions")
+      .def(py::init<>())
+      .def_readwrite("iterations", &vkflow::EstimateOptions::iterations)
+      .def_readwrite("correlation", &vkflow::EstimateOptions::correlation)
+      .def_readwrite("padding", &vkflow::EstimateOptions::padding)
+      .def_readwrite("resolution", &vkflow::EstimateOptions::resolution)
+      .def_readwrite("warm_start", &vkflow::EstimateOptions::warm_start);
+
+  py::class_<EngineHandle>(m, "Engine")
+      .def(py::init(&create_engine), py::arg("weights"), py::arg("device"),
+           py::arg("validation"), py::arg("device_memory_budget"),
+           py::arg("expected_architecture"))
+      .def_property_readonly(
+          "architecture", [](const EngineHandle& h) { return h.engine->architecture(); })
+      .def_property_readonly("device",
+                             [](const EngineHandle& h) { return device_dict(h.engine->device()); })
+      .def("weights_metadata",
+           [](const EngineHandle& h, const std::string& key) {
+             return h.engine->weights_metadata(key);
+           })
+      .def("resolve_correlation",
+           [](const EngineHandle& h, int width, int height) {
+             return h.engine->resolve_correlation(width, height);
+           })
+      .def("create_session", [](EngineHandle& h) {
+        return SessionHandle{take(h.engine->create_session())};
+      });
+
+  py::class_<SessionHandle>(m, "Session")
+      .def("estimate", &estimate, py::arg("image1"), py::arg("image2"), py::arg("format"),
+           py::arg("options"))
+      .def("last_timings",
+           [](const SessionHandle& h) {
+             py::list stages;
+             for (const auto& stage : h.session->last_timings())
+               stages.append(py::make_tuple(stage.label, stage.milliseconds));
+             return stages;
+           })
+      .def("reset_warm_start", [](SessionHandle& h) { h.session->reset_warm_start(); })
+      .def("stats", [](const SessionHandle& h) {
+        const vkflow::SessionStats s = h.session->stats();
+        py::dict d;
+        d["frames"] = s.frames;
+        d["device_allocations"] = s.device_allocations;
+        d["buffers_created"] = s.buffers_created;
+        d["recordings"] = s.recordings;
+        return d;
+      });
+
+  // The io library. Flow fields cross as (H x W x 2 float32, H x W bool valid).
+  py::module_ io = m.def_submodule("io", "libvkflow_io: flow files, colour coding, metrics");
+  namespace vio = vkflow::io;
+  io.def("read_flo", [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_flo(p))); });
+  io.def("read_pfm", [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_pfm(p))); });
+  io.def("read_kitti_png", [](const std::filesystem::path& p) {
+    return flow_and_valid(take(vio::read_kitti_png(p)));
+  });
+  io.def("read_flow", [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_flow(p))); });
+  io.def("write_flo", [](const std::filesystem::path& p, const Floats& flow,
+                         const std::optional<Bytes>& valid) {
+    check(vio::write_flo(p, flow_field(flow, valid)));
+  });
+  io.def("write_pfm", [](const std::filesystem::path& p, const Floats& flow,
+                         const std::optional<Bytes>& valid) {
+    check(vio::write_pfm(p, flow_field(flow, valid)));
+  });
+  io.def("write_kitti_png", [](const std::filesystem::path& p, const Floats& flow,
+                               const std::optional<Bytes>& valid) {
+    check(vio::write_kitti_png(p, flow_field(flow, valid)));
+  });
+  io.def("write_flow", [](const std::filesystem::path& p, const Floats& flow,
+                          const std::optional<Bytes>& valid) {
+    check(vio::write_flow(p, flow_field(flow, valid)));
+  });
+  io.def("read_image", [](const std::filesystem::path& p) { return image_array(take(vio::read_image(p))); });
+  io.def("write_png", [](const std::filesystem::path& p, const Bytes& image) {
+    check(vio::write_png(p, rgb_image(image)));
+  });
+  io.def("flow_to_color", [](const Floats& flow, const std::optional<Bytes>& valid,
+                             std::optional<float> max_radius) {
+    return image_array(vio::flow_to_color(flow_field(flow, valid), max_radius));
+  });
+  io.def("max_flow_radius", [](const Floats& flow, const std::optional<Bytes>& valid) {
+    return vio::max_flow_radius(flow_field(flow, valid));
+  });
+  io.def("evaluate_flow", [](const Floats& estimate, const Floats& ground_truth,
+                             const std::optional<Bytes>& valid) {
+    const vio::FlowMetrics metrics =
+        take(vio::evaluate_flow(flow_field(estimate, std::nullopt), flow_field(ground_truth, valid)));
+    py::dict d;
+    d["epe"] = metrics.epe;
+    d["px1"] = metrics.px1;
+    d["px3"] = metrics.px3;
+    d["px5"] = metrics.px5;
+    d["fl_all"] = metrics.fl_all;
+    d["valid_pixels"] = metrics.valid_pixels;
+    return d;
+  });
+}
