@@ -45,6 +45,8 @@ T take(vkflow::Result<T> result) {
 }
 
 using Bytes = py::array_t<uint8_t, py::array::c_style>;
+// Images may have padded rows (a crop of a larger array): only pixels and channels are packed.
+using ImageArray = py::array_t<uint8_t>;
 using Floats = py::array_t<float, py::array::c_style>;
 
 std::string shape_text(const py::array& array) {
@@ -62,10 +64,13 @@ int side(py::ssize_t extent, const char* what) {
   return static_cast<int>(extent);
 }
 
-// A packed H x W x 3 uint8 array as the engine's image view (no copy).
-vkflow::ImageView image_view(const Bytes& image, vkflow::PixelFormat format, const char* name) {
+// An H x W x 3 uint8 array with packed pixels as the engine's image view (no copy).
+vkflow::ImageView image_view(const ImageArray& image, vkflow::PixelFormat format,
+                             const char* name) {
   if (image.ndim() != 3 || image.shape(2) != 3)
     invalid(std::string(name) + " must be H x W x 3 uint8, got shape " + shape_text(image));
+  if (image.strides(2) != 1 || image.strides(1) != 3 || image.strides(0) < image.shape(1) * 3)
+    invalid(std::string(name) + " must have packed pixels and increasing rows");
   vkflow::ImageView view;
   view.data = image.data();
   view.height = side(image.shape(0), name);
@@ -114,7 +119,7 @@ Bytes image_array(const vkflow::io::Image& image) {
 }
 
 vkflow::io::Image rgb_image(const Bytes& image) {
-  const vkflow::ImageView view = image_view(image, vkflow::PixelFormat::kRgb8, "image");
+  const vkflow::ImageView view = image_view(ImageArray(image), vkflow::PixelFormat::kRgb8, "image");
   vkflow::io::Image out = vkflow::io::make_image(view.width, view.height);
   std::memcpy(out.rgb.data(), image.data(), out.rgb.size());
   return out;
@@ -151,12 +156,12 @@ EngineHandle create_engine(const std::optional<std::filesystem::path>& weights,
   options.device_memory_budget = device_memory_budget;
   options.expected_architecture = expected_architecture;
   py::gil_scoped_release unlocked;
-  return {take(weights ? vkflow::Engine::create(*weights, options)
-                       : vkflow::Engine::create(options))};
+  return {
+      take(weights ? vkflow::Engine::create(*weights, options) : vkflow::Engine::create(options))};
 }
 
 // One estimate into a new H x W x 2 (or low-resolution) float32 array.
-Floats estimate(SessionHandle& handle, const Bytes& image1, const Bytes& image2,
+Floats estimate(SessionHandle& handle, const ImageArray& image1, const ImageArray& image2,
                 vkflow::PixelFormat format, const vkflow::EstimateOptions& options) {
   const vkflow::ImageView view1 = image_view(image1, format, "img1");
   const vkflow::ImageView view2 = image_view(image2, format, "img2");
@@ -258,11 +263,10 @@ PYBIND11_MODULE(_vkflow, m) {
       .def_readwrite("warm_start", &vkflow::EstimateOptions::warm_start);
 
   py::class_<EngineHandle>(m, "Engine")
-      .def(py::init(&create_engine), py::arg("weights"), py::arg("device"),
-           py::arg("validation"), py::arg("device_memory_budget"),
-           py::arg("expected_architecture"))
-      .def_property_readonly(
-          "architecture", [](const EngineHandle& h) { return h.engine->architecture(); })
+      .def(py::init(&create_engine), py::arg("weights"), py::arg("device"), py::arg("validation"),
+           py::arg("device_memory_budget"), py::arg("expected_architecture"))
+      .def_property_readonly("architecture",
+                             [](const EngineHandle& h) { return h.engine->architecture(); })
       .def_property_readonly("device",
                              [](const EngineHandle& h) { return device_dict(h.engine->device()); })
       .def("weights_metadata",
@@ -273,9 +277,8 @@ PYBIND11_MODULE(_vkflow, m) {
            [](const EngineHandle& h, int width, int height) {
              return h.engine->resolve_correlation(width, height);
            })
-      .def("create_session", [](EngineHandle& h) {
-        return SessionHandle{take(h.engine->create_session())};
-      });
+      .def("create_session",
+           [](EngineHandle& h) { return SessionHandle{take(h.engine->create_session())}; });
 
   py::class_<SessionHandle>(m, "Session")
       .def("estimate", &estimate, py::arg("image1"), py::arg("image2"), py::arg("format"),
@@ -301,29 +304,33 @@ PYBIND11_MODULE(_vkflow, m) {
   // The io library. Flow fields cross as (H x W x 2 float32, H x W bool valid).
   py::module_ io = m.def_submodule("io", "libvkflow_io: flow files, colour coding, metrics");
   namespace vio = vkflow::io;
-  io.def("read_flo", [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_flo(p))); });
-  io.def("read_pfm", [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_pfm(p))); });
+  io.def("read_flo",
+         [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_flo(p))); });
+  io.def("read_pfm",
+         [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_pfm(p))); });
   io.def("read_kitti_png", [](const std::filesystem::path& p) {
     return flow_and_valid(take(vio::read_kitti_png(p)));
   });
-  io.def("read_flow", [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_flow(p))); });
-  io.def("write_flo", [](const std::filesystem::path& p, const Floats& flow,
-                         const std::optional<Bytes>& valid) {
-    check(vio::write_flo(p, flow_field(flow, valid)));
-  });
-  io.def("write_pfm", [](const std::filesystem::path& p, const Floats& flow,
-                         const std::optional<Bytes>& valid) {
-    check(vio::write_pfm(p, flow_field(flow, valid)));
-  });
-  io.def("write_kitti_png", [](const std::filesystem::path& p, const Floats& flow,
-                               const std::optional<Bytes>& valid) {
-    check(vio::write_kitti_png(p, flow_field(flow, valid)));
-  });
-  io.def("write_flow", [](const std::filesystem::path& p, const Floats& flow,
-                          const std::optional<Bytes>& valid) {
-    check(vio::write_flow(p, flow_field(flow, valid)));
-  });
-  io.def("read_image", [](const std::filesystem::path& p) { return image_array(take(vio::read_image(p))); });
+  io.def("read_flow",
+         [](const std::filesystem::path& p) { return flow_and_valid(take(vio::read_flow(p))); });
+  io.def("write_flo",
+         [](const std::filesystem::path& p, const Floats& flow, const std::optional<Bytes>& valid) {
+           check(vio::write_flo(p, flow_field(flow, valid)));
+         });
+  io.def("write_pfm",
+         [](const std::filesystem::path& p, const Floats& flow, const std::optional<Bytes>& valid) {
+           check(vio::write_pfm(p, flow_field(flow, valid)));
+         });
+  io.def("write_kitti_png",
+         [](const std::filesystem::path& p, const Floats& flow, const std::optional<Bytes>& valid) {
+           check(vio::write_kitti_png(p, flow_field(flow, valid)));
+         });
+  io.def("write_flow",
+         [](const std::filesystem::path& p, const Floats& flow, const std::optional<Bytes>& valid) {
+           check(vio::write_flow(p, flow_field(flow, valid)));
+         });
+  io.def("read_image",
+         [](const std::filesystem::path& p) { return image_array(take(vio::read_image(p))); });
   io.def("write_png", [](const std::filesystem::path& p, const Bytes& image) {
     check(vio::write_png(p, rgb_image(image)));
   });
@@ -334,17 +341,17 @@ PYBIND11_MODULE(_vkflow, m) {
   io.def("max_flow_radius", [](const Floats& flow, const std::optional<Bytes>& valid) {
     return vio::max_flow_radius(flow_field(flow, valid));
   });
-  io.def("evaluate_flow", [](const Floats& estimate, const Floats& ground_truth,
-                             const std::optional<Bytes>& valid) {
-    const vio::FlowMetrics metrics =
-        take(vio::evaluate_flow(flow_field(estimate, std::nullopt), flow_field(ground_truth, valid)));
-    py::dict d;
-    d["epe"] = metrics.epe;
-    d["px1"] = metrics.px1;
-    d["px3"] = metrics.px3;
-    d["px5"] = metrics.px5;
-    d["fl_all"] = metrics.fl_all;
-    d["valid_pixels"] = metrics.valid_pixels;
-    return d;
-  });
+  io.def("evaluate_flow",
+         [](const Floats& estimate, const Floats& ground_truth, const std::optional<Bytes>& valid) {
+           const vio::FlowMetrics metrics = take(vio::evaluate_flow(
+               flow_field(estimate, std::nullopt), flow_field(ground_truth, valid)));
+           py::dict d;
+           d["epe"] = metrics.epe;
+           d["px1"] = metrics.px1;
+           d["px3"] = metrics.px3;
+           d["px5"] = metrics.px5;
+           d["fl_all"] = metrics.fl_all;
+           d["valid_pixels"] = metrics.valid_pixels;
+           return d;
+         });
 }

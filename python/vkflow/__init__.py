@@ -15,7 +15,16 @@ from . import _vkflow, io
 from ._error import Error
 from ._vkflow import ErrorCode, ErrorHint
 
-__all__ = ["Engine", "Error", "ErrorCode", "ErrorHint", "Session", "default_weights_path", "io", "list_devices"]
+__all__ = [
+    "Engine",
+    "Error",
+    "ErrorCode",
+    "ErrorHint",
+    "Session",
+    "default_weights_path",
+    "io",
+    "list_devices",
+]
 __version__ = _vkflow.version()
 
 #: The smallest width and height the engine accepts (RAFT's pyramid needs it).
@@ -42,7 +51,7 @@ def _choice(name, value, table):
 
 
 def _as_image(array, name, float_scale):
-    """A packed H x W x 3 uint8 array of the caller's pixels (no copy when already one).
+    """An H x W x 3 uint8 array with packed pixels (no copy when the caller's is one).
 
     The core takes interleaved 8-bit RGB or BGR only; grayscale is replicated to three equal
     channels and float input quantised to 8 bits (round to nearest) here, in Python.
@@ -72,7 +81,9 @@ def _as_image(array, name, float_scale):
         raise _invalid(f"{name} must be uint8, float32 or float64, got {array.dtype}")
     if pixels.ndim == 2:
         pixels = np.repeat(pixels[:, :, None], 3, axis=2)
-    return np.ascontiguousarray(pixels)
+    packed_pixels = pixels.strides[1:] == (3, 1) and pixels.strides[0] >= 3 * pixels.shape[1]
+    # Rows may be padded (a crop of a larger image is passed without a copy).
+    return pixels if packed_pixels else np.ascontiguousarray(pixels)
 
 
 class Engine:
@@ -116,7 +127,7 @@ class Engine:
 
     @property
     def architecture(self):
-        """"small" or "large"."""
+        """ "small" or "large"."""
         return self._engine.architecture.name
 
     @property

@@ -50,7 +50,9 @@ def vkflow():
     try:
         import vkflow
     except ImportError as error:
-        missing(f"the vkflow package is not importable ({error}); ctest puts the build's on PYTHONPATH")
+        missing(
+            f"the vkflow package is not importable ({error}); ctest puts the build's on PYTHONPATH"
+        )
     return vkflow
 
 
@@ -65,7 +67,9 @@ def small_engine(vkflow, golden_small):
 
 
 def golden_case(model, size):
-    tensors, metadata = read_safetensors(str(require(GOLDEN / f"{model}_{size}.safetensors", "fixture")))
+    tensors, metadata = read_safetensors(
+        str(require(GOLDEN / f"{model}_{size}.safetensors", "fixture"))
+    )
     assert metadata["iterations"] == "12"
     return tensors
 
@@ -149,8 +153,16 @@ def test_bgr_and_float_inputs_give_the_rgb_flow(small_engine):
     # Float images are quantised to the same 8-bit pixels, in either documented range.
     unit = session.flow(image1 / 255.0, image2.astype(np.float32) / 255, iters=2)
     assert np.array_equal(rgb, unit)
-    full = session.flow(image1.astype(np.float32), image2.astype(np.float32), iters=2, float_scale=255)
+    full = session.flow(
+        image1.astype(np.float32), image2.astype(np.float32), iters=2, float_scale=255
+    )
     assert np.array_equal(rgb, full)
+    # A crop (rows padded to the full width) is passed without a copy and reads the same.
+    crop1, crop2 = image1[:, 3:], image2[:, 3:]
+    assert np.array_equal(
+        session.flow(crop1, crop2, iters=2),
+        session.flow(np.ascontiguousarray(crop1), np.ascontiguousarray(crop2), iters=2),
+    )
     # Misread channels change the flow: the order really reaches the engine.
     assert not np.array_equal(rgb, session.flow(image1, image2, iters=2, channels="bgr"))
 
@@ -234,7 +246,9 @@ def test_errors_carry_the_library_code(vkflow, small_engine):
 def test_engine_reports_and_checks_the_architecture(vkflow, small_engine, golden_small):
     assert small_engine.architecture == "small"
     assert small_engine.device["name"] in [d["name"] for d in vkflow.list_devices()]
-    error = expect_error(vkflow, "kInvalidArgument", lambda: vkflow.Engine(golden_small, model="large"))
+    error = expect_error(
+        vkflow, "kInvalidArgument", lambda: vkflow.Engine(golden_small, model="large")
+    )
     assert "large" in str(error)
 
 
