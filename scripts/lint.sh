@@ -31,7 +31,7 @@ list_files() {
   fi
 }
 
-python_dirs=(training weights tests scripts benchmarks)
+python_dirs=(training weights tests scripts benchmarks python)
 status=0
 
 mapfile -d '' cxx_files < <(list_files '*.cpp' '*.hpp' '*.h' '*.c' | sort -z)

@@ -8,6 +8,7 @@ packages=(
   libvulkan-dev vulkan-tools mesa-vulkan-drivers glslang-tools glslc vulkan-validationlayers
   libopencv-dev libeigen3-dev libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
   python3-torch python3-torchvision python3-numpy python3-opencv python3-pytest python3-scipy
+  python3-dev python3-pybind11 python3-pip python3-setuptools python3-wheel python3-venv
 )
 
 missing=()
