@@ -243,6 +243,12 @@ def test_errors_carry_the_library_code(vkflow, small_engine):
     expect_error(vkflow, "kIo", lambda: vkflow.io.read_flo("/nonexistent.flo"))
 
 
+def test_missing_default_model_says_to_pass_weights(vkflow, monkeypatch, tmp_path):
+    monkeypatch.setenv("VKFLOW_WEIGHTS", str(tmp_path / "none.safetensors"))
+    error = expect_error(vkflow, "kIo", lambda: vkflow.Engine())
+    assert error.hint == vkflow.ErrorHint.kPassWeights and "none.safetensors" in str(error)
+
+
 def test_engine_reports_and_checks_the_architecture(vkflow, small_engine, golden_small):
     assert small_engine.architecture == "small"
     assert small_engine.device["name"] in [d["name"] for d in vkflow.list_devices()]
