@@ -14,10 +14,18 @@ target_link_libraries(vkflow_python PRIVATE vkflow_io_static vkflow_static vkflo
 target_include_directories(vkflow_python PRIVATE ${PROJECT_SOURCE_DIR}/include)
 set_target_properties(vkflow_python PROPERTIES OUTPUT_NAME _vkflow
                                                LIBRARY_OUTPUT_DIRECTORY ${vkflow_python_package})
-add_custom_command(TARGET vkflow_python POST_BUILD
-                   COMMAND ${CMAKE_COMMAND} -E copy_if_different ${vkflow_python_sources}
-                           ${vkflow_python_package}
-                   COMMENT "vkflow Python package in ${vkflow_python_package}")
+# The .py files, copied whenever one changes (a dependency of the extension's target, so that
+# building vkflow_python always leaves a complete, current package).
+set(vkflow_python_copies)
+foreach(source ${vkflow_python_sources})
+  get_filename_component(name ${source} NAME)
+  add_custom_command(OUTPUT ${vkflow_python_package}/${name}
+                     COMMAND ${CMAKE_COMMAND} -E copy ${source} ${vkflow_python_package}/${name}
+                     DEPENDS ${source})
+  list(APPEND vkflow_python_copies ${vkflow_python_package}/${name})
+endforeach()
+add_custom_target(vkflow_python_files DEPENDS ${vkflow_python_copies})
+add_dependencies(vkflow_python vkflow_python_files)
 
 # `cmake --install build [--component python]` puts the package under
 # <prefix>/${VKFLOW_PYTHON_INSTALL_DIR}; that folder goes on PYTHONPATH (python/README.md).

@@ -53,14 +53,15 @@ add_test(NAME python_tests
                  tests/python tests/golden training/tests
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 # The package tests (tests/python/test_package.py) import the build tree's vkflow package and
-# read the golden and official fixtures.
+# read the golden and official fixtures (their two 32-iteration Sintel runs, the package's and
+# the tool's, take about 200 s on lavapipe: hence the timeout).
 set(vkflow_python_tests_env "OMP_NUM_THREADS=1;VKFLOW_BIN=${PROJECT_BINARY_DIR}/cli/vkflow"
     "VKFLOW_GOLDEN=${PROJECT_BINARY_DIR}/golden;VKFLOW_OFFICIAL=${PROJECT_BINARY_DIR}/official")
 if(VKFLOW_BUILD_PYTHON)
   list(APPEND vkflow_python_tests_env "PYTHONPATH=${PROJECT_BINARY_DIR}/python")
 endif()
 set_tests_properties(python_tests PROPERTIES ENVIRONMENT "${vkflow_python_tests_env}"
-                     FIXTURES_REQUIRED vkflow_data TIMEOUT 900)
+                     FIXTURES_REQUIRED vkflow_data TIMEOUT 1500)
 
 foreach(area cli api)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt)

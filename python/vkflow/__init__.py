@@ -114,8 +114,8 @@ class Engine:
                 f"{', '.join(_PRECISIONS)}",
                 ErrorHint.kNone,
             )
-        self.correlation = correlation
         _choice("correlation", correlation, _CORRELATION)
+        self.correlation = correlation
         expected = None if model is None else _choice("model", model, _ARCHITECTURE)
         self._engine = _vkflow.Engine(
             None if weights is None else str(weights),

@@ -132,11 +132,16 @@ def test_official_flow_matches_torchvision(vkflow, official_flow, sintel_pair):
         str(require(OFFICIAL / "torchvision_sintel_clean_alley_1_2-3.flo", "torchvision flow"))
     )
     difference = np.abs(official_flow - reference)
+    print(
+        f"vkflow vs torchvision: mean |diff| {difference.mean():.2e} px, max {difference.max():.2e}"
+    )
     # Measured on lavapipe: mean 1.0e-5 px, max 4.8e-4 px (README); bounds as the project's.
     assert difference.mean() <= 1e-4
     assert difference.max() <= 8e-4
     ground_truth, valid = vkflow.io.read_flo(SHARED / "data/sintel/flow/alley_1/frame_0002.flo")
-    assert abs(vkflow.io.epe(official_flow, ground_truth, valid) - 0.274) <= 0.01
+    epe = vkflow.io.epe(official_flow, ground_truth, valid)
+    print(f"EPE against the Sintel ground truth: {epe:.4f}")
+    assert abs(epe - 0.274) <= 0.01
 
 
 # --- input formats ------------------------------------------------------------------------
