@@ -146,4 +146,19 @@ void expect_positionals(const ParsedArgs& args, std::span<const std::string_view
   if (given.size() > names.size()) usage_error("unexpected argument '" + given[names.size()] + "'");
 }
 
+std::pair<int, int> parse_size(std::string_view option, const std::string& text) {
+  const size_t x = text.find('x');
+  int width = 0, height = 0;
+  const auto parse = [](std::string_view part, int& value) {
+    const auto [ptr, ec] = std::from_chars(part.data(), part.data() + part.size(), value);
+    return ec == std::errc() && ptr == part.data() + part.size();
+  };
+  if (x == std::string::npos || !parse(std::string_view(text).substr(0, x), width) ||
+      !parse(std::string_view(text).substr(x + 1), height))
+    usage_error(std::string(option) + " expects WIDTHxHEIGHT, e.g. 1280x966, got '" + text + "'");
+  if (width <= 0 || height <= 0)
+    usage_error(std::string(option) + " sides must be positive, got " + text);
+  return {width, height};
+}
+
 }  // namespace vkflow::cli

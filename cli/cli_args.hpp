@@ -6,6 +6,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "vkflow/error.hpp"
@@ -59,6 +60,9 @@ class ParsedArgs {
 
 // Throws UsageError for an unknown option, a missing value or a repeated option.
 ParsedArgs parse_args(std::span<const std::string> args, std::span<const OptionSpec> specs);
+
+// "WIDTHxHEIGHT" with both sides positive; UsageError naming `option` otherwise.
+std::pair<int, int> parse_size(std::string_view option, const std::string& text);
 
 // Exactly `count` positionals, named in the message when some are missing or extra.
 void expect_positionals(const ParsedArgs& args, std::span<const std::string_view> names);

@@ -33,18 +33,10 @@ std::string size_text(int width, int height) {
   return std::to_string(width) + "x" + std::to_string(height);
 }
 
-// "WxH" with both sides positive.
-std::pair<int, int> parse_size(const std::string& text) {
-  const size_t x = text.find('x');
-  int width = 0, height = 0;
-  const auto parse = [](std::string_view part, int& value) {
-    const auto [ptr, ec] = std::from_chars(part.data(), part.data() + part.size(), value);
-    return ec == std::errc() && ptr == part.data() + part.size();
-  };
-  if (x == std::string::npos || !parse(std::string_view(text).substr(0, x), width) ||
-      !parse(std::string_view(text).substr(x + 1), height))
-    usage_error("--size expects WIDTHxHEIGHT, e.g. 1280x966, got '" + text + "'");
-  if (width <= 0 || height <= 0 || width > io::kMaxFlowSide || height > io::kMaxFlowSide)
+// "WxH" within the flow files' and the image readers' limits.
+std::pair<int, int> checked_size(const std::string& text) {
+  const auto [width, height] = parse_size("--size", text);
+  if (width > io::kMaxFlowSide || height > io::kMaxFlowSide)
     usage_error("--size sides must be between 1 and " + std::to_string(io::kMaxFlowSide) +
                 ", got " + text);
   // Checked here, before any input is read or buffer allocated.
@@ -108,7 +100,7 @@ io::FisheyeCamera load_camera(const ParsedArgs& args) {
   // The requested size is checked before the calibration or any image is read.
   const auto size = args.value("--size");
   int width = 0, height = 0;
-  if (size) std::tie(width, height) = parse_size(*size);
+  if (size) std::tie(width, height) = checked_size(*size);
   io::FisheyeCamera camera = unwrap_with(io::read_fisheye_calibration(*path), "bad calibration");
   if (size) camera = unwrap_with(camera.resized(width, height), "cannot resize " + *path);
   return camera;

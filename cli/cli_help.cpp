@@ -14,6 +14,7 @@ usage: vkflow COMMAND [ARGS]
   viz             render a flow file as the Middlebury colour coding
   video           flow for every consecutive pair of a video, folder or glob
   devices         list the Vulkan devices
+  bench           per-stage and per-iteration GPU latency of a model on this device
   eval            evaluate weights on datasets (Table 2 layout, CSV, JSON)
   fisheye-convert a pinhole pair or data set as a fisheye camera sees it, with exact flow
   flow-direction  whether a flow file maps IMG1 to IMG2 or back, by warping error
@@ -200,6 +201,33 @@ the valid pixels whose target lies inside the image (0-255 scale, bilinear). Pri
 the verdict: forward, backward, or undecided when they are within 5 % of each other.
 )";
 
+// Its own delimiter: the text quotes "total (GPU)", whose )" would end R"(...)".
+constexpr const char* kBench = R"text(usage: vkflow bench [options]
+
+Times the model on a generated textured pair: warm-up frames first (pipeline compilation,
+recording, allocation), then timed frames. Prints the device, its limits, and per stage the
+median, 90th percentile (nearest rank) and maximum of the GPU timestamps in milliseconds;
+"iteration" pools every refinement iteration of every timed frame; "total (GPU)" sums the
+stages of a frame and "frame (wall)" is the host's time per call, transfers included.
+
+options:
+  --size WxH            input size (default 1024x440, a KITTI-like frame)
+  --weights W           vkflow .safetensors weights (default: the default model, as for flow)
+  --model large|small   fail unless the weights are of this architecture
+  --iters N             refinement iterations, 1 to 1000 (default 12)
+  --corr MODE           auto (default), volume or onthefly
+  --precision fp32      the arithmetic (this build has fp32 only)
+  --warmup N            untimed frames first, 0 to 1000 (default 1)
+  --repeats N           timed frames, 1 to 100000 (default 5)
+  --device N|UUID       Vulkan device by index or UUID
+  --memory-budget MIB   refuse device allocations past MIB mebibytes in all
+  --json                one JSON object instead of the table: device (name, uuid, is_cpu,
+                        max_storage_buffer_bytes, device_memory_bytes), model, precision,
+                        width, height, iterations, correlation, warmup, repeats,
+                        stages.<label>, gpu_total and wall,
+                        each as {median_ms, p90_ms, max_ms, samples}
+)text";
+
 }  // namespace
 
 const char* help_text(std::string_view command) {
@@ -208,6 +236,7 @@ const char* help_text(std::string_view command) {
   if (command == "epe") return kEpe;
   if (command == "viz") return kViz;
   if (command == "devices") return kDevices;
+  if (command == "bench") return kBench;
   if (command == "golden") return kGolden;
   if (command == "video") return kVideo;
   if (command == "eval") return kEval;

@@ -33,6 +33,7 @@ constexpr Command kCommands[] = {
     {"video", run_video},
     {"eval", run_eval},
     {"devices", run_devices},
+    {"bench", run_bench},
     {"golden", run_golden},
     {"fisheye-convert", run_fisheye_convert},
     {"flow-direction", run_flow_direction},
