@@ -112,6 +112,13 @@ io::FlowField to_flow_field(const Flow& flow) {
   return field;
 }
 
+void print_metrics(const io::FlowMetrics& m, size_t pixels) {
+  std::printf(
+      "EPE %.4f px, Fl-all %.2f %%, <1px %.2f %%, <3px %.2f %%, <5px %.2f %%, "
+      "%zu of %zu pixels valid\n",
+      m.epe, 100 * m.fl_all, 100 * m.px1, 100 * m.px3, 100 * m.px5, m.valid_pixels, pixels);
+}
+
 std::string rate_text(double per_second) {
   // A CPU driver does 0.05 pairs/s, a GPU hundreds: the same two decimals fit neither.
   const int decimals = per_second >= 100 ? 0 : per_second >= 10 ? 1 : per_second >= 1 ? 2 : 3;

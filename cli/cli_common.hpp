@@ -13,6 +13,7 @@
 
 #include "vkflow/io/flow_io.hpp"
 #include "vkflow/io/image_io.hpp"
+#include "vkflow/io/metrics.hpp"
 #include "vkflow/vkflow.hpp"
 
 namespace vkflow::cli {
@@ -67,6 +68,9 @@ T unwrap_with(Result<T> result, const std::string& context) {
   }
   if constexpr (!std::is_void_v<T>) return std::move(result).value();
 }
+
+// One line: EPE, Fl-all, the <1/3/5 px shares and how many of `pixels` were scored.
+void print_metrics(const io::FlowMetrics& metrics, size_t pixels);
 
 // A rate with three significant digits at most and no exponent: 0.0412, 3.57, 42.5, 125.
 std::string rate_text(double per_second);

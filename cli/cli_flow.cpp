@@ -9,6 +9,8 @@
 #include "cli/cli_commands.hpp"
 #include "cli/cli_common.hpp"
 #include "vkflow/io/flow_viz.hpp"
+#include "vkflow/io/metrics.hpp"
+#include "vkflow/io/resample.hpp"
 
 namespace vkflow::cli {
 
@@ -17,13 +19,23 @@ namespace fs = std::filesystem;
 namespace {
 
 const OptionSpec kFlowOptions[] = {
-    {"--output", OptionKind::kValue, "-o"},      {"--kitti-png", OptionKind::kValue, ""},
-    {"--viz", OptionKind::kValue, ""},           {"--figure", OptionKind::kValue, ""},
-    {"--weights", OptionKind::kValue, ""},       {"--model", OptionKind::kValue, ""},
-    {"--iters", OptionKind::kValue, ""},         {"--corr", OptionKind::kValue, ""},
-    {"--kitti", OptionKind::kFlag, ""},          {"--device", OptionKind::kValue, ""},
-    {"--timing", OptionKind::kFlag, ""},         {"--warmup", OptionKind::kFlag, ""},
-    {"--memory-budget", OptionKind::kValue, ""}, {"--validation", OptionKind::kFlag, ""},
+    {"--output", OptionKind::kValue, "-o"},
+    {"--kitti-png", OptionKind::kValue, ""},
+    {"--viz", OptionKind::kValue, ""},
+    {"--figure", OptionKind::kValue, ""},
+    {"--weights", OptionKind::kValue, ""},
+    {"--model", OptionKind::kValue, ""},
+    {"--iters", OptionKind::kValue, ""},
+    {"--corr", OptionKind::kValue, ""},
+    {"--kitti", OptionKind::kFlag, ""},
+    {"--device", OptionKind::kValue, ""},
+    {"--timing", OptionKind::kFlag, ""},
+    {"--warmup", OptionKind::kFlag, ""},
+    {"--memory-budget", OptionKind::kValue, ""},
+    {"--validation", OptionKind::kFlag, ""},
+    {"--gt", OptionKind::kValue, ""},
+    {"--scale", OptionKind::kValue, ""},
+    {"--max-side", OptionKind::kValue, ""},
 };
 
 constexpr std::string_view kModels[] = {"large", "small"};
@@ -80,8 +92,12 @@ int run_flow(std::span<const std::string> arg_list) {
   const auto kitti_png = args.value("--kitti-png");
   const auto viz = args.value("--viz");
   const auto figure = args.value("--figure");
-  if (!output && !kitti_png && !viz && !figure)
-    usage_error("nothing to write: give -o OUT.flo (or --kitti-png, --viz, --figure)");
+  const auto ground_truth_path = args.value("--gt");
+  if (!output && !kitti_png && !viz && !figure && !ground_truth_path)
+    usage_error("nothing to do: give -o OUT.flo (or --kitti-png, --viz, --figure, --gt)");
+  const auto scale = args.real("--scale", 0.01, 8.0);
+  const auto max_side = args.integer("--max-side", kMinImageSide, io::kMaxFlowSide);
+  if (scale && max_side) usage_error("give --scale or --max-side, not both");
 
   EstimateOptions estimate;
   estimate.iterations = args.integer("--iters", 1, 1000).value_or(estimate.iterations);
@@ -111,14 +127,47 @@ int run_flow(std::span<const std::string> arg_list) {
   const io::Image image1 = read_input_image(path1);
   const io::Image image2 = read_input_image(path2);
   check_same_size(image1, path1.string(), image2, path2.string());
+  std::optional<io::FlowField> ground_truth;
+  if (ground_truth_path) {
+    ground_truth = unwrap(io::read_flow(*ground_truth_path));
+    if (ground_truth->width != image1.width || ground_truth->height != image1.height)
+      fail(ErrorCode::kInvalidArgument,
+           "--gt " + *ground_truth_path + " is " + std::to_string(ground_truth->width) + "x" +
+               std::to_string(ground_truth->height) + ", the images are " +
+               std::to_string(image1.width) + "x" + std::to_string(image1.height));
+  }
+
+  // The network sees the pair resized; its flow is brought back to the input's size.
+  const io::ScaledSize network = scale ? io::scaled_size(image1.width, image1.height, *scale)
+                                 : max_side
+                                     ? io::size_within(image1.width, image1.height, *max_side)
+                                     : io::ScaledSize{image1.width, image1.height};
+  const bool resized = network.width != image1.width || network.height != image1.height;
+  if (resized) {
+    if (Status size = check_image_size(network.width, network.height); !size.ok())
+      fail(size.error().code, "the pair scaled to " + std::to_string(network.width) + "x" +
+                                  std::to_string(network.height) + ": " + size.error().message);
+  }
+  const io::Image input1 =
+      resized ? unwrap(io::resize_image(image1, network.width, network.height)) : io::Image{};
+  const io::Image input2 =
+      resized ? unwrap(io::resize_image(image2, network.width, network.height)) : io::Image{};
+  const io::Image& network1 = resized ? input1 : image1;
+  const io::Image& network2 = resized ? input2 : image2;
 
   request.weights = resolve_weights(args.value("--weights"));
   const auto engine = open_engine(request);
   auto session = unwrap_with(engine->create_session(), "cannot create a session");
 
   const auto run = [&] {
-    return unwrap_with(session->estimate(view_of(image1), view_of(image2), estimate),
-                       "flow estimation failed");
+    auto flow = session->estimate(view_of(network1), view_of(network2), estimate);
+    // Too large for the device in any mode: the way out is a smaller input.
+    if (!flow.ok() && flow.error().code == ErrorCode::kTooLarge &&
+        flow.error().hint == ErrorHint::kNone)
+      fail(ErrorCode::kTooLarge, "flow estimation failed: " + flow.error().message +
+                                     "\ntry --max-side N or --scale S (the flow is computed on "
+                                     "the resized pair and brought back to the input's size)");
+    return unwrap_with(std::move(flow), "flow estimation failed");
   };
   if (args.has("--warmup")) run();
   const auto start = std::chrono::steady_clock::now();
@@ -126,7 +175,9 @@ int run_flow(std::span<const std::string> arg_list) {
   const double wall_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 
-  const io::FlowField field = to_flow_field(flow);
+  const io::FlowField field =
+      resized ? unwrap(io::resize_flow(to_flow_field(flow), image1.width, image1.height))
+              : to_flow_field(flow);
   if (output) unwrap(io::write_flow(*output, field));
   if (kitti_png) unwrap(io::write_kitti_png(*kitti_png, field));
   if (viz || figure) {
@@ -135,11 +186,22 @@ int run_flow(std::span<const std::string> arg_list) {
     if (figure) unwrap(io::write_png(*figure, figure_of(image1, image2, field, color)));
   }
 
-  std::printf("%dx%d, RAFT-%s, %d iterations, %s correlation, on %s; max |flow| %.2f px\n",
-              flow.width, flow.height, to_string(engine->architecture()), estimate.iterations,
+  std::printf("%dx%d%s, RAFT-%s, %d iterations, %s correlation, on %s; max |flow| %.2f px\n",
+              field.width, field.height,
+              resized ? (" (computed at " + std::to_string(flow.width) + "x" +
+                         std::to_string(flow.height) + ")")
+                            .c_str()
+                      : "",
+              to_string(engine->architecture()), estimate.iterations,
               to_string(flow.correlation_used), engine->device().name.c_str(),
               io::max_flow_radius(field));
   if (args.has("--timing")) print_timings(flow.timings, wall_ms);
+  if (ground_truth) {
+    const io::FlowMetrics metrics =
+        unwrap_with(io::evaluate_flow(field, *ground_truth),
+                    "cannot score the flow against " + *ground_truth_path);
+    print_metrics(metrics, size_t(field.width) * size_t(field.height));
+  }
   return kExitOk;
 }
 

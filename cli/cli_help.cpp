@@ -43,7 +43,14 @@ outputs (at least one):
   --viz OUT.png         Middlebury colour coding of the flow (PNG only)
   --figure OUT.png      2x2 figure: IMG1 | IMG2 over colour coding (with legend) | arrows
                         (PNG only)
+  --gt FLOW             score the flow against the ground-truth flow file FLOW (.flo, .pfm,
+                        KITTI .png) and print EPE, Fl-all and the <1/3/5 px shares
 options:
+  --scale S             run the network on the pair resized by S (0.01 to 8; area averaging
+                        when shrinking) and bring the flow back to the input's size
+                        (bilinear, vectors rescaled): for inputs too large for the device
+  --max-side N          the same, with the longer side brought down to N pixels (never
+                        enlarged); not with --scale
   --weights W           vkflow .safetensors weights (default: $VKFLOW_WEIGHTS, then
                         <exe dir>/../share/vkflow/default.safetensors, then the source
                         tree's weights/default.safetensors). Official RAFT checkpoints

@@ -55,11 +55,7 @@ int run_epe(std::span<const std::string> arg_list) {
 
   const io::FlowMetrics m = unwrap_with(io::evaluate_flow(estimate, truth),
                                         "cannot score " + flow_path + " against " + truth_path);
-  const size_t pixels = size_t(truth.width) * size_t(truth.height);
-  std::printf(
-      "EPE %.4f px, Fl-all %.2f %%, <1px %.2f %%, <3px %.2f %%, <5px %.2f %%, "
-      "%zu of %zu pixels valid\n",
-      m.epe, 100 * m.fl_all, 100 * m.px1, 100 * m.px3, 100 * m.px5, m.valid_pixels, pixels);
+  print_metrics(m, size_t(truth.width) * size_t(truth.height));
   return kExitOk;
 }
 

@@ -13,3 +13,4 @@
 #include "vkflow/io/flow_viz.hpp"
 #include "vkflow/io/image_io.hpp"
 #include "vkflow/io/metrics.hpp"
+#include "vkflow/io/resample.hpp"
