@@ -102,6 +102,7 @@ using vkflow::ErrorHint;
 static_assert(int(ErrorHint::kNone) == VKFLOW_HINT_NONE);
 static_assert(int(ErrorHint::kUseOnTheFlyCorrelation) == VKFLOW_HINT_USE_ON_THE_FLY_CORRELATION);
 static_assert(int(ErrorHint::kPassWeights) == VKFLOW_HINT_PASS_WEIGHTS);
+static_assert(int(ErrorHint::kConvertCheckpoint) == VKFLOW_HINT_CONVERT_CHECKPOINT);
 static_assert(vkflow::kMinImageSide == VKFLOW_MIN_IMAGE_SIDE);
 
 thread_local std::string last_error;

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "cli/cli_args.hpp"
+#include "cli/cli_checkpoint.hpp"
 #include "vkflow/io/file_bytes.hpp"
 
 namespace vkflow::cli {
@@ -24,6 +25,9 @@ std::string advice_for(ErrorHint hint) {
       return "";
     case ErrorHint::kUseOnTheFlyCorrelation:
       return "\ntry --corr onthefly, which needs far less device memory";
+    case ErrorHint::kConvertCheckpoint:
+      return "\nconvert it (from the vkflow source tree, with a Python that has PyTorch):\n"
+             "  python3 -m weights.convert CHECKPOINT.pth -o W.safetensors";
     case ErrorHint::kPassWeights:
       return "\nconvert an official RAFT checkpoint (from the vkflow source tree, with a Python "
              "that has PyTorch) and pass it with --weights:\n"
@@ -40,6 +44,8 @@ std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
   options.device_memory_budget = request.memory_budget_bytes;
   options.expected_architecture = request.architecture;
   auto engine = Engine::create(request.weights, options);
+  if (!engine.ok() && engine.error().hint == ErrorHint::kConvertCheckpoint)
+    engine = Engine::create(converted_checkpoint(request.weights), options);
   if (engine.ok()) return std::move(engine).value();
   // Creation fails on the weights or on the device: say which.
   const ErrorCode code = engine.error().code;

@@ -141,7 +141,29 @@ struct Range {
   std::string name;
 };
 
+// What a file that is not safetensors is, when its first bytes say so: the usual mistake is
+// handing over the PyTorch checkpoint itself.
+void refuse_pytorch_checkpoint(std::span<const uint8_t> bytes) {
+  const auto starts_with = [&](std::string_view magic) {
+    return bytes.size() >= magic.size() &&
+           std::memcmp(bytes.data(), magic.data(), magic.size()) == 0;
+  };
+  // torch.save writes a zip archive (since PyTorch 1.6) or, before that, a pickle whose
+  // protocol opcode is 0x80 followed by the protocol number (2 to 5).
+  const char* kind = starts_with("PK\x03\x04") ? "a zip archive"
+                     : bytes.size() >= 2 && bytes[0] == 0x80 && bytes[1] >= 2 && bytes[1] <= 5
+                         ? "a pickle"
+                         : nullptr;
+  if (kind)
+    fail(ErrorCode::kFormat,
+         std::string("this is ") + kind +
+             " (a PyTorch checkpoint such as raft-small.pth or a torchvision state dict), not "
+             "vkflow safetensors weights",
+         ErrorHint::kConvertCheckpoint);
+}
+
 File parse(std::span<const uint8_t> bytes) {
+  refuse_pytorch_checkpoint(bytes);
   if (bytes.size() < 8)
     format_error("file is shorter than the 8-byte header length (" + std::to_string(bytes.size()) +
                  " bytes)");
@@ -220,6 +242,12 @@ File parse(std::span<const uint8_t> bytes) {
 }
 
 std::vector<uint8_t> read_whole_file(const std::filesystem::path& path) {
+  std::error_code error;
+  const auto status = std::filesystem::status(path, error);
+  if (std::filesystem::is_directory(status))
+    fail(ErrorCode::kIo, path.string() + " is a folder, not a weights file");
+  if (std::filesystem::exists(status) && !std::filesystem::is_regular_file(status))
+    fail(ErrorCode::kIo, path.string() + " is not a regular file (a device, pipe or socket)");
   std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) fail(ErrorCode::kIo, "cannot open " + path.string());
   const std::streamoff size = in.tellg();
@@ -280,7 +308,7 @@ Result<File> read_safetensors(const std::filesystem::path& path) {
     try {
       return parse(bytes);
     } catch (const Exception& e) {
-      fail(e.error().code, path.filename().string() + ": " + e.error().message);
+      fail(e.error().code, path.filename().string() + ": " + e.error().message, e.error().hint);
     }
   });
 }

@@ -181,7 +181,8 @@ Result<Weights> load_weights(const std::filesystem::path& path,
   if (!file.ok()) return file.error();
   auto weights = capture([&] { return build(file.value(), expected); });
   if (!weights.ok())
-    return Error{weights.error().code, path.filename().string() + ": " + weights.error().message};
+    return Error{weights.error().code, path.filename().string() + ": " + weights.error().message,
+                 weights.error().hint};
   return weights;
 }
 

@@ -43,6 +43,7 @@ enum class ErrorHint {
   kNone,
   kUseOnTheFlyCorrelation,  // the correlation volume does not fit; on-the-fly lookup needs far less
   kPassWeights,             // no usable default model: give a weights file explicitly
+  kConvertCheckpoint,       // a PyTorch checkpoint: convert it with weights/convert.py first
 };
 
 struct Error {

@@ -57,7 +57,8 @@ typedef enum vkflow_status {
 typedef enum vkflow_error_hint {
   VKFLOW_HINT_NONE = 0,
   VKFLOW_HINT_USE_ON_THE_FLY_CORRELATION = 1, /* the volume does not fit; on the fly needs less */
-  VKFLOW_HINT_PASS_WEIGHTS = 2                /* no usable default model: give a weights file */
+  VKFLOW_HINT_PASS_WEIGHTS = 2,               /* no usable default model: give a weights file */
+  VKFLOW_HINT_CONVERT_CHECKPOINT = 3          /* a PyTorch checkpoint: convert it first */
 } vkflow_error_hint;
 
 /* The smallest width and height of an input image (mirrors vkflow::kMinImageSide). */

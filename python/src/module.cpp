@@ -211,7 +211,8 @@ PYBIND11_MODULE(_vkflow, m) {
   py::enum_<vkflow::ErrorHint>(m, "ErrorHint")
       .value("kNone", vkflow::ErrorHint::kNone)
       .value("kUseOnTheFlyCorrelation", vkflow::ErrorHint::kUseOnTheFlyCorrelation)
-      .value("kPassWeights", vkflow::ErrorHint::kPassWeights);
+      .value("kPassWeights", vkflow::ErrorHint::kPassWeights)
+      .value("kConvertCheckpoint", vkflow::ErrorHint::kConvertCheckpoint);
   m.def(
       "describe", [](vkflow::ErrorCode code) { return std::string(vkflow::to_string(code)); },
       "The library's one-word description of an ErrorCode.");
