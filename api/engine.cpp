@@ -96,7 +96,9 @@ struct Engine::Impl {
       auto impl = std::make_unique<Impl>();
       impl->context = unwrap(external ? rt::Context::create(*external, context_options(options))
                                       : rt::Context::create(context_options(options)));
+      const uint64_t seen = impl->context->validation_message_count();
       impl->model = unwrap(raft::Model::create(impl->context, weights));
+      impl->context->check_validation(seen, "engine creation");
       impl->architecture = weights.arch;
       impl->device = describe(impl->context->info());
       impl->metadata = weights.metadata;
@@ -137,8 +139,10 @@ struct Session::Impl {
     bool held_ = false;
   };
 
-  // Before a frame may touch (or reallocate) buffers: work that timed out must have ended.
+  // Before a frame may touch (or reallocate) buffers: the device must be alive, and work that
+  // timed out must have ended.
   void require_settled() {
+    context.require_not_lost();
     if (context.has_unfinished_work())
       fail(ErrorCode::kTimeout,
            "the device is still running work that timed out earlier; retry later, or destroy "
@@ -169,6 +173,7 @@ struct Session::Impl {
     return capture([&] {
       const BusyGuard guard(busy);
       require_settled();
+      const uint64_t seen = context.validation_message_count();
       raft::EstimateOptions o;
       o.iterations = options.iterations;
       o.corr = options.correlation;
@@ -177,6 +182,8 @@ struct Session::Impl {
       if (options.warm_start)
         o.flow_init = warm_start.next_start(estimator, image1.width, image1.height);
       unwrap(estimator.estimate_into(to_raft(image1), to_raft(image2), o, out));
+      // A message means the flow may be wrong on some other driver: never a quiet success.
+      context.check_validation(seen, "an estimate");
       warm_start.frame_done();
       ++frames;
     });
@@ -309,6 +316,7 @@ uint64_t Engine::validation_message_count() const {
 
 Result<std::unique_ptr<Session>> Engine::create_session() {
   return capture([&] {
+    impl_->context->require_not_lost();
     return std::unique_ptr<Session>(new Session(std::make_unique<Session::Impl>(impl_->model)));
   });
 }

@@ -242,9 +242,13 @@ void binary(rt::Context& ctx, rt::Sequence& seq, Pointwise op, Span1d a, Span1d 
   check_span(out, count, "pointwise out");
   PointwisePush push{u32(count), u32(a.offset), u32(b.offset), u32(out.offset), 0, 0, 0};
   const auto& ob = out.tensor->buffer;
+  // The shader declares binding 3 (aux) writable; only kUpdateCoords writes it. Bound to an
+  // input it would be a write the barrier tracking never sees (one op reading what the last
+  // one "wrote" unsynchronised, as the synchronization validation layer reports), so it is
+  // the output again: written as far as the tracking and the layer know, never in fact.
   pointwise(ctx, seq, op,
             {rt::in(a.tensor->buffer), rt::in(b.tensor->buffer),
-             out_read ? rt::inout(ob) : rt::out(ob), rt::in(a.tensor->buffer)},
+             out_read ? rt::inout(ob) : rt::out(ob), rt::out(ob)},
             push);
 }
 

@@ -151,6 +151,20 @@ bool layer_available(const char* name) {
 
 VKAPI_ATTR VkBool32 VKAPI_CALL on_validation_message(
     VkDebugUtilsMessageSeverityFlagBitsEXT severity, VkDebugUtilsMessageTypeFlagsEXT,
+    const VkDebugUtilsMessengerCallbackDataEXT* data, void* user);
+
+// Sends a message through the same callback the layer calls (fault injection only).
+void emit_validation_message(Context* context, const char* text) {
+  VkDebugUtilsMessengerCallbackDataEXT data{
+      VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CALLBACK_DATA_EXT};
+  data.pMessageIdName = "VKFLOW-fault-injection";
+  data.pMessage = text;
+  on_validation_message(VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT,
+                        VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT, &data, context);
+}
+
+VKAPI_ATTR VkBool32 VKAPI_CALL on_validation_message(
+    VkDebugUtilsMessageSeverityFlagBitsEXT severity, VkDebugUtilsMessageTypeFlagsEXT,
     const VkDebugUtilsMessengerCallbackDataEXT* data, void* user) {
   if (severity >= VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT) {
     static_cast<Context*>(user)->record_validation_message(data && data->pMessage ? data->pMessage
@@ -174,7 +188,15 @@ VkInstance create_instance(bool validation) {
     layers.push_back(kValidationLayer);
     extensions.push_back(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
   }
+  // Synchronization validation too: a missing barrier gives plausible flow on one driver and
+  // garbage on another, so it must be an error wherever validation runs.
+  const VkValidationFeatureEnableEXT enables[] = {
+      VK_VALIDATION_FEATURE_ENABLE_SYNCHRONIZATION_VALIDATION_EXT};
+  VkValidationFeaturesEXT features{VK_STRUCTURE_TYPE_VALIDATION_FEATURES_EXT};
+  features.enabledValidationFeatureCount = 1;
+  features.pEnabledValidationFeatures = enables;
   VkInstanceCreateInfo ci{VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO};
+  if (validation) ci.pNext = &features;
   ci.pApplicationInfo = &app;
   ci.enabledLayerCount = static_cast<uint32_t>(layers.size());
   ci.ppEnabledLayerNames = layers.data();
@@ -368,18 +390,39 @@ Context::~Context() {
   if (instance_) vkDestroyInstance(instance_, nullptr);
 }
 
+void Context::require_not_lost() const {
+  if (lost_.load())
+    fail(ErrorCode::kDeviceLost,
+         "the Vulkan device was lost earlier and runs no more work; create a new engine");
+}
+
+void Context::mark_lost_and_fail(const char* what) {
+  lost_.store(true);
+  fail(ErrorCode::kDeviceLost,
+       std::string("the Vulkan device was lost (") + what +
+           ": VK_ERROR_DEVICE_LOST); this engine runs no more work, create a new one");
+}
+
 void Context::submit_and_wait(VkCommandBuffer command_buffer, VkFence fence) {
+  require_not_lost();
   VkSubmitInfo si{VK_STRUCTURE_TYPE_SUBMIT_INFO};
   si.commandBufferCount = 1;
   si.pCommandBuffers = &command_buffer;
   vk_check(vkResetFences(device_, 1, &fence), "vkResetFences");
+  const uint64_t submit_number = submits_.fetch_add(1) + 1;
   {
     std::lock_guard lock(queue_mutex_);
     if (lock_queue_) lock_queue_();
-    VkResult r = vkQueueSubmit(queue_, 1, &si, fence);
+    // An injected loss submits nothing, so nothing can still be running on its account.
+    VkResult r = options_.fault_injection.lose_device_at_submit == submit_number
+                     ? VK_ERROR_DEVICE_LOST
+                     : vkQueueSubmit(queue_, 1, &si, fence);
     if (unlock_queue_) unlock_queue_();
+    if (r == VK_ERROR_DEVICE_LOST) mark_lost_and_fail("vkQueueSubmit");
     vk_check(r, "vkQueueSubmit");
   }
+  if (options_.validation && options_.fault_injection.validation_message_after_submit == submit_number)
+    emit_validation_message(this, "vkflow fault injection: a made-up validation message");
   // A bound, so that a hung dispatch becomes an error rather than a hang.
   const uint64_t wait_number = fence_waits_.fetch_add(1) + 1;
   const bool injected = options_.fault_injection.time_out_fence_wait == wait_number;
@@ -399,6 +442,7 @@ void Context::submit_and_wait(VkCommandBuffer command_buffer, VkFence fence) {
                                   " ms (VKFLOW_FENCE_TIMEOUT_MS or the engine's "
                                   "fence_timeout_ms raise the limit)");
   }
+  if (r == VK_ERROR_DEVICE_LOST) mark_lost_and_fail("vkWaitForFences");
   vk_check(r, "vkWaitForFences");
 }
 
@@ -441,6 +485,23 @@ void Context::record_validation_message(std::string message) {
 std::vector<std::string> Context::validation_messages() const {
   std::lock_guard lock(validation_mutex_);
   return validation_messages_;
+}
+
+void Context::check_validation(uint64_t seen, const std::string& during) const {
+  if (validation_count_.load() <= seen) return;
+  // Enough to act on without flooding a terminal: the first few, each cut to a sane length.
+  constexpr size_t kShown = 8, kChars = 2000;
+  std::lock_guard lock(validation_mutex_);
+  const size_t first = static_cast<size_t>(std::min<uint64_t>(seen, validation_messages_.size()));
+  const size_t count = validation_messages_.size() - first;
+  std::string text = "the Vulkan validation layer reported " + std::to_string(count) +
+                     " message(s) during " + during + ":";
+  for (size_t i = first; i < validation_messages_.size() && i < first + kShown; ++i) {
+    const std::string& m = validation_messages_[i];
+    text += "\n  " + (m.size() > kChars ? m.substr(0, kChars) + "..." : m);
+  }
+  if (count > kShown) text += "\n  (" + std::to_string(count - kShown) + " more)";
+  fail(ErrorCode::kValidation, std::move(text));
 }
 
 }  // namespace vkflow::rt

@@ -51,7 +51,8 @@ struct ContextOptions {
   // "" = automatic (discrete GPU first, then integrated, virtual, CPU); a decimal index; or a
   // UUID (32 hex digits, dashes allowed). The environment variable VKFLOW_DEVICE overrides.
   std::string device;
-  // Enable VK_LAYER_KHRONOS_validation and count its messages. VKFLOW_VALIDATION=1 forces it.
+  // Enable VK_LAYER_KHRONOS_validation, with synchronization validation, and record its
+  // messages (the API turns any into ErrorCode::kValidation). VKFLOW_VALIDATION=1 forces it.
   bool validation = false;
   // Refuse device allocations past this many bytes in total (0 = only the device's limit).
   uint64_t device_memory_budget = 0;
@@ -61,10 +62,21 @@ struct ContextOptions {
   // How long one submission may run before it fails with ErrorCode::kTimeout, in
   // milliseconds (0 = kDefaultFenceTimeoutMs). VKFLOW_FENCE_TIMEOUT_MS overrides.
   uint64_t fence_timeout_ms = 0;
-  // Tests only: make the N-th fence wait (1-based, counted per context) report a timeout
-  // without waiting, while the device still runs the work (0 = never).
+  // Tests only: each failure path of the driver, at a chosen point. Counts are 1-based and per
+  // context; 0 = never.
   struct FaultInjection {
+    // The N-th fence wait reports a timeout without waiting, while the device still runs the
+    // work.
     uint64_t time_out_fence_wait = 0;
+    // The N-th vkQueueSubmit returns VK_ERROR_DEVICE_LOST as a driver would, without
+    // submitting; the context is lost from then on.
+    uint64_t lose_device_at_submit = 0;
+    // The N-th device memory allocation (vkAllocateMemory) fails with
+    // VK_ERROR_OUT_OF_DEVICE_MEMORY.
+    uint64_t fail_allocation_at = 0;
+    // After the N-th submission, one made-up message goes through the validation layer's
+    // callback (validation on only): tests the path from a message to kValidation.
+    uint64_t validation_message_after_submit = 0;
   } fault_injection;
 };
 
@@ -101,6 +113,12 @@ class Context {
   // The fence timeout in effect (options, environment, default), in milliseconds.
   uint64_t fence_timeout_ms() const { return fence_timeout_ms_; }
 
+  // True once the device reported VK_ERROR_DEVICE_LOST: every later submission fails with
+  // kDeviceLost (a new context must be created).
+  bool lost() const { return lost_.load(); }
+  // Fails with kDeviceLost when lost().
+  void require_not_lost() const;
+
   // After a timeout: true while work that timed out is still running (never blocks).
   bool has_unfinished_work();
   // Waits, without a bound, for every submission that timed out (the driver turns a truly hung
@@ -113,10 +131,14 @@ class Context {
   uint64_t validation_message_count() const { return validation_count_.load(); }
   std::vector<std::string> validation_messages() const;
   void record_validation_message(std::string message);
+  // Fails with kValidation, the messages in its text, when the layer reported any message
+  // after the first `seen` (a count taken with validation_message_count()).
+  void check_validation(uint64_t seen, const std::string& during) const;
 
  private:
   Context() = default;
   void init_device_objects();
+  [[noreturn]] void mark_lost_and_fail(const char* what);
 
   ContextOptions options_;
   bool owns_handles_ = false;
@@ -132,6 +154,8 @@ class Context {
   std::mutex queue_mutex_;
   uint64_t fence_timeout_ms_ = kDefaultFenceTimeoutMs;
   std::atomic<uint64_t> fence_waits_{0};
+  std::atomic<uint64_t> submits_{0};
+  std::atomic<bool> lost_{false};
 
   // Fences of submissions that timed out and may still be running.
   std::mutex unfinished_mutex_;

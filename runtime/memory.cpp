@@ -203,7 +203,10 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
   mai.allocationSize = block_size;
   mai.memoryTypeIndex = type;
   VkDeviceMemory memory = VK_NULL_HANDLE;
-  VkResult r = vkAllocateMemory(device, &mai, nullptr, &memory);
+  const uint64_t fail_at = context_.options().fault_injection.fail_allocation_at;
+  VkResult r = fail_at && ++allocation_attempts_ == fail_at
+                   ? VK_ERROR_OUT_OF_DEVICE_MEMORY
+                   : vkAllocateMemory(device, &mai, nullptr, &memory);
   if (r == VK_ERROR_OUT_OF_DEVICE_MEMORY || r == VK_ERROR_OUT_OF_HOST_MEMORY)
     fail(ErrorCode::kOutOfDeviceMemory,
          "the device could not allocate " + mib(block_size) + " for buffer '" + buffer.name_ +

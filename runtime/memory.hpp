@@ -107,6 +107,7 @@ class Allocator {
   mutable std::mutex mutex_;
   std::vector<Block> blocks_;
   AllocatorStats stats_;
+  uint64_t allocation_attempts_ = 0;  // vkAllocateMemory calls, for fault injection
 };
 
 }  // namespace vkflow::rt
