@@ -47,6 +47,9 @@ rt::ContextOptions context_options(const EngineOptions& options) {
   o.validation = options.validation;
   o.device_memory_budget = options.device_memory_budget;
   o.fence_timeout_ms = options.fence_timeout_ms;
+  o.fault_injection.time_out_fence_wait = options.fault_injection.time_out_fence_wait;
+  o.fault_injection.lose_device_at_submit = options.fault_injection.lose_device_at_submit;
+  o.fault_injection.fail_allocation_at = options.fault_injection.fail_allocation_at;
   return o;
 }
 

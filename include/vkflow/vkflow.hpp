@@ -66,6 +66,13 @@ struct EngineOptions {
   // freed until it ends (destroying the session or engine waits for it), and calls on the
   // engine's sessions fail with kTimeout until it has ended.
   uint64_t fence_timeout_ms = 0;
+  // For testing an application's error handling: make the driver fail at a chosen point, as
+  // a real one would. Counts are 1-based, per engine; 0 = never.
+  struct FaultInjection {
+    uint64_t time_out_fence_wait = 0;    // the N-th fence wait times out (kTimeout)
+    uint64_t lose_device_at_submit = 0;  // the N-th submission loses the device (kDeviceLost)
+    uint64_t fail_allocation_at = 0;     // the N-th device allocation fails (kOutOfDeviceMemory)
+  } fault_injection;
 };
 
 // An interleaved 8-bit image in host memory.
