@@ -5,13 +5,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "cli/cli_args.hpp"
 #include "cli/cli_commands.hpp"
 #include "cli/cli_common.hpp"
 #include "vkflow/io/datasets.hpp"
+#include "vkflow/io/file_bytes.hpp"
 #include "vkflow/io/metrics.hpp"
 
 namespace vkflow::cli {
@@ -25,8 +25,11 @@ const OptionSpec kEvalOptions[] = {
     {"--weights", OptionKind::kList, ""},    {"--iters", OptionKind::kValue, ""},
     {"--limit", OptionKind::kValue, ""},     {"--csv", OptionKind::kValue, ""},
     {"--json", OptionKind::kValue, ""},      {"--device", OptionKind::kValue, ""},
-    {"--validation", OptionKind::kFlag, ""},
+    {"--validation", OptionKind::kFlag, ""}, {"--keep-going", OptionKind::kFlag, ""},
 };
+
+constexpr std::string_view kCsvExtension[] = {".csv"};
+constexpr std::string_view kJsonExtension[] = {".json"};
 
 // How a benchmark turns per-pixel errors into one number.
 enum class Averaging {
@@ -67,13 +70,32 @@ struct SampleResult {
   io::FlowMetrics metrics;
 };
 
+// A pair --keep-going left out of the averages, and why.
+struct SkippedPair {
+  std::string name, reason;
+};
+
 struct Score {
   std::string weights, weights_label, dataset, root;
   int iterations = 0;
   std::vector<SampleResult> samples;
   size_t skipped_without_gt = 0;
   io::FlowMetrics total;  // averaged by the dataset's convention
+  std::vector<SkippedPair> skipped;
 };
+
+// Errors that belong to one pair's files (unreadable, truncated, malformed, mismatched or
+// too large for the device): --keep-going skips the pair. Any other (the device lost or
+// timed out, a validation message, a bug) ends the run, as it would the next pair too.
+bool pair_specific(ErrorCode code) {
+  return code == ErrorCode::kIo || code == ErrorCode::kFormat ||
+         code == ErrorCode::kInvalidArgument || code == ErrorCode::kTooLarge ||
+         code == ErrorCode::kUnsupported;
+}
+
+const char* error_kind(const Error& error) {
+  return to_string(error.code);
+}
 
 void average(Score& score) {
   const Averaging averaging = averaging_of(score.dataset);
@@ -144,23 +166,34 @@ void print_table(const std::vector<Score>& scores, const std::vector<DatasetInpu
   }
 }
 
+// Written whole to a temporary file and renamed (io::write_file_bytes): a failed write never
+// leaves a partial table where a good one was.
+void write_text(const fs::path& path, const std::string& text) {
+  unwrap(io::write_file_bytes(
+      path, std::span(reinterpret_cast<const uint8_t*>(text.data()), text.size())));
+}
+
 void write_csv(const fs::path& path, const std::vector<Score>& scores) {
-  std::ofstream out(path);
-  if (!out) fail(ErrorCode::kIo, "cannot write " + path.string());
-  out << "weights,dataset,samples,epe,px1,px3,px5,fl_all\n";
+  std::string text = "weights,dataset,samples,epe,px1,px3,px5,fl_all\n";
   char line[512];
   for (const auto& s : scores) {
     std::snprintf(line, sizeof line, "%s,%s,%zu,%.6f,%.6f,%.6f,%.6f,%.6f\n",
                   s.weights_label.c_str(), s.dataset.c_str(), s.samples.size(), s.total.epe,
                   s.total.px1, s.total.px3, s.total.px5, s.total.fl_all);
-    out << line;
+    text += line;
   }
-  if (!out) fail(ErrorCode::kIo, "cannot write " + path.string());
+  write_text(path, text);
 }
 
 nlohmann::json metrics_json(const io::FlowMetrics& m) {
   return {{"epe", m.epe}, {"px1", m.px1},       {"px3", m.px3},
           {"px5", m.px5}, {"fl_all", m.fl_all}, {"valid_pixels", m.valid_pixels}};
+}
+
+nlohmann::json skipped_json(const std::vector<SkippedPair>& skipped) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& pair : skipped) out.push_back({{"name", pair.name}, {"reason", pair.reason}});
+  return out;
 }
 
 void write_json(const fs::path& path, const std::vector<Score>& scores) {
@@ -181,12 +214,11 @@ void write_json(const fs::path& path, const std::vector<Score>& scores) {
                   {"averaging", averaging_name(averaging_of(s.dataset))},
                   {"samples", s.samples.size()},
                   {"skipped_without_ground_truth", s.skipped_without_gt},
+                  {"skipped", skipped_json(s.skipped)},
                   {"per_sample", std::move(per_sample)}});
     results.push_back(std::move(entry));
   }
-  std::ofstream out(path);
-  out << nlohmann::json{{"results", results}}.dump(2) << "\n";
-  if (!out) fail(ErrorCode::kIo, "cannot write " + path.string());
+  write_text(path, nlohmann::json{{"results", results}}.dump(2) + "\n");
 }
 
 }  // namespace
@@ -203,6 +235,10 @@ int run_eval(std::span<const std::string> arg_list) {
                 ") or a single one, got " + std::to_string(roots.size()));
   const auto iterations = args.integer("--iters", 1, 1000);
   const auto limit = args.integer("--limit", 1, 1 << 30);
+  const bool keep_going = args.has("--keep-going");
+  // The outputs are checked before anything is computed.
+  if (const auto csv = args.value("--csv")) check_output_file("--csv", *csv, kCsvExtension);
+  if (const auto json = args.value("--json")) check_output_file("--json", *json, kJsonExtension);
 
   // Every dataset is listed before the device is opened: a wrong root fails at once.
   std::vector<DatasetInput> datasets;
@@ -265,23 +301,38 @@ int run_eval(std::span<const std::string> arg_list) {
       auto session = unwrap_with(engine->create_session(), "cannot create a session");
       for (const auto& sample : dataset.samples) {
         const auto start = std::chrono::steady_clock::now();
-        const io::Image image1 = read_input_image(sample.image1);
-        const io::Image image2 = read_input_image(sample.image2);
-        check_same_size(image1, sample.image1.string(), image2, sample.image2.string());
-        const Flow flow = unwrap_with(session->estimate(view_of(image1), view_of(image2), estimate),
-                                      "flow estimation failed on " + sample.name);
-        const io::FlowField gt =
-            unwrap_with(io::read_ground_truth(sample), "cannot read the ground truth");
-        SampleResult result{sample.name, unwrap_with(io::evaluate_flow(to_flow_field(flow), gt),
-                                                     "cannot evaluate " + sample.name)};
+        // The pair's name leads any error, so a bad file is found without a search.
+        const std::string pair = dataset.name + " pair " + sample.name;
+        Result<SampleResult> result = capture([&] {
+          const io::Image image1 = read_input_image(sample.image1);
+          const io::Image image2 = read_input_image(sample.image2);
+          check_same_size(image1, sample.image1.string(), image2, sample.image2.string());
+          const io::FlowField gt =
+              unwrap_with(io::read_ground_truth(sample), "cannot read the ground truth");
+          const Flow flow = unwrap_with(
+              session->estimate(view_of(image1), view_of(image2), estimate), "flow estimation");
+          return SampleResult{sample.name, unwrap_with(io::evaluate_flow(to_flow_field(flow), gt),
+                                                       "cannot evaluate it")};
+        });
         char line[512];
+        if (!result.ok()) {
+          if (!keep_going || !pair_specific(result.error().code))
+            fail(result.error().code, pair + ": " + result.error().message,
+                 result.error().hint);
+          score.skipped.push_back({sample.name, result.error().message});
+          std::snprintf(line, sizeof line, "[%zu/%zu] %s %s %s: skipped (%s)", done + 1,
+                        total_pairs * weights.size(), score.weights_label.c_str(),
+                        score.dataset.c_str(), sample.name.c_str(), error_kind(result.error()));
+          progress.update(++done, line);
+          continue;
+        }
         std::snprintf(
             line, sizeof line, "[%zu/%zu] %s %s %s: EPE %.3f, Fl-all %.2f %% (%.1f s)", done + 1,
             total_pairs * weights.size(), score.weights_label.c_str(), score.dataset.c_str(),
-            result.name.c_str(), result.metrics.epe, 100 * result.metrics.fl_all,
+            result->name.c_str(), result->metrics.epe, 100 * result->metrics.fl_all,
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
         progress.update(++done, line);
-        score.samples.push_back(std::move(result));
+        score.samples.push_back(std::move(result).value());
       }
       average(score);
       scores.push_back(std::move(score));
@@ -297,7 +348,16 @@ int run_eval(std::span<const std::string> arg_list) {
                 averaging_name(averaging_of(d.name)));
   if (const auto csv = args.value("--csv")) write_csv(*csv, scores);
   if (const auto json = args.value("--json")) write_json(*json, scores);
-  return kExitOk;
+  // What --keep-going left out, after the table; the status says the table is incomplete.
+  size_t skipped = 0;
+  for (const auto& s : scores) skipped += s.skipped.size();
+  if (skipped == 0) return kExitOk;
+  std::fprintf(stderr, "vkflow eval: %zu pair(s) skipped, not in the averages:\n", skipped);
+  for (const auto& s : scores)
+    for (const auto& pair : s.skipped)
+      std::fprintf(stderr, "  %s %s %s: %s\n", s.weights_label.c_str(), s.dataset.c_str(),
+                   pair.name.c_str(), pair.reason.c_str());
+  return kExitError;
 }
 
 }  // namespace vkflow::cli

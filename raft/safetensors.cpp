@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <limits>
@@ -33,12 +34,34 @@ constexpr DTypeName kDTypes[] = {
     {DType::kBool, "BOOL", 1},
 };
 
+// Text from the file as it may be shown on a terminal: every byte outside printable ASCII as
+// \xNN (no control sequence reaches the terminal) and at most `limit` bytes of it. Printable
+// output stays as it is, so escaping twice changes nothing.
+std::string printable(std::string_view text, size_t limit) {
+  std::string out;
+  for (size_t i = 0; i < text.size() && i < limit; ++i) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    if (c >= 0x20 && c < 0x7f) {
+      out += static_cast<char>(c);
+    } else {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02x", c);
+      out += hex;
+    }
+  }
+  if (text.size() > limit) out.append("...(").append(std::to_string(text.size())).append(" bytes)");
+  return out;
+}
+
+// Messages quote the file (names, the JSON parser's excerpt): escaped once, here.
 [[noreturn]] void format_error(const std::string& message) {
-  fail(ErrorCode::kFormat, message);
+  fail(ErrorCode::kFormat, printable(message, 1000));
 }
 
 std::string in_quotes(const std::string& name) {
-  return "'" + name + "'";
+  std::string quoted(1, '\'');
+  quoted.append(printable(name, 120)).push_back('\'');
+  return quoted;
 }
 
 }  // namespace
@@ -59,7 +82,8 @@ DType parse_dtype(const json& value, const std::string& tensor) {
   const auto name = value.get<std::string>();
   for (const auto& entry : kDTypes)
     if (name == entry.name) return entry.dtype;
-  fail(ErrorCode::kUnsupported, "unsupported dtype " + name + " for tensor " + in_quotes(tensor));
+  fail(ErrorCode::kUnsupported,
+       "unsupported dtype " + printable(name, 120) + " for tensor " + in_quotes(tensor));
 }
 
 // A JSON number that is a non-negative integer; floats and negatives are malformed.
@@ -115,7 +139,8 @@ json parse_header(std::string_view text) {
   try {
     header = json::parse(text.begin(), text.end(), on_event);
   } catch (const json::exception& e) {
-    format_error(std::string("header is not valid JSON: ") + e.what());
+    // The parser's message quotes what it last read: a short excerpt of it is enough.
+    format_error(std::string("header is not valid JSON: ") + printable(e.what(), 200));
   }
   if (!duplicate.empty()) {
     if (duplicate_is_tensor) format_error("duplicate tensor name " + in_quotes(duplicate));
