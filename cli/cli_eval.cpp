@@ -341,11 +341,16 @@ int run_eval(std::span<const std::string> arg_list) {
   progress.finish();
 
   print_table(scores, datasets, labels);
-  for (const auto& d : datasets)
-    std::printf("%s: %zu pairs (%zu without ground truth skipped), %d iterations, %s\n",
-                d.name.c_str(), d.samples.size(), d.without_gt,
+  for (const auto& d : datasets) {
+    size_t bad = 0;  // the most any weights skipped (a bad file fails for all of them)
+    for (const auto& s : scores)
+      if (s.dataset == d.name) bad = std::max(bad, s.skipped.size());
+    std::printf("%s: %zu pairs (%zu without ground truth skipped%s), %d iterations, %s\n",
+                d.name.c_str(), d.samples.size() - bad, d.without_gt,
+                bad ? (", " + std::to_string(bad) + " bad skipped").c_str() : "",
                 iterations.value_or(default_iterations(d.name)),
                 averaging_name(averaging_of(d.name)));
+  }
   if (const auto csv = args.value("--csv")) write_csv(*csv, scores);
   if (const auto json = args.value("--json")) write_json(*json, scores);
   // What --keep-going left out, after the table; the status says the table is incomplete.
