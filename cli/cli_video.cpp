@@ -166,9 +166,6 @@ int run_video(std::span<const std::string> arg_list) {
   const bool write_flo = args.has("--flo") || (!args.has("--png") && !mp4);
   const bool write_png = args.has("--png");
   const auto fixed_radius = args.real("--max-flow", 1e-3, 1e6);
-  // The outputs are checked before anything is read or computed.
-  constexpr std::string_view kMp4Extension[] = {".mp4"};
-  if (mp4) check_output_file("--mp4", *mp4, kMp4Extension);
 
   EstimateOptions estimate;
   estimate.iterations = args.integer("--iters", 1, 1000).value_or(estimate.iterations);
@@ -180,8 +177,12 @@ int run_video(std::span<const std::string> arg_list) {
   std::error_code ec;
   fs::create_directories(*output, ec);
   if (ec) fail(ErrorCode::kIo, "cannot create " + *output + ": " + ec.message());
+  // The outputs are checked before any frame is read or computed (the video may lie in the
+  // folder just made).
   if (Status usable = io::check_output_path(fs::path(*output) / "flow.flo"); !usable.ok())
     fail(usable.error().code, "-o: " + usable.error().message);
+  constexpr std::string_view kMp4Extension[] = {".mp4"};
+  if (mp4) check_output_file("--mp4", *mp4, kMp4Extension);
 
   std::string name1, stem1;
   auto first = source.next(name1, stem1);

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Builds vkflow with AddressSanitizer and UndefinedBehaviorSanitizer in build-asan and runs the
+# C++ test suite there with leak detection on; any finding fails the run.
+#   bash scripts/sanitize.sh                   # every C++ test (slow on lavapipe: hours)
+#   bash scripts/sanitize.sh -R '^(Api|Cli)'   # arguments go to ctest (here: a subset)
+# Environment: BUILD_DIR (default build-asan), JOBS (default nproc). The golden fixtures are
+# made by the build's own fixture tests, as in the normal build. The Python tests are left out
+# (the interpreter is not instrumented). Leaks inside the Vulkan loader, Mesa's lavapipe and the
+# validation layer, which vkflow cannot free, are suppressed by scripts/lsan.supp (each entry
+# says why); a leak in vkflow's own code is still reported.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${BUILD_DIR:-build-asan}
+jobs=${JOBS:-$(nproc)}
+flags="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_C_FLAGS="$flags" -DCMAKE_CXX_FLAGS="$flags" \
+  -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
+  -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined"
+cmake --build "$build" -j"$jobs"
+
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1"
+export LSAN_OPTIONS="suppressions=$PWD/scripts/lsan.supp:print_suppressions=0"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+ctest --test-dir "$build" --output-on-failure -j"$jobs" --timeout 3600 -E '^python_tests$' "$@"
