@@ -89,8 +89,10 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "frame %d: %s\n", f, r.error().message.c_str());
       return 1;
     }
-    if (f == 1) first = r->flow;
-    else if (r->flow != first) same = false;  // the same input must give the same bits
+    if (f == 1)
+      first = r->flow;
+    else if (r->flow != first)
+      same = false;  // the same input must give the same bits
     if (f == 1 || f % sample == 0 || f == frames) {
       const auto stats = (*context)->allocator().stats();
       std::printf("%d,%ld,%llu,%llu\n", f, rss_kib(),
@@ -103,8 +105,9 @@ int main(int argc, char** argv) {
 
   // 2. Load: `threads` estimators on as many threads, each its own frame sequence; each
   // thread's last flow against the same sequence run serially.
-  auto pair_of = [&](int t, int f) { return std::pair(texture(width, height, t + 0.25 * (f % 8)),
-                                                      texture(width, height, t + 3)); };
+  auto pair_of = [&](int t, int f) {
+    return std::pair(texture(width, height, t + 0.25 * (f % 8)), texture(width, height, t + 3));
+  };
   std::vector<std::vector<float>> parallel(threads), serial(threads);
   std::vector<std::string> errors(threads);
   auto run = [&](int t, std::vector<float>& out) {

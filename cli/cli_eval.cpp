@@ -317,8 +317,7 @@ int run_eval(std::span<const std::string> arg_list) {
         char line[512];
         if (!result.ok()) {
           if (!keep_going || !pair_specific(result.error().code))
-            fail(result.error().code, pair + ": " + result.error().message,
-                 result.error().hint);
+            fail(result.error().code, pair + ": " + result.error().message, result.error().hint);
           score.skipped.push_back({sample.name, result.error().message});
           std::snprintf(line, sizeof line, "[%zu/%zu] %s %s %s: skipped (%s)", done + 1,
                         total_pairs * weights.size(), score.weights_label.c_str(),

@@ -421,7 +421,8 @@ void Context::submit_and_wait(VkCommandBuffer command_buffer, VkFence fence) {
     if (r == VK_ERROR_DEVICE_LOST) mark_lost_and_fail("vkQueueSubmit");
     vk_check(r, "vkQueueSubmit");
   }
-  if (options_.validation && options_.fault_injection.validation_message_after_submit == submit_number)
+  if (options_.validation &&
+      options_.fault_injection.validation_message_after_submit == submit_number)
     emit_validation_message(this, "vkflow fault injection: a made-up validation message");
   // A bound, so that a hung dispatch becomes an error rather than a hang.
   const uint64_t wait_number = fence_waits_.fetch_add(1) + 1;

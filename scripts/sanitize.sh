@@ -19,7 +19,17 @@ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined"
 cmake --build "$build" -j"$jobs"
 
-export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1"
+# The loader unloads the driver and the layer with the last instance, and LeakSanitizer then
+# cannot name the library of what they left (an "<unknown module>"): preloaded, they stay
+# mapped, so their frames are named and the suppressions match. ASan still comes first (it is
+# linked into every test), hence verify_asan_link_order=0.
+lib=/usr/lib/x86_64-linux-gnu
+preload=""
+for so in "$lib/libvulkan_lvp.so" "$lib/libVkLayer_khronos_validation.so"; do
+  [ -e "$so" ] && preload="$preload${preload:+:}$so"
+done
+export LD_PRELOAD="$preload"
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:verify_asan_link_order=0"
 export LSAN_OPTIONS="suppressions=$PWD/scripts/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 ctest --test-dir "$build" --output-on-failure -j"$jobs" --timeout 3600 -E '^python_tests$' "$@"

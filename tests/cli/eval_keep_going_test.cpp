@@ -43,10 +43,14 @@ class EvalKeepGoingTest : public testing::ToolTest {
   }
   testing::ToolResult eval(std::vector<std::string> extra) const {
     std::vector<std::string> args = {
-        "eval",    "--dataset",
-        "chairs",  "--root",
-        path("chairs").string(), "--iters",
-        "1",       "--weights",
+        "eval",
+        "--dataset",
+        "chairs",
+        "--root",
+        path("chairs").string(),
+        "--iters",
+        "1",
+        "--weights",
         (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string()};
     args.insert(args.end(), extra.begin(), extra.end());
     return run(args);
@@ -60,8 +64,8 @@ TEST_F(EvalKeepGoingTest, WithoutKeepGoingTheBadPairStopsTheRunAndIsNamed) {
 }
 
 TEST_F(EvalKeepGoingTest, KeepGoingSkipsListsAndEvaluatesTheRest) {
-  const auto r = eval({"--keep-going", "--csv", path("t.csv").string(), "--json",
-                       path("t.json").string()});
+  const auto r =
+      eval({"--keep-going", "--csv", path("t.csv").string(), "--json", path("t.json").string()});
   expect_failure(r, 1, {"00002: skipped", "1 pair(s) skipped", "chairs 00002: "});
   EXPECT_NE(r.out.find("chairs: 2 pairs (0 without ground truth skipped, 1 bad skipped)"),
             std::string::npos)

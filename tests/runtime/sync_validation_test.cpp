@@ -11,15 +11,15 @@
 namespace vkflow::rt {
 namespace {
 
-#define VKFLOW_REQUIRE_VALIDATION_LAYER()                                                 \
-  do {                                                                                    \
-    ContextOptions probe_;                                                            \
-    probe_.validation = true;                                                             \
-    auto probe_ctx_ = Context::create(probe_);                                        \
-    if (!probe_ctx_.ok() && probe_ctx_.error().code == ErrorCode::kUnsupported) {         \
-      if (::vkflow::testing::in_ci()) FAIL() << probe_ctx_.error().message;               \
-      GTEST_SKIP() << probe_ctx_.error().message;                                         \
-    }                                                                                     \
+#define VKFLOW_REQUIRE_VALIDATION_LAYER()                                         \
+  do {                                                                            \
+    ContextOptions probe_;                                                        \
+    probe_.validation = true;                                                     \
+    auto probe_ctx_ = Context::create(probe_);                                    \
+    if (!probe_ctx_.ok() && probe_ctx_.error().code == ErrorCode::kUnsupported) { \
+      if (::vkflow::testing::in_ci()) FAIL() << probe_ctx_.error().message;       \
+      GTEST_SKIP() << probe_ctx_.error().message;                                 \
+    }                                                                             \
   } while (0)
 
 TEST(SyncValidation, IsOnAndReportsAnUnsynchronisedWrite) {
