@@ -60,7 +60,7 @@ options:
   --memory-budget MIB   refuse device allocations past MIB mebibytes in all (weights
                         included): an error naming the budget instead of exhausting the
                         device
-  --validation          enable the Vulkan validation layer
+  --validation          enable the Vulkan validation layer (any message fails the run)
 )";
 
 constexpr const char* kEpe = R"(usage: vkflow epe FLOW GT [--valid MASK]
@@ -131,7 +131,7 @@ options:
   --weights W           weights, as for `vkflow flow`
   --corr MODE           auto, volume or onthefly
   --device N|UUID       Vulkan device
-  --validation          enable the Vulkan validation layer
+  --validation          enable the Vulkan validation layer (any message fails the run)
 
 Outputs are named after the pair's first frame for image files (frame_0016.png ->
 DIR/flow_frame_0016.flo), by pair number for a video file (DIR/flow_000000.flo).
@@ -160,7 +160,11 @@ options:
   --limit N             only the first N samples of each dataset
   --csv FILE            the table as CSV (weights,dataset,samples,epe,px1,px3,px5,fl_all)
   --json FILE           the table and every sample's numbers as JSON
+  --keep-going          a pair whose files fail (unreadable, truncated, mismatched) is
+                        reported, left out of the averages and listed at the end; the exit
+                        status is then 1. Without it the first bad pair stops the run.
   --device N|UUID       Vulkan device
+  --validation          enable the Vulkan validation layer (any message fails the run)
 )";
 
 constexpr const char* kFisheyeConvert =
