@@ -12,6 +12,7 @@
 #include "cli/cli_args.hpp"
 #include "cli/cli_commands.hpp"
 #include "cli/cli_common.hpp"
+#include "vkflow/io/file_bytes.hpp"
 #include "vkflow/io/flow_viz.hpp"
 
 namespace vkflow::cli {
@@ -176,6 +177,12 @@ int run_video(std::span<const std::string> arg_list) {
   std::error_code ec;
   fs::create_directories(*output, ec);
   if (ec) fail(ErrorCode::kIo, "cannot create " + *output + ": " + ec.message());
+  // The outputs are checked before any frame is read or computed (the video may lie in the
+  // folder just made).
+  if (Status usable = io::check_output_path(fs::path(*output) / "flow.flo"); !usable.ok())
+    fail(usable.error().code, "-o: " + usable.error().message);
+  constexpr std::string_view kMp4Extension[] = {".mp4"};
+  if (mp4) check_output_file("--mp4", *mp4, kMp4Extension);
 
   std::string name1, stem1;
   auto first = source.next(name1, stem1);
