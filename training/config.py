@@ -1,8 +1,9 @@
 """Run configuration: JSON files merged over DEFAULTS, ``${VAR}`` expanded in strings,
 ``--set key.sub=value`` overrides (values parsed as JSON, else kept as strings).
 
-Environment defaults: VKFLOW_SHARED (``<repo>/../shared``), VKFLOW_RUNS (``<repo>/../runs``)
-and VKFLOW_DATASETS (``<repo>/datasets``), so the schedules can name dataset roots portably.
+Environment defaults: VKFLOW_REPO (this repository), VKFLOW_SHARED (``<repo>/../shared``),
+VKFLOW_RUNS (``<repo>/../runs``) and VKFLOW_DATASETS (``<repo>/datasets``), so the schedules
+can name dataset roots and committed weights portably.
 """
 
 from __future__ import annotations
@@ -52,11 +53,18 @@ DEFAULTS: dict = {
     "checkpoint_every": 5000,
     "log_every": 50,
     "stop_after": None,  # stop (checkpointed) after this many steps, as if interrupted
+    # Budgets that end a run early as a finished one (checkpoint.pt and final.pt):
+    "cpu_budget_s": None,  # process CPU seconds, summed over resumed attempts
+    "wall_budget_s": None,  # wall seconds of this attempt
+    "stop_at_utc": None,  # ISO time, e.g. "2026-12-16T20:05:00" (UTC unless a zone is given)
+    "checkpoint_every_s": None,  # also checkpoint when this many wall seconds have passed
+    "snapshot_every_cpu_s": None,  # model-only <output>/snapshots/cpuNNNNNN.pt at each multiple
     "save_rank_params": False,  # each rank writes params_rank<r>.pt at the end (DDP check)
 }
 
 
 def env_defaults() -> None:
+    os.environ.setdefault("VKFLOW_REPO", str(REPO_ROOT))  # e.g. "${VKFLOW_REPO}/weights/..."
     os.environ.setdefault("VKFLOW_SHARED", str(REPO_ROOT.parent / "shared"))
     os.environ.setdefault("VKFLOW_DATASETS", str(REPO_ROOT / "datasets"))
     # Long runs keep their checkpoints outside the repository by default.

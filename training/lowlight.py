@@ -248,7 +248,7 @@ class LowLightConfig:
             if key in parts:
                 sub = {k: tuple(v) if isinstance(v, list) else v for k, v in value.items()}
                 kwargs[key] = parts[key](**sub)
-            elif key != "enabled":
+            elif key not in ("enabled", "every"):  # read by the trainer
                 kwargs[key] = value
         cfg = LowLightConfig(**kwargs)
         if cfg.supervise not in ("both", "clean", "degraded"):

@@ -16,6 +16,7 @@ import math
 import os
 import sys
 import time
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,16 @@ from torch.utils.data import DataLoader
 from . import augment, datasets, losses, lowlight, models, synthetic  # noqa: F401
 from .config import load_config
 
-LOG_FIELDS = ["step", "loss", "loss_s", "loss_b", "train_epe", "lr", "seconds"]
+LOG_FIELDS = [
+    "step",
+    "loss",
+    "loss_s",
+    "loss_b",
+    "train_epe",
+    "lr",
+    "seconds",
+    "cpu_seconds",
+]
 
 
 # --- setup ----------------------------------------------------------------------------
@@ -280,7 +290,9 @@ class CsvLog:
             )
 
 
-def save_checkpoint(path: Path, model, optimizer, scheduler, scaler, step: int, cfg: dict) -> None:
+def save_checkpoint(
+    path: Path, model, optimizer, scheduler, scaler, step: int, cfg: dict, cpu_seconds: float = 0.0
+) -> None:
     state = {
         "model": unwrap(model).state_dict(),
         "optimizer": optimizer.state_dict(),
@@ -288,10 +300,48 @@ def save_checkpoint(path: Path, model, optimizer, scheduler, scaler, step: int, 
         "scaler": scaler.state_dict(),
         "step": step,
         "config": cfg,
+        "cpu_seconds": cpu_seconds,
     }
     tmp = path.with_suffix(".tmp")
     torch.save(state, tmp)
     os.replace(tmp, path)  # never leave a half-written checkpoint behind
+
+
+def parse_utc(text: str | None) -> float | None:
+    """``stop_at_utc``: an ISO time ("2026-12-16T20:05:00"; UTC unless it names a zone)."""
+    if not text:
+        return None
+    moment = datetime.fromisoformat(str(text))
+    if moment.tzinfo is None:
+        moment = moment.replace(tzinfo=timezone.utc)
+    return moment.timestamp()
+
+
+class Budget:
+    """The run's clocks. CPU seconds are this process's user + system time (all its torch
+    threads), summed over resumed attempts, so budgets compare runs on a loaded machine;
+    they do not see DataLoader worker processes (use num_workers 0 for CPU budgets)."""
+
+    def __init__(self, cfg: dict, cpu_before: float):
+        self.cpu_before = cpu_before
+        self.cpu_start = time.process_time()
+        self.cpu_limit = cfg.get("cpu_budget_s")
+        self.wall_stop = parse_utc(cfg.get("stop_at_utc"))
+        self.wall_limit = cfg.get("wall_budget_s")
+        self.began = time.time()
+
+    @property
+    def cpu_seconds(self) -> float:
+        return self.cpu_before + time.process_time() - self.cpu_start
+
+    def exhausted(self) -> str | None:
+        if self.cpu_limit is not None and self.cpu_seconds >= float(self.cpu_limit):
+            return "cpu_budget_s"
+        if self.wall_limit is not None and time.time() - self.began >= float(self.wall_limit):
+            return "wall_budget_s"
+        if self.wall_stop is not None and time.time() >= self.wall_stop:
+            return "stop_at_utc"
+        return None
 
 
 # --- the run --------------------------------------------------------------------------
@@ -320,6 +370,7 @@ def train(cfg: dict, resume: bool = False) -> dict:
     scaler = make_scaler(use_amp)
 
     start = 0
+    cpu_before = 0.0
     checkpoint_path = out / "checkpoint.pt"
     if resume and checkpoint_path.exists():
         state = models.load_trusted(checkpoint_path, map_location=device)
@@ -328,6 +379,7 @@ def train(cfg: dict, resume: bool = False) -> dict:
         scheduler.load_state_dict(state["scheduler"])
         scaler.load_state_dict(state["scaler"])
         start = int(state["step"])
+        cpu_before = float(state.get("cpu_seconds", 0.0))
     if ddp.enabled:
         model = nn.parallel.DistributedDataParallel(
             model, device_ids=[device.index] if device.type == "cuda" else None
@@ -378,12 +430,24 @@ def train(cfg: dict, resume: bool = False) -> dict:
             json.dump(cfg, f, indent=2)
     progress = Progress(steps, start, ddp.main)
     began = time.time()
+    budget = Budget(cfg, cpu_before)
+    snapshot_every = cfg.get("snapshot_every_cpu_s")
+    next_snapshot = (
+        (math.floor(cpu_before / float(snapshot_every)) + 1) * float(snapshot_every)
+        if snapshot_every
+        else math.inf
+    )
+    checkpoint_every_s = cfg.get("checkpoint_every_s")
+    last_checkpoint = time.time()
+    stopped_by = None
     info: dict = {}
     step = start
     for batch in loader:
         batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
         generator = step_generator(cfg["seed"], step, ddp.rank)
-        loss, info = compute_loss(model, batch, cfg, degrader, generator, autocast_ctx)
+        # lowlight.every = k: the degraded second pass on every k-th step only (its cost).
+        step_degrader = degrader if step % int(cfg["lowlight"].get("every", 1)) == 0 else None
+        loss, info = compute_loss(model, batch, cfg, step_degrader, generator, autocast_ctx)
         if not math.isfinite(float(loss)):
             raise FloatingPointError(f"non-finite loss at step {step}")
         optimizer.zero_grad(set_to_none=True)
@@ -394,24 +458,54 @@ def train(cfg: dict, resume: bool = False) -> dict:
         scaler.update()
         scheduler.step()
         step += 1
-        info.update(step=step, lr=scheduler.get_last_lr()[0], seconds=round(time.time() - began, 2))
+        cpu_seconds = budget.cpu_seconds
+        info.update(
+            step=step,
+            lr=scheduler.get_last_lr()[0],
+            seconds=round(time.time() - began, 2),
+            cpu_seconds=round(cpu_seconds, 2),
+        )
+        # Budgets end a run early as a completed one (final.pt); every rank must agree.
+        stopped_by = budget.exhausted() if ddp.main else None
+        if ddp.enabled:
+            flag = torch.tensor([1.0 if stopped_by else 0.0], device=device)
+            dist.broadcast(flag, 0)
+            stopped_by = stopped_by or ("budget" if float(flag) > 0 else None)
+        ending = step == steps or stopped_by is not None
         if ddp.main:
             val_due = cfg["validation"]["every"] and step % int(cfg["validation"]["every"]) == 0
-            if val_due or step == steps:
+            if val_due or ending:
                 info.update(validate(unwrap(model), cfg, device))
-            if step % int(cfg["log_every"]) == 0 or step == steps or val_due:
+            if step % int(cfg["log_every"]) == 0 or ending or val_due:
                 log.write(info)
             progress.update(step, info)
+            if cpu_seconds >= next_snapshot:
+                snapshots = out / "snapshots"
+                snapshots.mkdir(exist_ok=True)
+                torch.save(
+                    {"model": unwrap(model).state_dict(), "step": step, "cpu_seconds": cpu_seconds},
+                    snapshots / f"cpu{int(next_snapshot):06d}.pt",
+                )
+                while next_snapshot <= cpu_seconds:
+                    next_snapshot += float(snapshot_every)
             stopping = cfg.get("stop_after") is not None and step >= int(cfg["stop_after"])
-            if step % int(cfg["checkpoint_every"]) == 0 or step == steps or stopping:
-                save_checkpoint(checkpoint_path, model, optimizer, scheduler, scaler, step, cfg)
+            time_due = checkpoint_every_s and time.time() - last_checkpoint >= checkpoint_every_s
+            if step % int(cfg["checkpoint_every"]) == 0 or ending or stopping or time_due:
+                save_checkpoint(
+                    checkpoint_path, model, optimizer, scheduler, scaler, step, cfg, cpu_seconds
+                )
+                last_checkpoint = time.time()
         ddp.barrier()
         if cfg.get("stop_after") is not None and step >= int(cfg["stop_after"]):
             # An interruption on purpose (tests of --resume): checkpointed, no final.pt.
             progress.close()
             ddp.close()
             return info
+        if stopped_by is not None:
+            break
     progress.close()
+    if stopped_by is not None and ddp.main:
+        print(f"training: stopped at step {step} by {stopped_by}", file=sys.stderr)
     if ddp.main:
         torch.save(
             {"model": unwrap(model).state_dict(), "step": step, "config": cfg}, out / "final.pt"
