@@ -34,7 +34,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .. import losses, models, synthetic
+from .. import models, synthetic
 from ..config import REPO_ROOT, load_config
 from ..train import build_mixture, compute_loss, train
 
@@ -146,10 +146,10 @@ def held_out_generated() -> list[dict]:
         s = synthetic.generate(HELD_OUT_SEED, index, cfg, "pinhole")
         pairs.append(
             {
-                "img1": torch.from_numpy(s.img1).permute(2, 0, 1).float() / 255.0,
-                "img2": torch.from_numpy(s.img2).permute(2, 0, 1).float() / 255.0,
-                "flow": torch.from_numpy(s.flow).permute(2, 0, 1).float(),
-                "valid": torch.from_numpy(s.valid),
+                "img1": torch.from_numpy(s["img1"]).permute(2, 0, 1).float() / 255.0,
+                "img2": torch.from_numpy(s["img2"]).permute(2, 0, 1).float() / 255.0,
+                "flow": torch.from_numpy(s["flow"]).permute(2, 0, 1).float(),
+                "valid": torch.from_numpy(s["valid"]),
             }
         )
     return pairs
@@ -182,7 +182,9 @@ def held_out_sintel_half() -> list[dict]:
 
 @torch.no_grad()
 def evaluate(model, sets: dict[str, list[dict]]) -> dict[str, float]:
-    model.eval()
+    """model: a RAFT, or "zero" for zero flow."""
+    if model != "zero":
+        model.eval()
     out = {}
     for name, pairs in sets.items():
         if not pairs:
@@ -236,12 +238,33 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cached(path: Path, compute) -> dict:
+    """Each model's result is kept beside it, so evaluations can run while training goes on."""
+    if path.exists():
+        return json.loads(path.read_text())
+    result = compute()
+    path.write_text(json.dumps(result))
+    return result
+
+
 def cmd_eval(args) -> int:
     torch.set_num_threads(1)
-    sets = {"generated": held_out_generated(), "sintel_half": held_out_sintel_half()}
-    results: dict = {"zero": evaluate("zero", sets)}
-    start = models.build_model({"arch": "raft_small", "init": {"safetensors": str(DEFAULT_WEIGHTS)}})
-    results["start"] = evaluate(start, sets)
+    sets_cache: dict = {}
+
+    def sets():
+        if not sets_cache:
+            sets_cache["generated"] = held_out_generated()
+            sets_cache["sintel_half"] = held_out_sintel_half()
+        return sets_cache
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    results: dict = {"zero": cached(args.out / "zero_eval.json", lambda: evaluate("zero", sets()))}
+
+    def start_model():
+        init = {"safetensors": str(DEFAULT_WEIGHTS)}
+        return evaluate(models.build_model({"arch": "raft_small", "init": init}), sets())
+
+    results["start"] = cached(args.out / "start_eval.json", start_model)
     print("zero", results["zero"], "start", results["start"], flush=True)
     for name in args.recipes or list(RECIPES):
         snaps = sorted((args.out / name / "snapshots").glob("cpu*.pt"))
@@ -257,7 +280,8 @@ def cmd_eval(args) -> int:
             if path == final:
                 log = (args.out / name / "log.csv").read_text().strip().splitlines()
                 row["cpu_s"] = float(log[-1].split(",")[7])
-            row.update(evaluate(load_snapshot(path), sets))
+            result_path = path.with_suffix(".eval.json")
+            row.update(cached(result_path, lambda: evaluate(load_snapshot(path), sets())))
             rows.append(row)
             print(name, row, flush=True)
         results[name] = rows

@@ -84,9 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--work", type=Path, required=True, help="checkpoints (large files)")
     parser.add_argument("--out", type=Path, help="export: weights and log (small files)")
     parser.add_argument("--seconds", type=float, default=450.0, help="train: wall budget")
-    parser.add_argument(
-        "--init", type=Path, default=REPO_ROOT / "weights" / "default.safetensors"
-    )
+    parser.add_argument("--init", type=Path, default=REPO_ROOT / "weights" / "default.safetensors")
     parser.add_argument("--smoke", action="store_true", help="a few tiny CPU steps")
     args = parser.parse_args(argv)
     if args.command == "export" and args.out is None:
