@@ -272,6 +272,8 @@ def cmd_eval(args) -> int:
         rows = []
         for path in snaps + ([final] if final.exists() else []):
             state = models.load_trusted(path)
+            if rows and int(state["step"]) == rows[-1]["step"]:
+                continue  # final.pt taken at the step of the last snapshot
             row = {
                 "file": path.name,
                 "step": int(state["step"]),
