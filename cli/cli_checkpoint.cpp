@@ -5,7 +5,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
@@ -62,13 +61,10 @@ std::optional<fs::path> find_converter() {
 }
 
 std::vector<std::string> python_candidates() {
-  std::vector<std::string> candidates;
-  if (const char* python = std::getenv("VKFLOW_PYTHON"); python && *python)
-    candidates.push_back(python);
-  for (const char* name : {"python3", "/usr/bin/python3"})
-    if (std::find(candidates.begin(), candidates.end(), name) == candidates.end())
-      candidates.push_back(name);
-  return candidates;
+  // A Python named by the user is the only one tried.
+  if (const char* python = std::getenv("VKFLOW_PYTHON"); python && *python) return {python};
+  // The first python3 on PATH may lack torch where the system's has it.
+  return {"python3", "/usr/bin/python3"};
 }
 
 // Runs argv with stdout and stderr into `log`; the exit status, or -1 when it could not start.

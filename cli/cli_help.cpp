@@ -53,8 +53,10 @@ options:
                         enlarged); not with --scale
   --weights W           vkflow .safetensors weights (default: $VKFLOW_WEIGHTS, then
                         <exe dir>/../share/vkflow/default.safetensors, then the source
-                        tree's weights/default.safetensors). Official RAFT checkpoints
-                        convert with: python3 -m weights.convert raft-small.pth -o W
+                        tree's weights/default.safetensors). An official RAFT .pth or
+                        a torchvision state dict is converted once with a Python that has
+                        PyTorch ($VKFLOW_PYTHON, python3, /usr/bin/python3) and cached in
+                        ~/.cache/vkflow; by hand: python3 -m weights.convert X.pth -o W
   --model large|small   fail unless the weights are of this architecture
   --iters N             refinement iterations, 1 to 1000 (default 12, RAFT's default at
                         inference; its benchmark protocol uses 24 KITTI/Chairs, 32 Sintel)
