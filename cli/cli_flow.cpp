@@ -94,7 +94,9 @@ int run_flow(std::span<const std::string> arg_list) {
   const auto figure = args.value("--figure");
   const auto ground_truth_path = args.value("--gt");
   if (!output && !kitti_png && !viz && !figure && !ground_truth_path)
-    usage_error("nothing to do: give -o OUT.flo (or --kitti-png, --viz, --figure, --gt)");
+    usage_error(
+        "nothing to write: give -o OUT.flo (or --kitti-png, --viz, --figure; --gt alone scores "
+        "only)");
   const auto scale = args.real("--scale", 0.01, 8.0);
   const auto max_side = args.integer("--max-side", kMinImageSide, io::kMaxFlowSide);
   if (scale && max_side) usage_error("give --scale or --max-side, not both");

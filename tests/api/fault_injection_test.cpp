@@ -14,6 +14,7 @@
 #include "raft/model.hpp"
 #include "raft/weights.hpp"
 #include "runtime/context.hpp"
+#include "support/vulkan_fixture.hpp"
 
 namespace vkflow::api_test {
 namespace {
@@ -163,17 +164,6 @@ std::shared_ptr<rt::Context> validating_context(rt::ContextOptions options = {})
   EXPECT_TRUE(ctx.ok()) << ctx.error().message;
   return ctx.ok() ? *ctx : nullptr;
 }
-
-#define VKFLOW_REQUIRE_VALIDATION_LAYER()                                         \
-  do {                                                                            \
-    rt::ContextOptions probe_;                                                    \
-    probe_.validation = true;                                                     \
-    auto probe_ctx_ = rt::Context::create(probe_);                                \
-    if (!probe_ctx_.ok() && probe_ctx_.error().code == ErrorCode::kUnsupported) { \
-      if (::vkflow::testing::in_ci()) FAIL() << probe_ctx_.error().message;       \
-      GTEST_SKIP() << probe_ctx_.error().message;                                 \
-    }                                                                             \
-  } while (0)
 
 // Every RAFT path (small and large, volume and on-the-fly, both resolutions) under
 // synchronization validation: not one message.

@@ -6,21 +6,11 @@
 #include "runtime/context.hpp"
 #include "runtime/sequence.hpp"
 #include "support/test_support.hpp"
+#include "support/vulkan_fixture.hpp"
 #include "vkflow_spirv.hpp"
 
 namespace vkflow::rt {
 namespace {
-
-#define VKFLOW_REQUIRE_VALIDATION_LAYER()                                         \
-  do {                                                                            \
-    ContextOptions probe_;                                                        \
-    probe_.validation = true;                                                     \
-    auto probe_ctx_ = Context::create(probe_);                                    \
-    if (!probe_ctx_.ok() && probe_ctx_.error().code == ErrorCode::kUnsupported) { \
-      if (::vkflow::testing::in_ci()) FAIL() << probe_ctx_.error().message;       \
-      GTEST_SKIP() << probe_ctx_.error().message;                                 \
-    }                                                                             \
-  } while (0)
 
 TEST(SyncValidation, IsOnAndReportsAnUnsynchronisedWrite) {
   VKFLOW_REQUIRE_VALIDATION_LAYER();

@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "runtime/context.hpp"
+#include "support/test_support.hpp"
 
 namespace vkflow::testing {
 
@@ -32,3 +33,16 @@ class VulkanTest : public ::testing::Test {
 };
 
 }  // namespace vkflow::testing
+
+// Tests that need the Khronos validation layer: fail under CI=true when it is missing (CI
+// installs it), skip otherwise.
+#define VKFLOW_REQUIRE_VALIDATION_LAYER()                                                   \
+  do {                                                                                      \
+    ::vkflow::rt::ContextOptions probe_;                                                    \
+    probe_.validation = true;                                                               \
+    auto probe_ctx_ = ::vkflow::rt::Context::create(probe_);                                \
+    if (!probe_ctx_.ok() && probe_ctx_.error().code == ::vkflow::ErrorCode::kUnsupported) { \
+      if (::vkflow::testing::in_ci()) FAIL() << probe_ctx_.error().message;                 \
+      GTEST_SKIP() << probe_ctx_.error().message;                                           \
+    }                                                                                       \
+  } while (0)
