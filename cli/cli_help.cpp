@@ -134,6 +134,11 @@ options:
   --flo                 write a .flo per pair (the default when no output is chosen)
   --png                 write a .png per pair, the colour coding
   --mp4 FILE            an MP4 of the 2x2 figure (frames, colour coding, arrows)
+  --fps F               the MP4's frame rate (default: the input video's rate / --step,
+                        10 for images)
+  --codec FOURCC        the MP4's codec (default mp4v, which every OpenCV build writes;
+                        avc1 where OpenCV's FFmpeg has an H.264 encoder); a codec MP4
+                        cannot hold falls back to mp4v, with a warning
   --max-flow R          radius of full saturation for the colours (default: the first
                         pair's maximum, kept for the whole video so colours do not flicker)
   --warm-start          start each pair from the previous pair's flow, forward-splatted

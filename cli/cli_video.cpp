@@ -28,7 +28,19 @@ const OptionSpec kVideoOptions[] = {
     {"--iters", OptionKind::kValue, ""},    {"--weights", OptionKind::kValue, ""},
     {"--max-flow", OptionKind::kValue, ""}, {"--corr", OptionKind::kValue, ""},
     {"--device", OptionKind::kValue, ""},   {"--validation", OptionKind::kFlag, ""},
+    {"--fps", OptionKind::kValue, ""},      {"--codec", OptionKind::kValue, ""},
 };
+
+// Frames per second of the --mp4 figure video when neither --fps nor the input says.
+constexpr double kDefaultFps = 10.0;
+
+// A FourCC: four printable characters (mp4v, avc1, MJPG, ...).
+int parse_fourcc(const std::string& text) {
+  if (text.size() != 4 ||
+      !std::all_of(text.begin(), text.end(), [](char c) { return c > ' ' && c < 0x7f; }))
+    usage_error("--codec expects a four-character code such as mp4v or MJPG, got '" + text + "'");
+  return cv::VideoWriter::fourcc(text[0], text[1], text[2], text[3]);
+}
 
 constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
 constexpr std::string_view kInputName[] = {"INPUT"};
@@ -71,6 +83,12 @@ class FrameSource {
 
   // Frames in the input (a video's count is the container's estimate; 0 if unknown).
   int total() const { return total_; }
+  // A video's frame rate as its container states it; 0 for images or when unknown.
+  double fps() const {
+    if (!files_.empty() || !video_.isOpened()) return 0;
+    const double fps = video_.get(cv::CAP_PROP_FPS);
+    return std::isfinite(fps) && fps > 0 ? fps : 0;
+  }
 
   // Image files carry names worth keeping in the outputs, unless two share a stem (a glob over
   // several folders); a video's frames only have numbers.
@@ -166,6 +184,9 @@ int run_video(std::span<const std::string> arg_list) {
   const bool write_flo = args.has("--flo") || (!args.has("--png") && !mp4);
   const bool write_png = args.has("--png");
   const auto fixed_radius = args.real("--max-flow", 1e-3, 1e6);
+  const auto fps_option = args.real("--fps", 0.01, 1000);
+  const int fourcc = parse_fourcc(args.value("--codec").value_or("mp4v"));
+  if ((fps_option || args.has("--codec")) && !mp4) usage_error("--fps and --codec need --mp4");
 
   EstimateOptions estimate;
   estimate.iterations = args.integer("--iters", 1, 1000).value_or(estimate.iterations);
@@ -183,6 +204,11 @@ int run_video(std::span<const std::string> arg_list) {
     fail(usable.error().code, "-o: " + usable.error().message);
   constexpr std::string_view kMp4Extension[] = {".mp4"};
   if (mp4) check_output_file("--mp4", *mp4, kMp4Extension);
+
+  // One figure per pair: the input's own rate, thinned by --step, keeps real time.
+  const double fps = fps_option         ? *fps_option
+                     : source.fps() > 0 ? source.fps() / step
+                                        : kDefaultFps;
 
   std::string name1, stem1;
   auto first = source.next(name1, stem1);
@@ -236,9 +262,11 @@ int run_video(std::span<const std::string> arg_list) {
       }
       if (mp4) {
         const io::Image figure = video_figure(previous, *next, field, color, *radius);
-        if (!writer.isOpened() && !writer.open(*mp4, cv::VideoWriter::fourcc('m', 'p', '4', 'v'),
-                                               10.0, cv::Size(figure.width, figure.height)))
-          fail(ErrorCode::kIo, "cannot open " + *mp4 + " for writing an MP4 video");
+        if (!writer.isOpened() &&
+            !writer.open(*mp4, fourcc, fps, cv::Size(figure.width, figure.height)))
+          fail(ErrorCode::kIo, "cannot open " + *mp4 + " for writing a video with codec " +
+                                   args.value("--codec").value_or("mp4v") +
+                                   " (this OpenCV may lack it; mp4v always works)");
         cv::Mat rgb(figure.height, figure.width, CV_8UC3, const_cast<uint8_t*>(figure.rgb.data()));
         cv::Mat bgr;
         cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
@@ -257,6 +285,20 @@ int run_video(std::span<const std::string> arg_list) {
   }
   progress.finish();
   if (pairs == 0) fail(ErrorCode::kFormat, "fewer than two frames in " + args.positionals[0]);
+  if (writer.isOpened()) {
+    writer.release();
+    // OpenCV falls back to another codec, without an error, when the container cannot hold
+    // the one asked for: say which one the file has.
+    const int written = static_cast<int>(cv::VideoCapture(*mp4).get(cv::CAP_PROP_FOURCC));
+    if (written != fourcc) {
+      std::string tag(4, ' ');
+      for (int i = 0; i < 4; ++i) tag[size_t(i)] = static_cast<char>((written >> (8 * i)) & 0xff);
+      std::fprintf(stderr,
+                   "vkflow video: %s was written with codec %s, not %s (not available "
+                   "for MP4 in this OpenCV)\n",
+                   mp4->c_str(), tag.c_str(), args.value("--codec").value_or("mp4v").c_str());
+    }
+  }
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
