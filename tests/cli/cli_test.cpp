@@ -38,10 +38,7 @@ class CliTest : public testing::ToolTest {
  protected:
   // A noise image (every pixel different, so RAFT has something to match).
   fs::path noise_png(const std::string& name, int width, int height, uint32_t seed = 1) const {
-    io::Image image = io::make_image(width, height);
-    std::mt19937 rng(seed);
-    for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
-    EXPECT_TRUE(io::write_png(path(name), image).ok());
+    EXPECT_TRUE(io::write_png(path(name), testing::noise_image(width, height, seed)).ok());
     return path(name);
   }
 };

@@ -24,7 +24,7 @@ namespace fs = std::filesystem;
 using testing::file_text;
 
 fs::path small_weights() {
-  return testing::binary_dir() / "golden" / "raft_small_weights.safetensors";
+  return testing::small_golden_weights();
 }
 
 bool contains(const std::string& text, const std::string& piece) {
@@ -73,10 +73,7 @@ EpeLine parse_epe(const std::string& out) {
 class CliUxTest : public testing::ToolTest {
  protected:
   fs::path noise_png(const std::string& name, int size, uint32_t seed) const {
-    io::Image image = io::make_image(size, size);
-    std::mt19937 rng(seed);
-    for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
-    EXPECT_TRUE(io::write_png(path(name), image).ok());
+    EXPECT_TRUE(io::write_png(path(name), testing::noise_image(size, size, seed)).ok());
     return path(name);
   }
 };

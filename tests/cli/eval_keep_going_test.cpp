@@ -42,16 +42,15 @@ class EvalKeepGoingTest : public testing::ToolTest {
     }
   }
   testing::ToolResult eval(std::vector<std::string> extra) const {
-    std::vector<std::string> args = {
-        "eval",
-        "--dataset",
-        "chairs",
-        "--root",
-        path("chairs").string(),
-        "--iters",
-        "1",
-        "--weights",
-        (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string()};
+    std::vector<std::string> args = {"eval",
+                                     "--dataset",
+                                     "chairs",
+                                     "--root",
+                                     path("chairs").string(),
+                                     "--iters",
+                                     "1",
+                                     "--weights",
+                                     testing::small_golden_weights().string()};
     args.insert(args.end(), extra.begin(), extra.end());
     return run(args);
   }

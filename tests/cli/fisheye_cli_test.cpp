@@ -29,10 +29,9 @@ class FisheyeCli : public ToolTest {
   // A noise pair and a flow with invalid pixels, written as PNG and .flo.
   void write_pinhole_inputs(int width, int height) {
     for (const uint32_t seed : {1u, 2u}) {
-      io::Image image = io::make_image(width, height);
-      std::mt19937 rng(seed);
-      for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
-      ASSERT_TRUE(io::write_png(path("img" + std::to_string(seed) + ".png"), image).ok());
+      ASSERT_TRUE(io::write_png(path("img" + std::to_string(seed) + ".png"),
+                                testing::noise_image(width, height, seed))
+                      .ok());
     }
     io::FlowField flow = io::make_flow_field(width, height);
     for (size_t i = 0; i < flow.valid.size(); ++i) {

@@ -41,9 +41,7 @@ class FlowOptionsTest : public testing::ToolTest {
     }
   }
 
-  static std::string weights() {
-    return (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string();
-  }
+  static std::string weights() { return testing::small_golden_weights().string(); }
 
   // `vkflow flow IMAGE1 IMAGE2 --iters 3 --weights W <extra>`, expected to succeed.
   void flow(const std::string& image1, const std::string& image2,

@@ -24,9 +24,7 @@ class FlowScaleTest : public testing::ToolTest {
   static fs::path example(const std::string& name) {
     return testing::source_dir() / "assets" / "example_pair" / name;
   }
-  static std::string weights() {
-    return (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string();
-  }
+  static std::string weights() { return testing::small_golden_weights().string(); }
   // The example pair (448x320) with random-weight RAFT-small, 2 iterations: the plumbing,
   // not the accuracy, is under test.
   testing::ToolResult flow(const std::string& image1, const std::string& image2,

@@ -24,7 +24,7 @@ class GoldenManifestTest : public testing::ToolTest {
  protected:
   void SetUp() override {
     ToolTest::SetUp();
-    const auto weights = testing::binary_dir() / "golden" / "raft_small_weights.safetensors";
+    const auto weights = testing::small_golden_weights();
     const auto record = run(
         {"golden", "record", recording().string(), "--weights", weights.string(), "--iters", "1"});
     ASSERT_EQ(record.status, 0) << record.err;

@@ -26,23 +26,20 @@ class OutputPathsTest : public testing::ToolTest {
   void SetUp() override {
     ToolTest::SetUp();
     for (const char* name : {"a.png", "b.png"}) {
-      io::Image image = io::make_image(256, 256);
-      std::mt19937 rng(static_cast<uint32_t>(name[0]));
-      for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
-      ASSERT_TRUE(io::write_png(path(name), image).ok());
+      ASSERT_TRUE(
+          io::write_png(path(name), testing::noise_image(256, 256, uint32_t(name[0]))).ok());
     }
   }
 
   // `vkflow flow a.png b.png --iters 24 --weights W <outputs>`.
   testing::ToolResult flow(const std::vector<std::string>& outputs) const {
-    std::vector<std::string> args = {
-        "flow",
-        path("a.png").string(),
-        path("b.png").string(),
-        "--iters",
-        "24",
-        "--weights",
-        (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string()};
+    std::vector<std::string> args = {"flow",
+                                     path("a.png").string(),
+                                     path("b.png").string(),
+                                     "--iters",
+                                     "24",
+                                     "--weights",
+                                     testing::small_golden_weights().string()};
     args.insert(args.end(), outputs.begin(), outputs.end());
     return run(args);
   }

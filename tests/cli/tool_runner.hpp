@@ -8,11 +8,13 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "support/test_support.hpp"
+#include "vkflow/io/image_io.hpp"
 
 namespace vkflow::testing {
 
@@ -20,6 +22,20 @@ struct ToolResult {
   int status = -1;  // exit status; -1 when killed by a signal (a crash)
   std::string out, err;
 };
+
+// RAFT-small with the golden fixtures' seeded random weights: fast, and all that tests of the
+// tool's plumbing (not its accuracy) need.
+inline std::filesystem::path small_golden_weights() {
+  return binary_dir() / "golden" / "raft_small_weights.safetensors";
+}
+
+// Uniform noise, the same for a given seed: nothing flat that could hide a wrong pixel.
+inline io::Image noise_image(int width, int height, uint32_t seed) {
+  io::Image image = io::make_image(width, height);
+  std::mt19937 rng(seed);
+  for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
+  return image;
+}
 
 inline std::string shell_quoted(const std::string& s) {
   std::string q = "'";

@@ -23,17 +23,15 @@ class ValidationCliTest : public testing::ToolTest {
   void SetUp() override {
     ToolTest::SetUp();
     for (const char* name : {"a.png", "b.png"}) {
-      io::Image image = io::make_image(128, 128);
-      std::mt19937 rng(static_cast<uint32_t>(name[0]));
-      for (auto& v : image.rgb) v = static_cast<uint8_t>(rng() & 0xff);
-      ASSERT_TRUE(io::write_png(path(name), image).ok());
+      ASSERT_TRUE(
+          io::write_png(path(name), testing::noise_image(128, 128, uint32_t(name[0]))).ok());
     }
   }
   testing::ToolResult flow(const std::string& env) const {
-    return run({"flow", path("a.png").string(), path("b.png").string(), "-o",
-                path("out.flo").string(), "--iters", "2", "--validation", "--weights",
-                (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string()},
-               env);
+    return run(
+        {"flow", path("a.png").string(), path("b.png").string(), "-o", path("out.flo").string(),
+         "--iters", "2", "--validation", "--weights", testing::small_golden_weights().string()},
+        env);
   }
 };
 

@@ -37,7 +37,7 @@ std::string quoted(const std::string& s) {
 class VideoEvalTest : public testing::ToolTest {};
 
 fs::path golden_weights() {
-  return testing::binary_dir() / "golden/raft_small_weights.safetensors";
+  return testing::small_golden_weights();
 }
 fs::path official_weights() {
   return testing::binary_dir() / "official/raft-small.safetensors";

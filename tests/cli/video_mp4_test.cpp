@@ -37,17 +37,11 @@ class VideoMp4Test : public testing::ToolTest {
   }
   testing::ToolResult video(const std::string& input, const std::string& mp4,
                             std::vector<std::string> extra = {}) {
-    std::vector<std::string> args = {
-        "video",
-        input,
-        "-o",
-        path("out").string(),
-        "--mp4",
-        path(mp4).string(),
-        "--iters",
-        "1",
-        "--weights",
-        (testing::binary_dir() / "golden" / "raft_small_weights.safetensors").string()};
+    std::vector<std::string> args = {"video",     input,
+                                     "-o",        path("out").string(),
+                                     "--mp4",     path(mp4).string(),
+                                     "--iters",   "1",
+                                     "--weights", testing::small_golden_weights().string()};
     args.insert(args.end(), extra.begin(), extra.end());
     return run(args);
   }
