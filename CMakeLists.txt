@@ -47,6 +47,7 @@ include(GNUInstallDirs)
 add_subdirectory(api)  # the core library libvkflow (C++ and C API), its install rules, the package
 add_subdirectory(io)   # libvkflow_io: images, flow files, data sets, cameras (OpenCV)
 add_subdirectory(cli)  # the `vkflow` tool
+include(examples/opencv_flow.cmake)  # an OpenCV program switching from DIS to vkflow
 if(VKFLOW_BUILD_PYTHON)
   find_package(pybind11 CONFIG REQUIRED)
   add_subdirectory(python)  # the Python package vkflow (pybind11 over the public API)

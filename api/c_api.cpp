@@ -217,10 +217,19 @@ vkflow::EstimateOptions to_cpp(const vkflow_estimate_options& o) {
   return out;
 }
 
+static_assert(int(vkflow::PixelFormat::kRgb8) == VKFLOW_PIXEL_RGB8 &&
+              int(vkflow::PixelFormat::kBgr8) == VKFLOW_PIXEL_BGR8 &&
+              int(vkflow::PixelFormat::kGray8) == VKFLOW_PIXEL_GRAY8 &&
+              int(vkflow::PixelFormat::kRgb16) == VKFLOW_PIXEL_RGB16 &&
+              int(vkflow::PixelFormat::kGray16) == VKFLOW_PIXEL_GRAY16 &&
+              int(vkflow::PixelFormat::kNv12) == VKFLOW_PIXEL_NV12 &&
+              int(vkflow::PixelFormat::kBgr16) == VKFLOW_PIXEL_BGR16);
 vkflow::PixelFormat to_format(int32_t format) {
-  if (format == VKFLOW_PIXEL_RGB8) return vkflow::PixelFormat::kRgb8;
-  if (format == VKFLOW_PIXEL_BGR8) return vkflow::PixelFormat::kBgr8;
-  vkflow::fail(ErrorCode::kInvalidArgument, "unknown pixel format");
+  // The C values equal the C++ ones (checked at compile time below).
+  const auto cpp = static_cast<vkflow::PixelFormat>(format);
+  if (!vkflow::is_known(cpp))
+    vkflow::fail(ErrorCode::kInvalidArgument, "unknown pixel format " + std::to_string(format));
+  return cpp;
 }
 
 vkflow::ImageView to_cpp(const vkflow_image& im) {

@@ -54,13 +54,11 @@ rt::ContextOptions context_options(const EngineOptions& options) {
 }
 
 raft::HostImage to_raft(const ImageView& image) {
-  return {image.data, image.width, image.height, image.row_stride,
-          image.format == PixelFormat::kBgr8};
+  return {image.data, image.width, image.height, image.row_stride, image.format};
 }
 
 raft::DeviceImageSource to_raft(const DeviceImage& image) {
-  return {image.buffer, image.offset,     image.width,
-          image.height, image.row_stride, image.format == PixelFormat::kBgr8};
+  return {image.buffer, image.offset, image.width, image.height, image.row_stride, image.format};
 }
 
 }  // namespace

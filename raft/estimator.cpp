@@ -1,5 +1,7 @@
 #include "raft/estimator.hpp"
 
+#include <algorithm>
+#include <bit>
 #include <cstring>
 #include <tuple>
 #include <type_traits>
@@ -9,6 +11,17 @@
 #include "runtime/transfer.hpp"
 
 namespace vkflow::raft {
+
+// 16-bit inputs are native-endian; the shader reads them little-endian.
+static_assert(std::endian::native == std::endian::little,
+              "16-bit inputs assume a little-endian host");
+
+namespace {
+// An image's bytes with its rows packed (the image buffers' layout).
+size_t packed_bytes(PixelFormat format, int width, int height) {
+  return row_bytes(format, width) * byte_rows(format, height);
+}
+}  // namespace
 
 Pad padding_for(int height, int width, PaddingMode mode) {
   const int pad_h = (8 - height % 8) % 8, pad_w = (8 - width % 8) % 8;
@@ -42,11 +55,12 @@ CorrelationMode Estimator::resolve_corr_mode(int height, int width,
   return fits ? CorrelationMode::kVolume : CorrelationMode::kOnTheFly;
 }
 
-void Estimator::prepare(int height, int width, const EstimateOptions& options,
-                        CorrelationMode mode) {
+void Estimator::prepare(int height, int width, const EstimateOptions& options, CorrelationMode mode,
+                        size_t image_bytes) {
   rt::Context& ctx = model_->context();
   const Pad pad = padding_for(height, width, options.pad);
-  if (ws_ && ws_->height == height && ws_->width == width && ws_->mode == mode && ws_->pad == pad)
+  if (ws_ && ws_->height == height && ws_->width == width && ws_->mode == mode && ws_->pad == pad &&
+      ws_->image_capacity >= image_bytes)
     return;
   if (mode == CorrelationMode::kVolume) {
     const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
@@ -61,7 +75,7 @@ void Estimator::prepare(int height, int width, const EstimateOptions& options,
            ErrorHint::kUseOnTheFlyCorrelation);
   }
   has_result_ = false;  // the old workspace's flow goes with it
-  ws_ = Workspace::create(ctx, height, width, pad, mode);
+  ws_ = Workspace::create(ctx, height, width, pad, mode, image_bytes);
   recorded_.reset();
 }
 
@@ -82,7 +96,7 @@ void Estimator::record(const RecordKey& key, CorrelationMode mode) {
   settings.iterations = key.iterations;
   settings.corr = mode;
   settings.upsample = key.full_resolution;
-  for (int i = 0; i < 2; ++i) settings.bgr[size_t(i)] = key.device_source && key.bgr[i];
+  for (int i = 0; i < 2; ++i) settings.format[size_t(i)] = key.format[i];
   record_forward(rec, *model_, settings);
   if (key.full_resolution)
     ws.flow_up.record_copy_out(seq);
@@ -108,8 +122,7 @@ void Estimator::validate(const Image& image1, const Image& image2,
       if (im->buffer == VK_NULL_HANDLE) fail(ErrorCode::kInvalidArgument, "image buffer is null");
     }
     unwrap(check_image_size(im->width, im->height));
-    if (im->row_stride != 0 && im->row_stride < size_t(im->width) * 3)
-      fail(ErrorCode::kInvalidArgument, "image row stride is smaller than width * 3");
+    unwrap(check_image_layout(im->format, im->width, im->height, im->row_stride));
   }
   if (image1.width != image2.width || image1.height != image2.height)
     fail(ErrorCode::kInvalidArgument,
@@ -148,7 +161,9 @@ void Estimator::check_target(const EstimateOptions& options, int height, int wid
 void Estimator::begin_frame(int height, int width, const EstimateOptions& options,
                             const RecordKey& key) {
   const CorrelationMode mode = resolve_corr_mode(height, width, options.corr);
-  prepare(height, width, options, mode);
+  prepare(height, width, options, mode,
+          std::max(packed_bytes(key.format[0], width, height),
+                   packed_bytes(key.format[1], width, height)));
   Workspace& ws = *ws_;
   const size_t plane8 = ws.plane8();
   if (!options.flow_init.empty() && options.flow_init.size() != 2 * plane8)
@@ -174,26 +189,19 @@ void Estimator::begin_frame(int height, int width, const EstimateOptions& option
     }
 }
 
-// The raw pixels into the image buffers: BGR swapped to RGB here, rows tightly packed.
+// The raw bytes into the image buffers, rows tightly packed; the shader converts the format.
 void Estimator::write_host_images(const HostImage& image1, const HostImage& image2) {
   Workspace& ws = *ws_;
-  const int h = ws.height, w = ws.width;
   for (int i = 0; i < 2; ++i) {
     const HostImage& im = i == 0 ? image1 : image2;
-    const size_t stride = im.row_stride ? im.row_stride : size_t(w) * 3;
+    const size_t row = row_bytes(im.format, ws.width);
+    const size_t stride = im.row_stride ? im.row_stride : row;
+    const size_t rows = byte_rows(im.format, ws.height);
     auto* dst = static_cast<uint8_t*>(ws.image_bytes[i].host());
-    for (int y = 0; y < h; ++y) {
-      const uint8_t* src = im.data + y * stride;
-      uint8_t* row = dst + size_t(y) * w * 3;
-      if (!im.bgr) {
-        std::memcpy(row, src, size_t(w) * 3);
-      } else {
-        for (int x = 0; x < w; ++x) {
-          row[3 * x] = src[3 * x + 2];
-          row[3 * x + 1] = src[3 * x + 1];
-          row[3 * x + 2] = src[3 * x];
-        }
-      }
+    if (stride == row) {
+      std::memcpy(dst, im.data, row * rows);
+    } else {
+      for (size_t y = 0; y < rows; ++y) std::memcpy(dst + y * row, im.data + y * stride, row);
     }
   }
 }
@@ -203,13 +211,14 @@ void Estimator::copy_device_images(const DeviceImageSource& image1,
                                    const DeviceImageSource& image2) {
   const Workspace& ws = *ws_;
   rt::CopyBatch& batch = copies();
-  const VkDeviceSize row_bytes = VkDeviceSize(ws.width) * 3;
   batch.begin();
   for (int i = 0; i < 2; ++i) {
     const DeviceImageSource& im = i == 0 ? image1 : image2;
-    batch.copy_rows(im.buffer, im.offset, im.row_stride ? im.row_stride : row_bytes,
-                    ws.image_bytes[i].device.buffer.handle(), 0, row_bytes, row_bytes,
-                    uint32_t(ws.height));
+    const VkDeviceSize row = row_bytes(im.format, ws.width);
+    // NV12's U, V plane follows the Y plane at the same stride: one run of rows.
+    batch.copy_rows(im.buffer, im.offset, im.row_stride ? im.row_stride : row,
+                    ws.image_bytes[i].device.buffer.handle(), 0, row, row,
+                    uint32_t(byte_rows(im.format, ws.height)));
   }
   batch.submit_and_wait();
 }
@@ -284,16 +293,17 @@ Status Estimator::run_frame(const Image& image1, const Image& image2,
 
 Status Estimator::estimate_into(const HostImage& image1, const HostImage& image2,
                                 const EstimateOptions& options, const FlowTarget& out) {
-  return run_frame(image1, image2, options, out,
-                   RecordKey{options.iterations, options.full_resolution},
-                   [&] { write_host_images(image1, image2); });
+  return run_frame(
+      image1, image2, options, out,
+      RecordKey{options.iterations, options.full_resolution, false, {image1.format, image2.format}},
+      [&] { write_host_images(image1, image2); });
 }
 
 Status Estimator::estimate_into(const DeviceImageSource& image1, const DeviceImageSource& image2,
                                 const EstimateOptions& options, const FlowTarget& out) {
   return run_frame(
       image1, image2, options, out,
-      RecordKey{options.iterations, options.full_resolution, true, {image1.bgr, image2.bgr}},
+      RecordKey{options.iterations, options.full_resolution, true, {image1.format, image2.format}},
       [&] { copy_device_images(image1, image2); });
 }
 

@@ -31,22 +31,22 @@ struct EstimateOptions {
   std::span<const float> flow_init;
 };
 
-// An interleaved 8-bit RGB or BGR image in host memory.
+// An image in host memory in any PixelFormat; the device converts it to RGB.
 struct HostImage {
   const uint8_t* data = nullptr;
   int width = 0, height = 0;
-  size_t row_stride = 0;  // bytes; 0 = width * 3
-  bool bgr = false;
+  size_t row_stride = 0;  // bytes; 0 = row_bytes(format, width)
+  PixelFormat format = PixelFormat::kRgb8;
 };
 
-// An interleaved 8-bit RGB or BGR image in a caller-owned device buffer created with
+// An image in any PixelFormat in a caller-owned device buffer created with
 // VK_BUFFER_USAGE_TRANSFER_SRC_BIT on the estimator's device. It is copied on the device.
 struct DeviceImageSource {
   VkBuffer buffer = VK_NULL_HANDLE;
   VkDeviceSize offset = 0;
   int width = 0, height = 0;
-  size_t row_stride = 0;  // bytes; 0 = width * 3
-  bool bgr = false;
+  size_t row_stride = 0;  // bytes; 0 = row_bytes(format, width)
+  PixelFormat format = PixelFormat::kRgb8;
 };
 
 // Caller memory for one result: interleaved (u, v) floats, rows `row_stride_floats` apart
@@ -118,15 +118,17 @@ class Estimator {
   struct RecordKey {
     int iterations = -1;
     bool full_resolution = true;
-    bool device_source = false;    // images copied on the device, not written by the host
-    bool bgr[2] = {false, false};  // device sources only; host images are swapped on the host
+    bool device_source = false;  // images copied on the device, not written by the host
+    PixelFormat format[2] = {PixelFormat::kRgb8, PixelFormat::kRgb8};  // converted on the device
     bool operator==(const RecordKey&) const = default;
   };
   template <class Image>
   void validate(const Image& image1, const Image& image2, const EstimateOptions& options) const;
   // Sizes the workspace and records the sequence when needed; fills the warm-start state.
   void begin_frame(int height, int width, const EstimateOptions& options, const RecordKey& key);
-  void prepare(int height, int width, const EstimateOptions& options, CorrelationMode mode);
+  // image_bytes: the larger of the two images' packed sizes, which the image buffers must hold.
+  void prepare(int height, int width, const EstimateOptions& options, CorrelationMode mode,
+               size_t image_bytes);
   void record(const RecordKey& key, CorrelationMode mode);
   rt::CopyBatch& copies();
   void write_host_images(const HostImage& image1, const HostImage& image2);

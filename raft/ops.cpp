@@ -429,20 +429,20 @@ void prepare_image(rt::Context& ctx, rt::Sequence& seq, const ImageUpload& image
   check(out.h == int(image.height) + pad.top + pad.bottom &&
             out.w == int(image.width) + pad.left + pad.right,
         "prepare_image: output size must equal the padded image size");
-  check(size_t(image.byte_offset) + size_t(image.row_stride) * (image.height - 1) +
-                size_t(image.width) * 3 <=
+  unwrap(check_image_layout(image.format, int(image.width), int(image.height), image.row_stride));
+  check(size_t(image.byte_offset) +
+                size_t(image.row_stride) * (byte_rows(image.format, int(image.height)) - 1) +
+                row_bytes(image.format, int(image.width)) <=
             image.bytes->size(),
         "prepare_image: image bytes out of range");
   struct {
-    uint32_t height, width, row_stride, byte_offset, pad_top, pad_left, out_h, out_w, bgr,
-        out_offset;
-  } push{image.height,        image.width,
-         image.row_stride,    image.byte_offset,
-         u32(pad.top),        u32(pad.left),
-         u32(out.h),          u32(out.w),
-         image.bgr ? 1u : 0u, u32(size_t(batch_index) * 3 * out.plane())};
+    uint32_t height, width, row_stride, byte_offset, pad_top, pad_left, out_h, out_w, out_offset;
+  } push{image.height,      image.width,  image.row_stride,
+         image.byte_offset, u32(pad.top), u32(pad.left),
+         u32(out.h),        u32(out.w),   u32(size_t(batch_index) * 3 * out.plane())};
+  // One pipeline per format: the format is the shader's specialisation constant 3.
   const auto& p = pipeline(ctx, "prepare_input", shaders::spirv_prepare_input(), 2, sizeof push,
-                           kWorkgroup, {});
+                           kWorkgroup, {uint32_t(image.format)});
   seq.dispatch(p, {rt::in(*image.bytes), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
                flat_groups(out.plane(), kWorkgroup));
 }

@@ -11,6 +11,7 @@
 #include "runtime/context.hpp"
 #include "runtime/memory.hpp"
 #include "runtime/sequence.hpp"
+#include "vkflow/types.hpp"
 
 namespace vkflow::raft {
 
@@ -128,9 +129,9 @@ void bilinear_upsample8(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
                         DeviceTensor& out);
 
 struct ImageUpload {
-  const rt::Buffer* bytes;  // interleaved 8-bit pixels
+  const rt::Buffer* bytes;  // the pixels in `format`'s layout (types.hpp)
   uint32_t height, width, row_stride, byte_offset;
-  bool bgr;
+  PixelFormat format;
 };
 struct Pad {
   int top = 0, bottom = 0, left = 0, right = 0;

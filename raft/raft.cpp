@@ -10,15 +10,15 @@ namespace vkflow::raft {
 namespace {
 
 // Image `i`'s bytes as a padded float image in [-1, 1] (RAFT's 2 * (image / 255) - 1).
-DeviceTensor& normalized_image(Recorder& rec, int i, bool bgr) {
+DeviceTensor& normalized_image(Recorder& rec, int i, PixelFormat format) {
   Workspace& ws = rec.ws;
   DeviceTensor& image = rec.tensor("image" + std::to_string(i + 1), 1, 3, ws.padded_h, ws.padded_w);
   const ImageUpload bytes{&ws.image_bytes[i].device.buffer,
                           uint32_t(ws.height),
                           uint32_t(ws.width),
-                          uint32_t(ws.width * 3),
+                          uint32_t(row_bytes(format, ws.width)),
                           0,
-                          bgr};
+                          format};
   prepare_image(rec.ctx, rec.seq, bytes, ws.pad, image, 0);
   return image;
 }
@@ -38,8 +38,8 @@ void record_forward(Recorder& rec, const Model& model, const ForwardSettings& se
   // fisheye sizes (RAFT-large's stem output at 1280×966 is 151 MiB for two images, past
   // lavapipe's 128 MiB).
   seq.begin_label("encoders");
-  const DeviceTensor& image1 = normalized_image(rec, 0, settings.bgr[0]);
-  const DeviceTensor& image2 = normalized_image(rec, 1, settings.bgr[1]);
+  const DeviceTensor& image1 = normalized_image(rec, 0, settings.format[0]);
+  const DeviceTensor& image2 = normalized_image(rec, 1, settings.format[1]);
   const DeviceTensor& fmap1 = record_encoder(rec, model.feature_encoder(), image1, "fnet", "fmap1");
   const DeviceTensor& fmap2 = record_encoder(rec, model.feature_encoder(), image2, "fnet", "fmap2");
   const DeviceTensor& cnet =

@@ -15,7 +15,8 @@ struct ForwardSettings {
   int iterations = 12;
   CorrelationMode corr = CorrelationMode::kVolume;  // resolved: kVolume or kOnTheFly
   bool upsample = true;                             // false: stop at the 1/8 flow
-  std::array<bool, 2> bgr{};  // swap the channels of image 1 / 2 while normalising
+  // The byte layouts of image 1 / 2 (packed rows), converted to RGB while normalising.
+  std::array<PixelFormat, 2> format{PixelFormat::kRgb8, PixelFormat::kRgb8};
 };
 
 // Records the forward pass into rec.seq. Reads the workspace's image bytes and start state

@@ -27,7 +27,7 @@ void HostLink::read_back(rt::CopyBatch& batch) const {
 }
 
 std::unique_ptr<Workspace> Workspace::create(rt::Context& ctx, int height, int width, Pad pad,
-                                             CorrelationMode mode) {
+                                             CorrelationMode mode, size_t image_bytes) {
   auto ws = std::make_unique<Workspace>();
   ws->height = height;
   ws->width = width;
@@ -37,7 +37,8 @@ std::unique_ptr<Workspace> Workspace::create(rt::Context& ctx, int height, int w
   ws->padded_w = width + pad.left + pad.right;
   ws->h8 = ws->padded_h / 8;
   ws->w8 = ws->padded_w / 8;
-  const int words = (width * 3 * height + 3) / 4;
+  const int words = int((image_bytes + 3) / 4);
+  ws->image_capacity = size_t(words) * 4;
   for (int i = 0; i < 2; ++i)
     ws->image_bytes[i] =
         HostLink::create(ctx, 1, 1, 1, words, "image" + std::to_string(i + 1) + ".bytes");

@@ -36,8 +36,10 @@ struct Workspace {
   int padded_h = 0, padded_w = 0, h8 = 0, w8 = 0;
   CorrelationMode mode = CorrelationMode::kVolume;
 
-  // Raw 8-bit images (rows tightly packed, padded to a whole number of 32-bit words).
+  // The raw images in their PixelFormat (rows tightly packed, padded to a whole number of
+  // 32-bit words), image_capacity bytes each.
   HostLink image_bytes[2];
+  size_t image_capacity = 0;
   // Coords1 and flow at the start of the loop (zero or warm start), written by the host.
   HostLink init_coords, init_flow;
   // The results: the 1/8 flow and the upsampled flow on the padded grid, planar (u, v).
@@ -47,7 +49,7 @@ struct Workspace {
   std::unique_ptr<rt::Sequence> sequence;
 
   static std::unique_ptr<Workspace> create(rt::Context& ctx, int height, int width, Pad pad,
-                                           CorrelationMode mode);
+                                           CorrelationMode mode, size_t image_bytes);
   size_t plane8() const { return size_t(h8) * w8; }
   // The tensor called `name`, made (or remade, if its shape changed) on first use, so a
   // re-recording with other options reuses every buffer it can.

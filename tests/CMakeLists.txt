@@ -29,7 +29,8 @@ set_tests_properties(official_weights PROPERTIES FIXTURES_SETUP vkflow_data)
 # The io library as the tests use it: linked statically, with the OpenCV and Eigen the tests
 # call themselves to make and check their inputs.
 add_library(vkflow_test_io INTERFACE)
-target_link_libraries(vkflow_test_io INTERFACE vkflow_io_static ${OpenCV_LIBS} Eigen3::Eigen)
+# opencv_video: cv::DenseOpticalFlow and DIS, for the OpenCV adapter's test.
+target_link_libraries(vkflow_test_io INTERFACE vkflow_io_static ${OpenCV_LIBS} opencv_video Eigen3::Eigen)
 target_include_directories(vkflow_test_io INTERFACE ${OpenCV_INCLUDE_DIRS})
 
 # One GoogleTest executable per area: tests/<area>/*_test.cpp.

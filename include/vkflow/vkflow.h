@@ -81,9 +81,18 @@ typedef enum vkflow_padding {
   VKFLOW_PADDING_KITTI_BOTTOM = 1
 } vkflow_padding;
 
+/* Input layouts, converted to RGB on the device (the same as vkflow::PixelFormat). 16-bit
+ * values are native-endian and map to the 8-bit range as v / 257; NV12 is a Y plane of
+ * `height` rows, then the interleaved U, V plane of height / 2 rows, both row_stride apart,
+ * BT.601 limited range, even width and height. */
 typedef enum vkflow_pixel_format {
-  VKFLOW_PIXEL_RGB8 = 0,
-  VKFLOW_PIXEL_BGR8 = 1
+  VKFLOW_PIXEL_RGB8 = 0,   /* 3 bytes a pixel */
+  VKFLOW_PIXEL_BGR8 = 1,   /* 3 bytes a pixel, OpenCV's order */
+  VKFLOW_PIXEL_GRAY8 = 2,  /* 1 byte a pixel, used for R, G and B */
+  VKFLOW_PIXEL_RGB16 = 3,  /* 3 uint16 a pixel */
+  VKFLOW_PIXEL_GRAY16 = 4, /* 1 uint16 a pixel */
+  VKFLOW_PIXEL_NV12 = 5,   /* 8-bit Y plane + interleaved U, V plane at half resolution */
+  VKFLOW_PIXEL_BGR16 = 6   /* 3 uint16 a pixel, OpenCV's order */
 } vkflow_pixel_format;
 
 typedef enum vkflow_resolution {
@@ -126,7 +135,8 @@ typedef struct vkflow_estimate_options {
   int32_t warm_start;  /* non-zero: start from the previous frame's forward-splatted flow */
 } vkflow_estimate_options;
 
-/* An interleaved 8-bit image in host memory; row_stride 0 = width * 3. */
+/* An image in host memory in one of the vkflow_pixel_format layouts; row_stride 0 = the
+ * packed row (width * bytes a pixel; width for NV12). */
 typedef struct vkflow_image {
   const uint8_t* data;
   int32_t width, height;
@@ -134,8 +144,8 @@ typedef struct vkflow_image {
   int32_t format; /* vkflow_pixel_format */
 } vkflow_image;
 
-/* An interleaved 8-bit image in a caller-owned VkBuffer on the engine's device, created with
- * VK_BUFFER_USAGE_TRANSFER_SRC_BIT; it is copied on the device. */
+/* An image (any vkflow_pixel_format) in a caller-owned VkBuffer on the engine's device, created
+ * with VK_BUFFER_USAGE_TRANSFER_SRC_BIT; it is copied on the device. */
 typedef struct vkflow_device_image {
   VkBuffer buffer;
   VkDeviceSize offset;

@@ -75,15 +75,16 @@ struct EngineOptions {
   } fault_injection;
 };
 
-// An interleaved 8-bit image in host memory.
+// An image in host memory, in any PixelFormat (types.hpp): 8-bit RGB/BGR/gray, 16-bit RGB/gray
+// or NV12, converted on the device.
 struct ImageView {
   const uint8_t* data = nullptr;
   int width = 0, height = 0;
-  size_t row_stride = 0;  // bytes between rows; 0 = width * 3
+  size_t row_stride = 0;  // bytes between rows; 0 = row_bytes(format, width)
   PixelFormat format = PixelFormat::kRgb8;
 };
 
-// An interleaved 8-bit RGB/BGR image already on the engine's device, in a caller-owned buffer
+// An image (any PixelFormat) already on the engine's device, in a caller-owned buffer
 // with VK_BUFFER_USAGE_TRANSFER_SRC_BIT (copied on the device, never through the host).
 struct DeviceImage {
   VkBuffer buffer = VK_NULL_HANDLE;

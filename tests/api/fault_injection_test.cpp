@@ -189,8 +189,8 @@ TEST(SyncValidation, RaftRunsHaveNoMessage) {
     auto model = raft::Model::create(ctx, *weights);
     ASSERT_TRUE(model.ok()) << model.error().message;
     raft::Estimator estimator(*model);
-    const raft::HostImage a{c.image1.data(), c.width, c.height, 0, false};
-    const raft::HostImage b{c.image2.data(), c.width, c.height, 0, false};
+    const raft::HostImage a{c.image1.data(), c.width, c.height, 0, PixelFormat::kRgb8};
+    const raft::HostImage b{c.image2.data(), c.width, c.height, 0, PixelFormat::kRgb8};
     for (const CorrelationMode corr : {CorrelationMode::kVolume, CorrelationMode::kOnTheFly}) {
       for (const bool full : {false, true}) {
         raft::EstimateOptions o;
@@ -226,8 +226,8 @@ TEST(SyncValidation, InjectedMessageFailsTheCheckWithItsText) {
   raft::Estimator estimator(*model);
   raft::EstimateOptions o;
   o.iterations = 1;
-  auto r = estimator.estimate({c.image1.data(), c.width, c.height, 0, false},
-                              {c.image2.data(), c.width, c.height, 0, false}, o);
+  auto r = estimator.estimate({c.image1.data(), c.width, c.height, 0, PixelFormat::kRgb8},
+                              {c.image2.data(), c.width, c.height, 0, PixelFormat::kRgb8}, o);
   ASSERT_TRUE(r.ok()) << r.error().message;  // the runtime records; the API checks
   const Status failed = capture([&] { ctx->check_validation(before, "the test"); });
   ASSERT_FALSE(failed.ok());

@@ -16,8 +16,8 @@ struct Frame {
   raft::HostImage a, b;
   raft::EstimateOptions options;
   explicit Frame(GoldenCase g) : c(std::move(g)) {
-    a = {c.image1.data(), c.width, c.height, 0, false};
-    b = {c.image2.data(), c.width, c.height, 0, false};
+    a = {c.image1.data(), c.width, c.height, 0, PixelFormat::kRgb8};
+    b = {c.image2.data(), c.width, c.height, 0, PixelFormat::kRgb8};
     options.iterations = 2;
   }
 };

@@ -142,8 +142,8 @@ TEST(ApiWarmStart, SessionSplatsThePreviousFrame) {
   raft::Estimator estimator(*model);
   raft::EstimateOptions o;
   o.iterations = 3;
-  const raft::HostImage a{c.image1.data(), c.width, c.height, 0, false};
-  const raft::HostImage b{c.image2.data(), c.width, c.height, 0, false};
+  const raft::HostImage a{c.image1.data(), c.width, c.height, 0, PixelFormat::kRgb8};
+  const raft::HostImage b{c.image2.data(), c.width, c.height, 0, PixelFormat::kRgb8};
   auto cold = estimator.estimate(a, b, o);
   ASSERT_TRUE(cold.ok()) << cold.error().message;
   EXPECT_TRUE(cold->flow == first->uv);

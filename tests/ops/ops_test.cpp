@@ -410,9 +410,11 @@ TEST_F(OpsTest, PrepareImagePadsAndNormalises) {
   rt::Buffer bgr_bytes = ctx().allocator().create(bgr.size(), rt::MemoryKind::kDevice, "bgr");
   rt::upload(ctx(), bgr_bytes, bgr.data(), bgr.size());
   run([&](rt::Sequence& seq) {
-    prepare_image(ctx(), seq, {&bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, false}, pad,
+    prepare_image(ctx(), seq,
+                  {&bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, PixelFormat::kRgb8}, pad,
                   out, 0);
-    prepare_image(ctx(), seq, {&bgr_bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, true},
+    prepare_image(ctx(), seq,
+                  {&bgr_bytes, uint32_t(h), uint32_t(w), uint32_t(stride), 0, PixelFormat::kBgr8},
                   pad, out, 1);
   });
   auto got = download(out);

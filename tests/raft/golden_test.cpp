@@ -88,8 +88,8 @@ TEST_P(GoldenTest, MatchesTorchvision) {
   EstimateOptions opts;
   opts.iterations = 12;
   opts.corr = c.corr;
-  HostImage a{im1->bytes.data(), c.width, c.height, 0, false};
-  HostImage b{im2->bytes.data(), c.width, c.height, 0, false};
+  HostImage a{im1->bytes.data(), c.width, c.height, 0, PixelFormat::kRgb8};
+  HostImage b{im2->bytes.data(), c.width, c.height, 0, PixelFormat::kRgb8};
   auto result = estimator.estimate(a, b, opts);
   ASSERT_TRUE(result.ok()) << result.error().message;
   EXPECT_EQ(result->corr_used, c.corr);

@@ -76,8 +76,9 @@ class OfficialTest : public testing::VulkanTest {
     EstimateOptions opts;
     opts.iterations = p.iterations;
     opts.pad = p.kitti ? PaddingMode::kKittiBottom : PaddingMode::kCentered;
-    auto r = estimator_->estimate({a->rgb.data(), a->width, a->height, 0, false},
-                                  {b->rgb.data(), b->width, b->height, 0, false}, opts);
+    auto r =
+        estimator_->estimate({a->rgb.data(), a->width, a->height, 0, PixelFormat::kRgb8},
+                             {b->rgb.data(), b->width, b->height, 0, PixelFormat::kRgb8}, opts);
     EXPECT_TRUE(r.ok()) << r.error().message;
     if (!r.ok()) return {};
     double total = 0, iterations = 0;
