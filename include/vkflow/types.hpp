@@ -24,8 +24,8 @@ enum class PaddingMode { kCentered, kKittiBottom };
 // (shaders/prepare_input.comp) and then normalised as RAFT does, 2 * (x / 255) - 1:
 //   kRgb8, kBgr8  interleaved 8-bit, 3 bytes a pixel;
 //   kGray8        1 byte a pixel, the value used for R, G and B;
-//   kRgb16,       native-endian uint16, interleaved (6 bytes a pixel; kBgr16 in OpenCV's
-//   kBgr16,       order) or gray (2 bytes a pixel), rows an even number of bytes apart: a value
+//   kRgb16,       native-endian uint16, interleaved (6 bytes a pixel; kBgr16 blue first)
+//   kBgr16,       or gray (2 bytes a pixel), rows an even number of bytes apart: a value
 //   kGray16       v becomes v / 257 in the 8-bit range (65535 -> 255), computed as q + r / 257
 //                 with q, r = divmod(v, 257), so v = n * 257 gives exactly the 8-bit result n;
 //   kNv12         a Y plane of `height` rows, then the interleaved U, V plane of height / 2

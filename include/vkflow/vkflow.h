@@ -87,12 +87,12 @@ typedef enum vkflow_padding {
  * BT.601 limited range, even width and height. */
 typedef enum vkflow_pixel_format {
   VKFLOW_PIXEL_RGB8 = 0,   /* 3 bytes a pixel */
-  VKFLOW_PIXEL_BGR8 = 1,   /* 3 bytes a pixel, OpenCV's order */
+  VKFLOW_PIXEL_BGR8 = 1,   /* 3 bytes a pixel, blue first */
   VKFLOW_PIXEL_GRAY8 = 2,  /* 1 byte a pixel, used for R, G and B */
   VKFLOW_PIXEL_RGB16 = 3,  /* 3 uint16 a pixel */
   VKFLOW_PIXEL_GRAY16 = 4, /* 1 uint16 a pixel */
   VKFLOW_PIXEL_NV12 = 5,   /* 8-bit Y plane + interleaved U, V plane at half resolution */
-  VKFLOW_PIXEL_BGR16 = 6   /* 3 uint16 a pixel, OpenCV's order */
+  VKFLOW_PIXEL_BGR16 = 6   /* 3 uint16 a pixel, blue first */
 } vkflow_pixel_format;
 
 typedef enum vkflow_resolution {

@@ -195,7 +195,17 @@ TEST_F(PrepareInput, Nv12EqualsTheCpuConversion) {
   VKFLOW_REQUIRE_GOLDEN();
   const GoldenCase c = load_case("raft_small", 128, 160);
   const int w = c.width, h = c.height;
-  const Nv12 im = to_nv12(c.image1, w, h, size_t(w) + 6);
+  Nv12 im = to_nv12(c.image1, w, h, size_t(w) + 6);
+  // Extremes the clamp must catch (beyond 0..255 before it): bright and dark Y under
+  // saturated chroma in the first 2x2 blocks of the first row.
+  const uint8_t extremes[4][3] = {{255, 240, 240}, {16, 16, 16}, {235, 16, 240}, {0, 240, 16}};
+  for (int block = 0; block < 4; ++block) {
+    for (int dy = 0; dy < 2; ++dy)
+      for (int dx = 0; dx < 2; ++dx)
+        im.bytes[size_t(dy) * im.stride + 2 * block + dx] = extremes[block][0];
+    im.bytes[size_t(h) * im.stride + 2 * block] = extremes[block][1];
+    im.bytes[size_t(h) * im.stride + 2 * block + 1] = extremes[block][2];
+  }
   std::vector<uint8_t> words(im.bytes);
   words.resize((words.size() + 3) / 4 * 4);
   rt::Buffer bytes = ctx().allocator().create(words.size(), rt::MemoryKind::kDevice, "nv12");
@@ -227,6 +237,7 @@ TEST_F(PrepareInput, Nv12EqualsTheCpuConversion) {
   std::cout << "nv12 prepared input: max |diff| " << worst << " (" << clamped
             << " clamped values)\n";
   EXPECT_LE(worst, 2e-6);
+  EXPECT_GT(clamped, 0u) << "the extremes above must reach the clamp";
 }
 
 // The stated 16-bit mapping, v / 257 in the 8-bit range, on values around its steps: within
