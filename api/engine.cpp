@@ -367,6 +367,51 @@ Status Session::estimate_into(const DeviceImage& image1, const DeviceImage& imag
   return impl_->run(image1, image2, options, out);
 }
 
+Result<BidirectionalFlow> Session::estimate_bidirectional(const ImageView& image1,
+                                                          const ImageView& image2,
+                                                          const EstimateOptions& options,
+                                                          const ConsistencyOptions& consistency) {
+  return capture([&] {
+    if (options.warm_start)
+      fail(ErrorCode::kInvalidArgument,
+           "estimate_bidirectional starts both directions cold: warm_start must be false");
+    const Impl::BusyGuard guard(impl_->busy);
+    impl_->require_settled();
+    BidirectionalFlow out;
+    const bool full = options.resolution == OutputResolution::kFull;
+    for (Flow* flow : {&out.forward, &out.backward}) {
+      if (full) {
+        flow->width = image1.width;
+        flow->height = image1.height;
+      } else {
+        std::tie(flow->width, flow->height) =
+            raft::Estimator::low_size(std::max(image1.width, 0), std::max(image1.height, 0));
+      }
+      flow->uv.resize(size_t(2) * flow->width * flow->height);
+    }
+    if (full) out.consistent.resize(size_t(out.forward.width) * out.forward.height);
+    raft::EstimateOptions o;
+    o.iterations = options.iterations;
+    o.corr = options.correlation;
+    o.pad = options.padding;
+    o.full_resolution = full;
+    o.consistency_alpha = consistency.alpha;
+    o.consistency_beta = consistency.beta;
+    auto target = [](Flow& f) { return raft::FlowTarget{f.uv.data(), f.width, f.height, 0}; };
+    const uint64_t seen = impl_->context.validation_message_count();
+    unwrap(impl_->estimator.estimate_bidirectional_into(to_raft(image1), to_raft(image2), o,
+                                                        target(out.forward),
+                                                        target(out.backward), out.consistent));
+    impl_->context.check_validation(seen, "an estimate");
+    impl_->warm_start.frame_done();
+    ++impl_->frames;
+    out.forward.correlation_used = out.backward.correlation_used =
+        impl_->estimator.last_corr_mode();
+    out.timings = last_timings();
+    return out;
+  });
+}
+
 void Session::reset_warm_start() {
   // A call in flight on another thread owns the state; it is left alone then.
   if (impl_->busy.exchange(true)) return;

@@ -36,6 +36,10 @@ const OptionSpec kFlowOptions[] = {
     {"--gt", OptionKind::kValue, ""},
     {"--scale", OptionKind::kValue, ""},
     {"--max-side", OptionKind::kValue, ""},
+    {"--backward", OptionKind::kValue, ""},
+    {"--consistency", OptionKind::kValue, ""},
+    {"--consistency-alpha", OptionKind::kValue, ""},
+    {"--consistency-beta", OptionKind::kValue, ""},
 };
 
 constexpr std::string_view kModels[] = {"large", "small"};
@@ -83,6 +87,21 @@ io::Image figure_of(const io::Image& frame1, const io::Image& frame2, const io::
   return io::four_panel_figure(frame1, frame2, keyed, overlay);
 }
 
+// The consistency mask as a picture: white = consistent, black = inconsistent; at the input's
+// size (nearest neighbour when the flow was computed on a resized pair).
+io::Image mask_image(const std::vector<uint8_t>& consistent, int mask_width, int mask_height,
+                     int width, int height) {
+  io::Image image = io::make_image(width, height);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      const int sx = std::min(mask_width - 1, int(int64_t(x) * mask_width / width));
+      const int sy = std::min(mask_height - 1, int(int64_t(y) * mask_height / height));
+      const uint8_t v = consistent[size_t(sy) * mask_width + sx] ? 255 : 0;
+      std::fill_n(image.rgb.begin() + (ptrdiff_t(y) * width + x) * 3, 3, v);
+    }
+  return image;
+}
+
 }  // namespace
 
 int run_flow(std::span<const std::string> arg_list) {
@@ -93,8 +112,18 @@ int run_flow(std::span<const std::string> arg_list) {
   const auto viz = args.value("--viz");
   const auto figure = args.value("--figure");
   const auto ground_truth_path = args.value("--gt");
-  if (!output && !kitti_png && !viz && !figure && !ground_truth_path)
-    usage_error("nothing to do: give -o OUT.flo (or --kitti-png, --viz, --figure, --gt)");
+  const auto backward_output = args.value("--backward");
+  const auto consistency_output = args.value("--consistency");
+  if (!output && !kitti_png && !viz && !figure && !ground_truth_path && !backward_output &&
+      !consistency_output)
+    usage_error(
+        "nothing to do: give -o OUT.flo (or --kitti-png, --viz, --figure, --gt, --backward, "
+        "--consistency)");
+  ConsistencyOptions consistency;
+  consistency.alpha =
+      float(args.real("--consistency-alpha", 0.0, 100.0).value_or(consistency.alpha));
+  consistency.beta = float(args.real("--consistency-beta", 0.0, 1e6).value_or(consistency.beta));
+  const bool bidirectional = backward_output || consistency_output;
   const auto scale = args.real("--scale", 0.01, 8.0);
   const auto max_side = args.integer("--max-side", kMinImageSide, io::kMaxFlowSide);
   if (scale && max_side) usage_error("give --scale or --max-side, not both");
@@ -121,6 +150,8 @@ int run_flow(std::span<const std::string> arg_list) {
   if (kitti_png) check_output_file("--kitti-png", *kitti_png, kPngExtension);
   if (viz) check_output_file("--viz", *viz, kPngExtension);
   if (figure) check_output_file("--figure", *figure, kPngExtension);
+  if (backward_output) check_output_file("--backward", *backward_output, kFlowExtensions);
+  if (consistency_output) check_output_file("--consistency", *consistency_output, kPngExtension);
 
   // Inputs first: a bad image should not wait for the device.
   const fs::path path1 = args.positionals[0], path2 = args.positionals[1];
@@ -159,14 +190,27 @@ int run_flow(std::span<const std::string> arg_list) {
   const auto engine = open_engine(request);
   auto session = unwrap_with(engine->create_session(), "cannot create a session");
 
-  const auto run = [&] {
-    auto flow = session->estimate(view_of(network1), view_of(network2), estimate);
-    // Too large for the device in any mode: the way out is a smaller input.
-    if (!flow.ok() && flow.error().code == ErrorCode::kTooLarge &&
-        flow.error().hint == ErrorHint::kNone)
-      fail(ErrorCode::kTooLarge, "flow estimation failed: " + flow.error().message +
+  // Too large for the device in any mode: the way out is a smaller input.
+  const auto check_size = [](const auto& result) {
+    if (!result.ok() && result.error().code == ErrorCode::kTooLarge &&
+        result.error().hint == ErrorHint::kNone)
+      fail(ErrorCode::kTooLarge, "flow estimation failed: " + result.error().message +
                                      "\ntry --max-side N or --scale S (the flow is computed on "
                                      "the resized pair and brought back to the input's size)");
+  };
+  // Both directions in one call when --backward or --consistency asks for them.
+  BidirectionalFlow both;
+  const auto run = [&] {
+    if (bidirectional) {
+      auto result = session->estimate_bidirectional(view_of(network1), view_of(network2),
+                                                    estimate, consistency);
+      check_size(result);
+      both = unwrap_with(std::move(result), "flow estimation failed");
+      both.forward.timings = both.timings;
+      return both.forward;
+    }
+    auto flow = session->estimate(view_of(network1), view_of(network2), estimate);
+    check_size(flow);
     return unwrap_with(std::move(flow), "flow estimation failed");
   };
   if (args.has("--warmup")) run();
@@ -185,6 +229,18 @@ int run_flow(std::span<const std::string> arg_list) {
     if (viz) unwrap(io::write_png(*viz, color));
     if (figure) unwrap(io::write_png(*figure, figure_of(image1, image2, field, color)));
   }
+  if (backward_output) {
+    const io::FlowField backward =
+        resized ? unwrap(io::resize_flow(to_flow_field(both.backward), image1.width, image1.height))
+                : to_flow_field(both.backward);
+    unwrap(io::write_flow(*backward_output, backward));
+  }
+  size_t consistent_pixels = 0;
+  for (const uint8_t c : both.consistent) consistent_pixels += c;
+  if (consistency_output)
+    unwrap(io::write_png(*consistency_output,
+                         mask_image(both.consistent, both.forward.width, both.forward.height,
+                                    image1.width, image1.height)));
 
   std::printf("%dx%d%s, RAFT-%s, %d iterations, %s correlation, on %s; max |flow| %.2f px\n",
               field.width, field.height,
@@ -195,6 +251,10 @@ int run_flow(std::span<const std::string> arg_list) {
               to_string(engine->architecture()), estimate.iterations,
               to_string(flow.correlation_used), engine->device().name.c_str(),
               io::max_flow_radius(field));
+  if (bidirectional)
+    std::printf("forward-backward consistent: %.2f %% of pixels (alpha %g, beta %g)\n",
+                100.0 * double(consistent_pixels) / double(std::max<size_t>(1, both.consistent.size())),
+                double(consistency.alpha), double(consistency.beta));
   if (args.has("--timing")) print_timings(flow.timings, wall_ms);
   if (ground_truth) {
     const io::FlowMetrics metrics =

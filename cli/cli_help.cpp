@@ -45,7 +45,15 @@ outputs (at least one):
                         (PNG only)
   --gt FLOW             score the flow against the ground-truth flow file FLOW (.flo, .pfm,
                         KITTI .png) and print EPE, Fl-all and the <1/3/5 px shares
+  --backward OUT        also the backward flow, IMG2 to IMG1, by extension as for -o (one
+                        run for both directions: the feature encoder is shared)
+  --consistency M.png   forward-backward consistency mask: white where
+                        |f + b(p+f)|^2 < alpha (|f|^2 + |b(p+f)|^2) + beta, black where not
+                        (occluded or mismatched) or where p + f(p) leaves the image; prints
+                        the consistent share
 options:
+  --consistency-alpha A, --consistency-beta B
+                        the check's thresholds (default 0.01 and 0.5 px^2)
   --scale S             run the network on the pair resized by S (0.01 to 8; area averaging
                         when shrinking) and bring the flow back to the input's size
                         (bilinear, vectors rescaled): for inputs too large for the device

@@ -1,5 +1,6 @@
 #include "raft/estimator.hpp"
 
+#include <algorithm>
 #include <cstring>
 #include <tuple>
 #include <type_traits>
@@ -83,11 +84,23 @@ void Estimator::record(const RecordKey& key, CorrelationMode mode) {
   settings.corr = mode;
   settings.upsample = key.full_resolution;
   for (int i = 0; i < 2; ++i) settings.bgr[size_t(i)] = key.device_source && key.bgr[i];
+  settings.backward = key.backward;
+  settings.consistency_alpha = key.consistency_alpha;
+  settings.consistency_beta = key.consistency_beta;
   record_forward(rec, *model_, settings);
   if (key.full_resolution)
     ws.flow_up.record_copy_out(seq);
   else
     ws.flow_low.record_copy_out(seq);
+  if (key.backward) {
+    const Workspace::Backward& back = *ws.backward;
+    if (key.full_resolution) {
+      back.flow_up.record_copy_out(seq);
+      back.consistency.record_copy_out(seq);
+    } else {
+      back.flow_low.record_copy_out(seq);
+    }
+  }
   seq.end();
   recorded_ = key;
   ++recordings_;
@@ -236,10 +249,15 @@ void Estimator::copy_result_to_device(const EstimateOptions& options, const Flow
 }
 
 void Estimator::write_result(const EstimateOptions& options, const FlowTarget& out) const {
+  write_flow(options, ws_->flow_up.host(), ws_->flow_low.host(), out);
+}
+
+void Estimator::write_flow(const EstimateOptions& options, const void* flow_up,
+                           const void* flow_low, const FlowTarget& out) const {
   const Workspace& ws = *ws_;
   const size_t stride = out.row_stride_floats ? out.row_stride_floats : size_t(out.width) * 2;
   if (options.full_resolution) {
-    const auto* up = static_cast<const float*>(ws.flow_up.host());
+    const auto* up = static_cast<const float*>(flow_up);
     const size_t plane = size_t(ws.padded_h) * ws.padded_w;
     for (int y = 0; y < ws.height; ++y) {
       float* row = out.data + size_t(y) * stride;
@@ -250,7 +268,7 @@ void Estimator::write_result(const EstimateOptions& options, const FlowTarget& o
       }
     }
   } else {
-    const auto* low = static_cast<const float*>(ws.flow_low.host());
+    const auto* low = static_cast<const float*>(flow_low);
     const size_t plane8 = ws.plane8();
     for (int y = 0; y < ws.h8; ++y) {
       float* row = out.data + size_t(y) * stride;
@@ -295,6 +313,41 @@ Status Estimator::estimate_into(const DeviceImageSource& image1, const DeviceIma
       image1, image2, options, out,
       RecordKey{options.iterations, options.full_resolution, true, {image1.bgr, image2.bgr}},
       [&] { copy_device_images(image1, image2); });
+}
+
+Status Estimator::estimate_bidirectional_into(const HostImage& image1, const HostImage& image2,
+                                              const EstimateOptions& options,
+                                              const FlowTarget& forward,
+                                              const FlowTarget& backward,
+                                              std::span<uint8_t> consistency) {
+  if (!options.flow_init.empty())
+    return Error{ErrorCode::kInvalidArgument,
+                 "the backward flow starts cold: a bidirectional estimate takes no warm start"};
+  if (forward.device_buffer || backward.device_buffer)
+    return Error{ErrorCode::kInvalidArgument,
+                 "a bidirectional estimate writes host memory only (no device buffer targets)"};
+  const size_t pixels = size_t(std::max(image1.width, 0)) * std::max(image1.height, 0);
+  if (options.full_resolution ? consistency.size() != pixels : !consistency.empty())
+    return Error{ErrorCode::kInvalidArgument,
+                 options.full_resolution
+                     ? "the consistency mask needs width x height bytes"
+                     : "there is no consistency mask at low resolution (pass an empty span)"};
+  RecordKey key{options.iterations, options.full_resolution};
+  key.backward = true;
+  key.consistency_alpha = options.consistency_alpha;
+  key.consistency_beta = options.consistency_beta;
+  const Status ran = run_frame(image1, image2, options, forward, key, [&] {
+    check_target(options, image1.height, image1.width, backward);
+    write_host_images(image1, image2);
+  });
+  if (!ran.ok()) return ran;
+  return capture([&] {
+    const Workspace::Backward& back = *ws_->backward;
+    write_flow(options, back.flow_up.host(), back.flow_low.host(), backward);
+    if (!options.full_resolution) return;
+    const auto* mask = static_cast<const float*>(back.consistency.host());
+    for (size_t i = 0; i < pixels; ++i) consistency[i] = mask[i] > 0.5f ? 1 : 0;
+  });
 }
 
 Status Estimator::copy_flow_low(std::span<float> out) {

@@ -29,6 +29,8 @@ struct EstimateOptions {
   bool full_resolution = true;  // false: skip the upsampling, return the 1/8 flow only
   // Warm start: the low-resolution flow (interleaved u, v on the padded 1/8 grid), or empty.
   std::span<const float> flow_init;
+  // estimate_bidirectional_into's thresholds of the forward-backward check.
+  float consistency_alpha = 0.01f, consistency_beta = 0.5f;
 };
 
 // An interleaved 8-bit RGB or BGR image in host memory.
@@ -91,6 +93,13 @@ class Estimator {
                        const EstimateOptions& options, const FlowTarget& out);
   Status estimate_into(const DeviceImageSource& image1, const DeviceImageSource& image2,
                        const EstimateOptions& options, const FlowTarget& out);
+  // Forward and backward flow in one submission sharing the feature encoder (raft/raft.hpp),
+  // into host memory; at full resolution also the consistency mask, width × height bytes, 1 =
+  // consistent, 0 = inconsistent or leaving the image (empty span at low resolution). The
+  // backward flow starts cold: options.flow_init must be empty.
+  Status estimate_bidirectional_into(const HostImage& image1, const HostImage& image2,
+                                     const EstimateOptions& options, const FlowTarget& forward,
+                                     const FlowTarget& backward, std::span<uint8_t> consistency);
 
   // The padded 1/8 grid RAFT iterates on, for an input size: {width, height}.
   static std::pair<int, int> low_size(int width, int height) {
@@ -120,6 +129,8 @@ class Estimator {
     bool full_resolution = true;
     bool device_source = false;    // images copied on the device, not written by the host
     bool bgr[2] = {false, false};  // device sources only; host images are swapped on the host
+    bool backward = false;
+    float consistency_alpha = 0.f, consistency_beta = 0.f;
     bool operator==(const RecordKey&) const = default;
   };
   template <class Image>
@@ -136,6 +147,8 @@ class Estimator {
   Status run_frame(const Image& image1, const Image& image2, const EstimateOptions& options,
                    const FlowTarget& out, const RecordKey& key, Ingest&& ingest);
   void write_result(const EstimateOptions& options, const FlowTarget& out) const;
+  void write_flow(const EstimateOptions& options, const void* flow_up, const void* flow_low,
+                  const FlowTarget& out) const;
   void copy_result_to_device(const EstimateOptions& options, const FlowTarget& out);
   void check_target(const EstimateOptions& options, int height, int width,
                     const FlowTarget& out) const;

@@ -447,4 +447,24 @@ void prepare_image(rt::Context& ctx, rt::Sequence& seq, const ImageUpload& image
                flat_groups(out.plane(), kWorkgroup));
 }
 
+void consistency_mask(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& forward,
+                      const DeviceTensor& backward, const Pad& pad, float alpha, float beta,
+                      DeviceTensor& mask) {
+  check(forward.n == 1 && forward.c == 2 && backward.n == 1 && backward.c == 2 &&
+            forward.h == backward.h && forward.w == backward.w,
+        "consistency: flows must both be 1x2xHxW");
+  const int h = forward.h - pad.top - pad.bottom, w = forward.w - pad.left - pad.right;
+  check(h > 0 && w > 0 && mask.elements() == size_t(h) * w,
+        "consistency: mask must hold the unpadded size");
+  struct {
+    uint32_t padded_h, padded_w, top, left, h, w;
+    float alpha, beta;
+  } push{u32(forward.h), u32(forward.w), u32(pad.top), u32(pad.left), u32(h), u32(w),
+         alpha,          beta};
+  const auto& p =
+      pipeline(ctx, "consistency", shaders::spirv_consistency(), 3, sizeof push, kWorkgroup, {});
+  seq.dispatch(p, {rt::in(forward.buffer), rt::in(backward.buffer), rt::out(mask.buffer)},
+               rt::Sequence::bytes_of(push), flat_groups(mask.elements(), kWorkgroup));
+}
+
 }  // namespace vkflow::raft

@@ -140,4 +140,13 @@ struct Pad {
 void prepare_image(rt::Context& ctx, rt::Sequence& seq, const ImageUpload& image, const Pad& pad,
                    DeviceTensor& out, int batch_index);
 
+// Forward-backward consistency of two planar flows (1×2×Hp×Wp, on the same padded grid) over
+// the crop `pad` leaves, the input image: mask (1×1×H×W) = 1 where
+// |f + b∘f|² < alpha (|f|² + |b∘f|²) + beta, b∘f the backward flow sampled bilinearly at
+// p + f(p); 0 there otherwise and where p + f(p) leaves the image.
+void consistency_mask(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& forward,
+                      const DeviceTensor& backward, const Pad& pad, float alpha, float beta,
+                      DeviceTensor& mask);
+
+
 }  // namespace vkflow::raft

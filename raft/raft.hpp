@@ -16,10 +16,16 @@ struct ForwardSettings {
   CorrelationMode corr = CorrelationMode::kVolume;  // resolved: kVolume or kOnTheFly
   bool upsample = true;                             // false: stop at the 1/8 flow
   std::array<bool, 2> bgr{};  // swap the channels of image 1 / 2 while normalising
+  // Also the backward flow (image 2 to image 1) into ws.backward, and, with upsampling, the
+  // forward-backward consistency mask. The backward pass reuses both feature maps and starts
+  // cold from init_coords / init_flow, so these must hold the zero flow.
+  bool backward = false;
+  float consistency_alpha = 0.01f, consistency_beta = 0.5f;
 };
 
 // Records the forward pass into rec.seq. Reads the workspace's image bytes and start state
-// (init_coords, init_flow) and writes its flow_low and, when upsampling, flow_up.
+// (init_coords, init_flow) and writes its flow_low and, when upsampling, flow_up (and, with
+// settings.backward, the same of ws.backward plus its consistency mask).
 void record_forward(Recorder& rec, const Model& model, const ForwardSettings& settings);
 
 }  // namespace vkflow::raft

@@ -60,4 +60,15 @@ DeviceTensor& Workspace::tensor(rt::Context& ctx, const std::string& name, int n
   return tensors.emplace(name, make_tensor(ctx, n, c, h, w, name)).first->second;
 }
 
+Workspace::Backward& Workspace::backward_links(rt::Context& ctx) {
+  if (!backward) {
+    auto b = std::make_unique<Backward>();
+    b->flow_low = HostLink::create(ctx, 1, 2, h8, w8, "backward.flow_low");
+    b->flow_up = HostLink::create(ctx, 1, 2, padded_h, padded_w, "backward.flow_up");
+    b->consistency = HostLink::create(ctx, 1, 1, height, width, "consistency");
+    backward = std::move(b);
+  }
+  return *backward;
+}
+
 }  // namespace vkflow::raft

@@ -43,12 +43,20 @@ struct Workspace {
   // The results: the 1/8 flow and the upsampled flow on the padded grid, planar (u, v).
   HostLink flow_low, flow_up;
 
+  // The backward flow (image 2 to image 1) and the forward-backward consistency mask (input
+  // size, 1 = consistent), made by the first bidirectional call.
+  struct Backward {
+    HostLink flow_low, flow_up, consistency;
+  };
+  std::unique_ptr<Backward> backward;
+
   std::map<std::string, DeviceTensor> tensors;  // the forward pass's, by name
   std::unique_ptr<rt::Sequence> sequence;
 
   static std::unique_ptr<Workspace> create(rt::Context& ctx, int height, int width, Pad pad,
                                            CorrelationMode mode);
   size_t plane8() const { return size_t(h8) * w8; }
+  Backward& backward_links(rt::Context& ctx);
   // The tensor called `name`, made (or remade, if its shape changed) on first use, so a
   // re-recording with other options reuses every buffer it can.
   DeviceTensor& tensor(rt::Context& ctx, const std::string& name, int n, int c, int h, int w);

@@ -118,6 +118,25 @@ struct Flow {
   std::vector<StageTime> timings;  // GPU timestamps per stage of this call
 };
 
+// The thresholds of the forward-backward check (Session::estimate_bidirectional): a pixel p is
+// consistent when |f + b∘f|² < alpha (|f|² + |b∘f|²) + beta, f the forward flow at p and b∘f
+// the backward flow sampled bilinearly at p + f(p) (the usual values, Sundaram et al. 2010).
+struct ConsistencyOptions {
+  float alpha = 0.01f;
+  float beta = 0.5f;  // pixels²
+};
+
+// Both directions of one pair and where they agree.
+struct BidirectionalFlow {
+  Flow forward;   // image 1 to image 2
+  Flow backward;  // image 2 to image 1
+  // Full resolution only (empty at OutputResolution::kLow): width × height bytes, row-major,
+  // 1 = consistent, 0 = inconsistent (occluded, or a wrong match) or p + f(p) outside the image
+  // (no backward flow to compare with: counted as inconsistent).
+  std::vector<uint8_t> consistent;
+  std::vector<StageTime> timings;  // GPU timestamps per stage, both directions
+};
+
 // Caller-owned memory for a result: width * height * 2 floats, rows `row_stride_floats` apart
 // (0 = width * 2).
 struct FlowView {
@@ -225,6 +244,14 @@ class Session {
                        const EstimateOptions& options, const DeviceFlowView& out);
   Status estimate_into(const DeviceImage& image1, const DeviceImage& image2,
                        const EstimateOptions& options, const DeviceFlowView& out);
+  // Forward and backward flow of one pair in one submission, and their consistency mask. The
+  // feature encoder runs once per image; the backward pass runs the context encoder on image 2
+  // and its own correlation of (image 2, image 1) features, so `backward` is bitwise what
+  // estimate(image2, image1, options) gives. Both start cold: options.warm_start must be false.
+  Result<BidirectionalFlow> estimate_bidirectional(const ImageView& image1,
+                                                   const ImageView& image2,
+                                                   const EstimateOptions& options = {},
+                                                   const ConsistencyOptions& consistency = {});
   // Forgets the previous frame (the next warm-started call starts cold).
   void reset_warm_start();
   // GPU timings per stage of the most recent call.

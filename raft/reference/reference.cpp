@@ -453,4 +453,38 @@ Tensor prepare_image(const uint8_t* rgb, int height, int width, size_t row_strid
   return out;
 }
 
+Tensor consistency_mask(const Tensor& forward, const Tensor& backward, int top, int left, int h,
+                        int w, float alpha, float beta, std::vector<double>* margin) {
+  require(forward.n == 1 && forward.c == 2 && backward.n == 1 && backward.c == 2 &&
+              forward.h == backward.h && forward.w == backward.w,
+          "consistency_mask: flows must both be 1x2xHxW");
+  require(h > 0 && w > 0 && top >= 0 && left >= 0 && top + h <= forward.h &&
+              left + w <= forward.w,
+          "consistency_mask: crop outside the flow");
+  Tensor out(1, 1, h, w);
+  if (margin) margin->assign(size_t(h) * w, 0.0);
+  auto b_at = [&](int c, int x, int y) { return backward.at(0, c, top + y, left + x); };
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const float fu = forward.at(0, 0, top + y, left + x);
+      const float fv = forward.at(0, 1, top + y, left + x);
+      const float qx = float(x) + fu, qy = float(y) + fv;
+      if (!(qx >= 0.f && qx <= float(w - 1) && qy >= 0.f && qy <= float(h - 1))) continue;
+      const int x0 = int(std::floor(qx)), y0 = int(std::floor(qy));
+      const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
+      const float wx1 = qx - float(x0), wx0 = 1.f - wx1;
+      const float wy1 = qy - float(y0), wy0 = 1.f - wy1;
+      float b[2];
+      for (int c = 0; c < 2; ++c)
+        b[c] = b_at(c, x0, y0) * (wx0 * wy0) + b_at(c, x1, y0) * (wx1 * wy0) +
+               b_at(c, x0, y1) * (wx0 * wy1) + b_at(c, x1, y1) * (wx1 * wy1);
+      const float du = fu + b[0], dv = fv + b[1];
+      const float lhs = du * du + dv * dv;
+      const float rhs = alpha * ((fu * fu + fv * fv) + (b[0] * b[0] + b[1] * b[1])) + beta;
+      out.at(0, 0, y, x) = lhs < rhs ? 1.f : 0.f;
+      if (margin) (*margin)[size_t(y) * w + x] = double(rhs) - double(lhs);
+    }
+  return out;
+}
+
 }  // namespace vkflow::reference

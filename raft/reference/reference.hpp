@@ -88,4 +88,13 @@ Tensor bilinear_upsample8(const Tensor& flow);
 Tensor prepare_image(const uint8_t* rgb, int height, int width, size_t row_stride, int pad_top,
                      int pad_bottom, int pad_left, int pad_right);
 
+// Forward-backward consistency, the plain twin of raft::consistency_mask: forward and
+// backward are 1×2×H×W on the same grid, checked on the crop rows [top, top + h), columns
+// [left, left + w). Output 1×1×h×w: 1 where |f + b∘f|² < alpha (|f|² + |b∘f|²) + beta (b∘f
+// bilinear at p + f(p) over the crop), 0 there otherwise and where p + f(p) leaves
+// [0, w - 1] × [0, h - 1]. `margin`, if given, receives rhs - lhs per pixel (0 outside), so a
+// test can tell a pixel on the threshold from a real disagreement.
+Tensor consistency_mask(const Tensor& forward, const Tensor& backward, int top, int left, int h,
+                        int w, float alpha, float beta, std::vector<double>* margin = nullptr);
+
 }  // namespace vkflow::reference

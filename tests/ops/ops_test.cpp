@@ -388,6 +388,75 @@ TEST_F(OpsTest, BilinearUpsampleMatchesReference) {
   }
 }
 
+// The mask is 0/1, so the shader and the twin must agree exactly, except on pixels whose two
+// sides of the threshold differ by less than float rounding (the shader may fuse
+// multiply-adds): those are counted and must be rare.
+TEST_F(OpsTest, ConsistencyMaskMatchesReference) {
+  const int padded_h = 24, padded_w = 40;
+  const Pad pad{1, 2, 3, 0};  // crop 21 × 37
+  const int h = padded_h - pad.top - pad.bottom, w = padded_w - pad.left - pad.right;
+  // A smooth forward flow and backward ≈ -forward plus noise: consistent and inconsistent
+  // pixels both occur.
+  ref::Tensor forward(1, 2, padded_h, padded_w);
+  for (int y = 0; y < padded_h; ++y)
+    for (int x = 0; x < padded_w; ++x) {
+      forward.at(0, 0, y, x) = 4.f * std::sin(0.2f * float(x) + 0.1f * float(y)) + 1.f;
+      forward.at(0, 1, y, x) = 3.f * std::cos(0.15f * float(y) - 0.05f * float(x));
+    }
+  ref::Tensor noise = random_tensor(1, 2, padded_h, padded_w, 72, -1.5f, 1.5f);
+  ref::Tensor backward(1, 2, padded_h, padded_w);
+  for (size_t i = 0; i < backward.data.size(); ++i)
+    backward.data[i] = -forward.data[i] + noise.data[i];
+  const float alpha = 0.01f, beta = 0.5f;
+  std::vector<double> margin;
+  const ref::Tensor want = ref::consistency_mask(forward, backward, pad.top, pad.left, h, w,
+                                                 alpha, beta, &margin);
+  DeviceTensor df = upload(forward, "forward"), db = upload(backward, "backward");
+  DeviceTensor dm = make_tensor(ctx(), 1, 1, h, w, "mask");
+  run([&](rt::Sequence& seq) { consistency_mask(ctx(), seq, df, db, pad, alpha, beta, dm); });
+  const std::vector<float> got = download(dm);
+  ASSERT_EQ(got.size(), want.data.size());
+  size_t consistent = 0, outside = 0, disagree = 0, on_threshold = 0;
+  for (size_t i = 0; i < got.size(); ++i) {
+    consistent += want.data[i] == 1.f;
+    const int y = int(i) / w, x = int(i) % w;
+    const float qx = float(x) + forward.at(0, 0, pad.top + y, pad.left + x);
+    const float qy = float(y) + forward.at(0, 1, pad.top + y, pad.left + x);
+    outside += !(qx >= 0.f && qx <= float(w - 1) && qy >= 0.f && qy <= float(h - 1));
+    if (got[i] == want.data[i]) continue;
+    if (std::abs(margin[i]) < 1e-4) {
+      ++on_threshold;
+    } else {
+      ++disagree;
+    }
+  }
+  EXPECT_EQ(disagree, 0u) << "mask pixels that differ from the reference off the threshold";
+  EXPECT_LE(on_threshold, 2u);
+  // The data exercises every branch: consistent, inconsistent inside, and leaving the image.
+  EXPECT_GT(consistent, got.size() / 10);
+  EXPECT_LT(consistent + outside, got.size() * 9 / 10);
+  EXPECT_GT(outside, 10u);
+}
+
+// Hand-computed: a constant flow of (2, 0) with the backward flow (-2, 0) everywhere is
+// consistent wherever x + 2 stays inside; the last two columns leave the image.
+TEST_F(OpsTest, ConsistencyMaskMarksPixelsLeavingTheImage) {
+  const int h = 3, w = 6;
+  ref::Tensor forward(1, 2, h, w), backward(1, 2, h, w);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      forward.at(0, 0, y, x) = 2.f;
+      backward.at(0, 0, y, x) = -2.f;
+    }
+  DeviceTensor df = upload(forward, "forward"), db = upload(backward, "backward");
+  DeviceTensor dm = make_tensor(ctx(), 1, 1, h, w, "mask");
+  run([&](rt::Sequence& seq) { consistency_mask(ctx(), seq, df, db, Pad{}, 0.01f, 0.5f, dm); });
+  const std::vector<float> got = download(dm);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      EXPECT_EQ(got[size_t(y) * w + x], x + 2 <= w - 1 ? 1.f : 0.f) << x << "," << y;
+}
+
 TEST_F(OpsTest, PrepareImagePadsAndNormalises) {
   const int h = 13, w = 19;
   const size_t stride = w * 3 + 5;  // rows padded with junk bytes

@@ -1,0 +1,130 @@
+// Session::estimate_bidirectional: the backward flow is bitwise what a forward call on the
+// swapped pair gives (both correlation modes, both models), the forward flow bitwise the plain
+// forward call's, and the mask what the scalar reference computes from the two returned flows.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "api_fixtures.hpp"
+#include "raft/reference/reference.hpp"
+
+namespace vkflow::api_test {
+namespace {
+
+namespace ref = vkflow::reference;
+
+// Interleaved (u, v) as a 1×2×H×W reference tensor.
+ref::Tensor planar(const Flow& flow) {
+  ref::Tensor t(1, 2, flow.height, flow.width);
+  for (int y = 0; y < flow.height; ++y)
+    for (int x = 0; x < flow.width; ++x) {
+      const size_t p = size_t(y) * flow.width + x;
+      t.at(0, 0, y, x) = flow.uv[2 * p];
+      t.at(0, 1, y, x) = flow.uv[2 * p + 1];
+    }
+  return t;
+}
+
+size_t differing_values(const std::vector<float>& a, const std::vector<float>& b) {
+  if (a.size() != b.size()) return std::max(a.size(), b.size());
+  size_t n = 0;
+  for (size_t i = 0; i < a.size(); ++i) n += std::memcmp(&a[i], &b[i], sizeof(float)) != 0;
+  return n;
+}
+
+struct Case {
+  const char* model;
+  CorrelationMode mode;
+  int height, width;
+};
+
+class BidirectionalTest : public ::testing::TestWithParam<Case> {};
+
+TEST_P(BidirectionalTest, BackwardIsTheSwappedForwardBitForBit) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const Case c = GetParam();
+  const GoldenCase pair = load_case(c.model, c.height, c.width);
+  auto engine = Engine::create(weights_path(c.model));
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  auto both_session = (*engine)->create_session();
+  auto plain_session = (*engine)->create_session();
+  ASSERT_TRUE(both_session.ok() && plain_session.ok());
+  EstimateOptions options;
+  options.iterations = 4;
+  options.correlation = c.mode;
+  // A threshold loose enough that random-weight flows give both outcomes.
+  const ConsistencyOptions thresholds{0.05f, 2.f};
+  auto both = (*both_session)->estimate_bidirectional(pair.view1(), pair.view2(), options,
+                                                      thresholds);
+  ASSERT_TRUE(both.ok()) << both.error().message;
+  auto forward = (*plain_session)->estimate(pair.view1(), pair.view2(), options);
+  auto backward = (*plain_session)->estimate(pair.view2(), pair.view1(), options);
+  ASSERT_TRUE(forward.ok() && backward.ok());
+  EXPECT_EQ(differing_values(both->forward.uv, forward->uv), 0u) << "forward";
+  EXPECT_EQ(differing_values(both->backward.uv, backward->uv), 0u) << "backward";
+  EXPECT_EQ(both->forward.correlation_used, c.mode);
+
+  // The mask against the scalar twin on the returned flows; a pixel may differ only where the
+  // two sides of the threshold are within float rounding (the shader may fuse multiply-adds).
+  std::vector<double> margin;
+  const ref::Tensor want =
+      ref::consistency_mask(planar(both->forward), planar(both->backward), 0, 0, pair.height,
+                            pair.width, thresholds.alpha, thresholds.beta, &margin);
+  ASSERT_EQ(both->consistent.size(), want.data.size());
+  size_t consistent = 0, off_threshold = 0;
+  for (size_t i = 0; i < want.data.size(); ++i) {
+    consistent += both->consistent[i];
+    if (float(both->consistent[i]) != want.data[i] && std::abs(margin[i]) > 1e-4) ++off_threshold;
+  }
+  EXPECT_EQ(off_threshold, 0u);
+  EXPECT_GT(consistent, 0u);
+  EXPECT_LT(consistent, want.data.size());
+
+  // The timings name the backward pass and the check.
+  bool saw_backward = false, saw_check = false;
+  for (const auto& t : both->timings) {
+    saw_backward |= t.label.rfind("backward", 0) == 0;
+    saw_check |= t.label == "consistency";
+  }
+  EXPECT_TRUE(saw_backward && saw_check);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Models, BidirectionalTest,
+    ::testing::Values(Case{"raft_small", CorrelationMode::kVolume, 130, 197},
+                      Case{"raft_small", CorrelationMode::kOnTheFly, 130, 197},
+                      Case{"raft_large", CorrelationMode::kVolume, 136, 200}),
+    [](const auto& param_info) {
+      return std::string(param_info.param.model) +
+             (param_info.param.mode == CorrelationMode::kVolume ? "_volume" : "_onthefly");
+    });
+
+TEST(Bidirectional, RefusesWarmStartAndLowResolutionHasNoMask) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase pair = load_case("raft_small", 128, 160);
+  auto engine = Engine::create(weights_path("raft_small"));
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  auto session = (*engine)->create_session();
+  ASSERT_TRUE(session.ok());
+  EstimateOptions options;
+  options.iterations = 2;
+  options.warm_start = true;
+  auto refused = (*session)->estimate_bidirectional(pair.view1(), pair.view2(), options);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.error().code, ErrorCode::kInvalidArgument);
+  options.warm_start = false;
+  options.resolution = OutputResolution::kLow;
+  auto low = (*session)->estimate_bidirectional(pair.view1(), pair.view2(), options);
+  ASSERT_TRUE(low.ok()) << low.error().message;
+  EXPECT_TRUE(low->consistent.empty());
+  EXPECT_EQ(low->backward.width, 20);
+  EXPECT_EQ(low->backward.height, 16);
+  auto plain = (*session)->estimate(pair.view2(), pair.view1(), options);
+  ASSERT_TRUE(plain.ok());
+  EXPECT_EQ(differing_values(low->backward.uv, plain->uv), 0u);
+}
+
+}  // namespace
+}  // namespace vkflow::api_test
