@@ -126,6 +126,10 @@ VkDescriptorSet Sequence::allocate_set(VkDescriptorSetLayout layout, uint32_t bi
 
 void Sequence::flush_barriers(VkPipelineStageFlags dst_stage) {
   if (written_.empty() && read_.empty()) return;
+  // The tracking forgets every access at a barrier, so the barrier must order them before
+  // every later command, of either kind: a copy's read followed by a dispatch, then a copy
+  // writing the same buffer, would otherwise race (write-after-read across stages).
+  dst_stage |= VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT | VK_PIPELINE_STAGE_TRANSFER_BIT;
   // Access masks must match the stages they are paired with.
   VkAccessFlags src_access = 0, dst_access = 0;
   if (src_stages_ & VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT) src_access |= VK_ACCESS_SHADER_WRITE_BIT;

@@ -216,6 +216,25 @@ vkflow_status vkflow_session_estimate_device(vkflow_session session,
                                              const vkflow_device_image* image2,
                                              const vkflow_estimate_options* options,
                                              const vkflow_flow_buffer* out);
+/* Forward-backward consistency thresholds: p is consistent when
+ * |f + b(p + f)|^2 < alpha (|f|^2 + |b(p + f)|^2) + beta (b sampled bilinearly). */
+typedef struct vkflow_consistency_options {
+  uint32_t struct_size;
+  float alpha; /* default 0.01 */
+  float beta;  /* default 0.5 (pixels^2) */
+} vkflow_consistency_options;
+
+/* Forward flow (image1 to image2) into `forward`, backward flow (image2 to image1) into
+ * `backward` (both as for vkflow_session_estimate; the backward flow is bitwise what
+ * vkflow_session_estimate gives on the swapped pair), and at full resolution the consistency
+ * mask into `consistent`: width * height bytes, row-major, 1 = consistent, 0 = inconsistent or
+ * p + f(p) outside the image (NULL: not wanted; must be NULL at low resolution). One
+ * submission shares the feature encoder. consistency may be NULL (defaults); options->warm_start
+ * must be 0. */
+vkflow_status vkflow_session_estimate_bidirectional(
+    vkflow_session session, const vkflow_image* image1, const vkflow_image* image2,
+    const vkflow_estimate_options* options, const vkflow_consistency_options* consistency,
+    const vkflow_flow_buffer* forward, const vkflow_flow_buffer* backward, uint8_t* consistent);
 /* The next warm-started call starts cold. NULL is ignored. */
 void vkflow_session_reset_warm_start(vkflow_session session);
 /* Fills *stats (set its struct_size first, or use sizeof). */

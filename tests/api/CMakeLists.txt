@@ -4,8 +4,8 @@
 file(GLOB api_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 add_executable(vkflow_api_tests ${api_test_sources})
 target_include_directories(vkflow_api_tests PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(vkflow_api_tests PRIVATE vkflow_static vkflow_test_support GTest::gtest_main
-                      vkflow_warnings)
+target_link_libraries(vkflow_api_tests PRIVATE vkflow_static vkflow_reference vkflow_test_support
+                      GTest::gtest_main vkflow_warnings)
 gtest_discover_tests(vkflow_api_tests DISCOVERY_TIMEOUT 60
                      PROPERTIES ENVIRONMENT "VKFLOW_VALIDATION=1;OMP_NUM_THREADS=1"
                                 FIXTURES_REQUIRED vkflow_data)

@@ -8,6 +8,7 @@
 #include <cstring>
 
 #include "api_fixtures.hpp"
+#include "vkflow/vkflow.h"
 #include "raft/reference/reference.hpp"
 
 namespace vkflow::api_test {
@@ -38,6 +39,7 @@ struct Case {
   const char* model;
   CorrelationMode mode;
   int height, width;
+  float beta;  // loose enough that the random-weight flows give both outcomes
 };
 
 class BidirectionalTest : public ::testing::TestWithParam<Case> {};
@@ -54,14 +56,14 @@ TEST_P(BidirectionalTest, BackwardIsTheSwappedForwardBitForBit) {
   EstimateOptions options;
   options.iterations = 4;
   options.correlation = c.mode;
-  // A threshold loose enough that random-weight flows give both outcomes.
-  const ConsistencyOptions thresholds{0.05f, 2.f};
+  const ConsistencyOptions thresholds{0.05f, c.beta};
   auto both = (*both_session)->estimate_bidirectional(pair.view1(), pair.view2(), options,
                                                       thresholds);
   ASSERT_TRUE(both.ok()) << both.error().message;
   auto forward = (*plain_session)->estimate(pair.view1(), pair.view2(), options);
   auto backward = (*plain_session)->estimate(pair.view2(), pair.view1(), options);
-  ASSERT_TRUE(forward.ok() && backward.ok());
+  ASSERT_TRUE(forward.ok()) << forward.error().message;
+  ASSERT_TRUE(backward.ok()) << backward.error().message;
   EXPECT_EQ(differing_values(both->forward.uv, forward->uv), 0u) << "forward";
   EXPECT_EQ(differing_values(both->backward.uv, backward->uv), 0u) << "backward";
   EXPECT_EQ(both->forward.correlation_used, c.mode);
@@ -81,6 +83,7 @@ TEST_P(BidirectionalTest, BackwardIsTheSwappedForwardBitForBit) {
   EXPECT_EQ(off_threshold, 0u);
   EXPECT_GT(consistent, 0u);
   EXPECT_LT(consistent, want.data.size());
+  std::printf("%zu of %zu pixels consistent\n", consistent, want.data.size());
 
   // The timings name the backward pass and the check.
   bool saw_backward = false, saw_check = false;
@@ -93,9 +96,9 @@ TEST_P(BidirectionalTest, BackwardIsTheSwappedForwardBitForBit) {
 
 INSTANTIATE_TEST_SUITE_P(
     Models, BidirectionalTest,
-    ::testing::Values(Case{"raft_small", CorrelationMode::kVolume, 130, 197},
-                      Case{"raft_small", CorrelationMode::kOnTheFly, 130, 197},
-                      Case{"raft_large", CorrelationMode::kVolume, 136, 200}),
+    ::testing::Values(Case{"raft_small", CorrelationMode::kVolume, 130, 197, 2.f},
+                      Case{"raft_small", CorrelationMode::kOnTheFly, 130, 197, 2.f},
+                      Case{"raft_large", CorrelationMode::kVolume, 136, 200, 400.f}),
     [](const auto& param_info) {
       return std::string(param_info.param.model) +
              (param_info.param.mode == CorrelationMode::kVolume ? "_volume" : "_onthefly");
@@ -122,8 +125,59 @@ TEST(Bidirectional, RefusesWarmStartAndLowResolutionHasNoMask) {
   EXPECT_EQ(low->backward.width, 20);
   EXPECT_EQ(low->backward.height, 16);
   auto plain = (*session)->estimate(pair.view2(), pair.view1(), options);
-  ASSERT_TRUE(plain.ok());
+  ASSERT_TRUE(plain.ok()) << plain.error().message;
   EXPECT_EQ(differing_values(low->backward.uv, plain->uv), 0u);
+}
+
+// The C API's bidirectional call gives the C++ call's results, into strided caller memory.
+TEST(Bidirectional, CApiMatchesTheCppApi) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase pair = load_case("raft_small", 128, 160);
+  auto engine = Engine::create(weights_path("raft_small"));
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  auto session = (*engine)->create_session();
+  ASSERT_TRUE(session.ok());
+  EstimateOptions options;
+  options.iterations = 2;
+  const ConsistencyOptions thresholds{0.02f, 1.f};
+  auto want = (*session)->estimate_bidirectional(pair.view1(), pair.view2(), options, thresholds);
+  ASSERT_TRUE(want.ok()) << want.error().message;
+
+  const std::string weights = weights_path("raft_small").string();
+  vkflow_engine c_engine = nullptr;
+  ASSERT_EQ(vkflow_engine_create_from_file(weights.c_str(), nullptr, &c_engine), VKFLOW_OK)
+      << vkflow_last_error_message();
+  vkflow_session c_session = nullptr;
+  ASSERT_EQ(vkflow_session_create(c_engine, &c_session), VKFLOW_OK);
+  vkflow_estimate_options c_options;
+  vkflow_estimate_options_init(&c_options);
+  c_options.iterations = 2;
+  const vkflow_consistency_options c_thresholds{sizeof(vkflow_consistency_options), 0.02f, 1.f};
+  const size_t stride = size_t(pair.width) * 2 + 6;  // padded rows
+  std::vector<float> fwd(stride * pair.height), bwd(stride * pair.height);
+  std::vector<uint8_t> mask(size_t(pair.width) * pair.height, 7);
+  const vkflow_image im1{pair.image1.data(), pair.width, pair.height, 0, VKFLOW_PIXEL_RGB8};
+  const vkflow_image im2{pair.image2.data(), pair.width, pair.height, 0, VKFLOW_PIXEL_RGB8};
+  const vkflow_flow_buffer out_f{fwd.data(), pair.width, pair.height, stride};
+  const vkflow_flow_buffer out_b{bwd.data(), pair.width, pair.height, stride};
+  ASSERT_EQ(vkflow_session_estimate_bidirectional(c_session, &im1, &im2, &c_options,
+                                                  &c_thresholds, &out_f, &out_b, mask.data()),
+            VKFLOW_OK)
+      << vkflow_last_error_message();
+  const size_t row = size_t(pair.width) * 2;
+  for (int y = 0; y < pair.height; ++y) {
+    ASSERT_EQ(std::memcmp(fwd.data() + y * stride, want->forward.uv.data() + y * row,
+                          row * sizeof(float)),
+              0)
+        << "forward row " << y;
+    ASSERT_EQ(std::memcmp(bwd.data() + y * stride, want->backward.uv.data() + y * row,
+                          row * sizeof(float)),
+              0)
+        << "backward row " << y;
+  }
+  EXPECT_EQ(mask, want->consistent);
+  vkflow_session_destroy(c_session);
+  vkflow_engine_destroy(c_engine);
 }
 
 }  // namespace

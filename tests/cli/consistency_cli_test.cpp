@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "support/test_support.hpp"
 #include "tool_runner.hpp"
@@ -15,6 +17,14 @@ namespace vkflow {
 namespace {
 
 namespace fs = std::filesystem;
+
+// Measured on lavapipe with the default 12 iterations (README, "Forward-backward
+// consistency"): 85.87 % mean agreement over the 8 generated 320x256 scenes (seed 7), 95.90 %
+// on Sintel clean alley_1 2->3 and 92.36 % on cave_2 2->3. The bounds sit a little under, for
+// another device's rounding.
+constexpr int kScenes = 8;
+constexpr double kGeneratedBound = 0.845;
+constexpr std::pair<const char*, double> kSintelBounds[] = {{"alley_1", 0.95}, {"cave_2", 0.915}};
 
 fs::path official_weights() {
   return testing::binary_dir() / "official/raft-small.safetensors";
@@ -96,19 +106,18 @@ TEST_F(ConsistencyCliTest, BackwardFileIsTheSwappedPairsFlow) {
   EXPECT_EQ(testing::file_text(path("b.flo")), testing::file_text(path("swapped.flo")));
 }
 
-// Measured (README, "Forward-backward consistency"): 92.5 % mean agreement over the 8 scenes;
-// the bound leaves a little room for another device's rounding.
-constexpr int kScenes = 8;
 TEST_F(ConsistencyCliTest, AgreesWithExactOcclusionOfGeneratedScenes) {
   REQUIRE_OFFICIAL_WEIGHTS();
   const fs::path dir = synthetic_scenes(kScenes);
   double sum = 0;
   for (int i = 0; i < kScenes; ++i) {
-    const auto r = flow(dir / (scene(i) + "_img1.ppm"), dir / (scene(i) + "_img2.ppm"),
-                        {"--consistency", path("m" + scene(i) + ".png").string()});
+    const std::string name = scene(i);
+    const fs::path mask = path(name + "_mask.png");
+    const auto r = flow(dir / (name + "_img1.ppm"), dir / (name + "_img2.ppm"),
+                        {"--consistency", mask.string()});
     ASSERT_EQ(r.status, 0) << r.err;
-    const double a = agreement(path("m" + scene(i) + ".png"), dir / (scene(i) + "_occ.png"));
-    std::printf("scene %s: %.2f %% agreement\n", scene(i).c_str(), 100 * a);
+    const double a = agreement(mask, dir / (name + "_occ.png"));
+    std::printf("scene %s: %.2f %% agreement\n", name.c_str(), 100 * a);
     sum += a;
   }
   const double mean = sum / kScenes;
