@@ -436,7 +436,8 @@ vkflow_status vkflow_session_estimate_bidirectional(
     const vkflow::BidirectionalFlow both = vkflow::unwrap(live_session->estimate_bidirectional(
         to_cpp(*image1), to_cpp(*image2), o, {thresholds.alpha, thresholds.beta}));
     // Into the caller's memory, which must have the result's size.
-    for (const auto& [flow, out] : {std::pair{&both.forward, forward}, {&both.backward, backward}}) {
+    for (const auto& [flow, out] :
+         {std::pair{&both.forward, forward}, {&both.backward, backward}}) {
       if (!out->data || out->width != flow->width || out->height != flow->height)
         vkflow::fail(ErrorCode::kInvalidArgument,
                      "output flow is " + std::to_string(out->width) + "x" +

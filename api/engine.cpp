@@ -400,8 +400,8 @@ Result<BidirectionalFlow> Session::estimate_bidirectional(const ImageView& image
     auto target = [](Flow& f) { return raft::FlowTarget{f.uv.data(), f.width, f.height, 0}; };
     const uint64_t seen = impl_->context.validation_message_count();
     unwrap(impl_->estimator.estimate_bidirectional_into(to_raft(image1), to_raft(image2), o,
-                                                        target(out.forward),
-                                                        target(out.backward), out.consistent));
+                                                        target(out.forward), target(out.backward),
+                                                        out.consistent));
     impl_->context.check_validation(seen, "an estimate");
     impl_->warm_start.frame_done();
     ++impl_->frames;

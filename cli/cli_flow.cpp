@@ -202,8 +202,8 @@ int run_flow(std::span<const std::string> arg_list) {
   BidirectionalFlow both;
   const auto run = [&] {
     if (bidirectional) {
-      auto result = session->estimate_bidirectional(view_of(network1), view_of(network2),
-                                                    estimate, consistency);
+      auto result = session->estimate_bidirectional(view_of(network1), view_of(network2), estimate,
+                                                    consistency);
       check_size(result);
       both = unwrap_with(std::move(result), "flow estimation failed");
       both.forward.timings = both.timings;
@@ -252,9 +252,10 @@ int run_flow(std::span<const std::string> arg_list) {
               to_string(flow.correlation_used), engine->device().name.c_str(),
               io::max_flow_radius(field));
   if (bidirectional)
-    std::printf("forward-backward consistent: %.2f %% of pixels (alpha %g, beta %g)\n",
-                100.0 * double(consistent_pixels) / double(std::max<size_t>(1, both.consistent.size())),
-                double(consistency.alpha), double(consistency.beta));
+    std::printf(
+        "forward-backward consistent: %.2f %% of pixels (alpha %g, beta %g)\n",
+        100.0 * double(consistent_pixels) / double(std::max<size_t>(1, both.consistent.size())),
+        double(consistency.alpha), double(consistency.beta));
   if (args.has("--timing")) print_timings(flow.timings, wall_ms);
   if (ground_truth) {
     const io::FlowMetrics metrics =

@@ -317,8 +317,7 @@ Status Estimator::estimate_into(const DeviceImageSource& image1, const DeviceIma
 
 Status Estimator::estimate_bidirectional_into(const HostImage& image1, const HostImage& image2,
                                               const EstimateOptions& options,
-                                              const FlowTarget& forward,
-                                              const FlowTarget& backward,
+                                              const FlowTarget& forward, const FlowTarget& backward,
                                               std::span<uint8_t> consistency) {
   if (!options.flow_init.empty())
     return Error{ErrorCode::kInvalidArgument,

@@ -459,8 +459,7 @@ void consistency_mask(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f
   struct {
     uint32_t padded_h, padded_w, top, left, h, w;
     float alpha, beta;
-  } push{u32(forward.h), u32(forward.w), u32(pad.top), u32(pad.left), u32(h), u32(w),
-         alpha,          beta};
+  } push{u32(forward.h), u32(forward.w), u32(pad.top), u32(pad.left), u32(h), u32(w), alpha, beta};
   const auto& p =
       pipeline(ctx, "consistency", shaders::spirv_consistency(), 3, sizeof push, kWorkgroup, {});
   seq.dispatch(p, {rt::in(forward.buffer), rt::in(backward.buffer), rt::out(mask.buffer)},

@@ -148,5 +148,4 @@ void consistency_mask(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f
                       const DeviceTensor& backward, const Pad& pad, float alpha, float beta,
                       DeviceTensor& mask);
 
-
 }  // namespace vkflow::raft

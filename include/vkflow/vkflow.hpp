@@ -248,8 +248,7 @@ class Session {
   // feature encoder runs once per image; the backward pass runs the context encoder on image 2
   // and its own correlation of (image 2, image 1) features, so `backward` is bitwise what
   // estimate(image2, image1, options) gives. Both start cold: options.warm_start must be false.
-  Result<BidirectionalFlow> estimate_bidirectional(const ImageView& image1,
-                                                   const ImageView& image2,
+  Result<BidirectionalFlow> estimate_bidirectional(const ImageView& image1, const ImageView& image2,
                                                    const EstimateOptions& options = {},
                                                    const ConsistencyOptions& consistency = {});
   // Forgets the previous frame (the next warm-started call starts cold).

@@ -458,8 +458,7 @@ Tensor consistency_mask(const Tensor& forward, const Tensor& backward, int top, 
   require(forward.n == 1 && forward.c == 2 && backward.n == 1 && backward.c == 2 &&
               forward.h == backward.h && forward.w == backward.w,
           "consistency_mask: flows must both be 1x2xHxW");
-  require(h > 0 && w > 0 && top >= 0 && left >= 0 && top + h <= forward.h &&
-              left + w <= forward.w,
+  require(h > 0 && w > 0 && top >= 0 && left >= 0 && top + h <= forward.h && left + w <= forward.w,
           "consistency_mask: crop outside the flow");
   Tensor out(1, 1, h, w);
   if (margin) margin->assign(size_t(h) * w, 0.0);

@@ -8,8 +8,8 @@
 #include <cstring>
 
 #include "api_fixtures.hpp"
-#include "vkflow/vkflow.h"
 #include "raft/reference/reference.hpp"
+#include "vkflow/vkflow.h"
 
 namespace vkflow::api_test {
 namespace {
@@ -57,8 +57,8 @@ TEST_P(BidirectionalTest, BackwardIsTheSwappedForwardBitForBit) {
   options.iterations = 4;
   options.correlation = c.mode;
   const ConsistencyOptions thresholds{0.05f, c.beta};
-  auto both = (*both_session)->estimate_bidirectional(pair.view1(), pair.view2(), options,
-                                                      thresholds);
+  auto both =
+      (*both_session)->estimate_bidirectional(pair.view1(), pair.view2(), options, thresholds);
   ASSERT_TRUE(both.ok()) << both.error().message;
   auto forward = (*plain_session)->estimate(pair.view1(), pair.view2(), options);
   auto backward = (*plain_session)->estimate(pair.view2(), pair.view1(), options);
@@ -160,8 +160,8 @@ TEST(Bidirectional, CApiMatchesTheCppApi) {
   const vkflow_image im2{pair.image2.data(), pair.width, pair.height, 0, VKFLOW_PIXEL_RGB8};
   const vkflow_flow_buffer out_f{fwd.data(), pair.width, pair.height, stride};
   const vkflow_flow_buffer out_b{bwd.data(), pair.width, pair.height, stride};
-  ASSERT_EQ(vkflow_session_estimate_bidirectional(c_session, &im1, &im2, &c_options,
-                                                  &c_thresholds, &out_f, &out_b, mask.data()),
+  ASSERT_EQ(vkflow_session_estimate_bidirectional(c_session, &im1, &im2, &c_options, &c_thresholds,
+                                                  &out_f, &out_b, mask.data()),
             VKFLOW_OK)
       << vkflow_last_error_message();
   const size_t row = size_t(pair.width) * 2;

@@ -30,12 +30,12 @@ fs::path official_weights() {
   return testing::binary_dir() / "official/raft-small.safetensors";
 }
 
-#define REQUIRE_OFFICIAL_WEIGHTS()                                                     \
-  do {                                                                                 \
-    if (!fs::exists(official_weights())) {                                             \
-      if (testing::in_ci()) FAIL() << "missing " << official_weights();                \
+#define REQUIRE_OFFICIAL_WEIGHTS()                                                       \
+  do {                                                                                   \
+    if (!fs::exists(official_weights())) {                                               \
+      if (testing::in_ci()) FAIL() << "missing " << official_weights();                  \
       GTEST_SKIP() << "no " << official_weights() << " (ctest's official_weights step)"; \
-    }                                                                                  \
+    }                                                                                    \
   } while (0)
 
 // The share of pixels where the mask (white = consistent) says "not occluded" exactly where
@@ -59,9 +59,10 @@ class ConsistencyCliTest : public testing::ToolTest {
   static fs::path synthetic_scenes(int count) {
     const fs::path dir = testing::binary_dir() / "consistency_scenes";
     if (fs::exists(dir / (scene(count - 1) + "_occ.png"))) return dir;
-    const std::string cmd = "cd " + testing::source_dir().string() + " && " VKFLOW_PYTHON
-                            " -m training.synthetic --out " + dir.string() + " --count " +
-                            std::to_string(count) + " --seed 7 --size 256x320 >/dev/null";
+    const std::string cmd = "cd " + testing::source_dir().string() +
+                            " && " VKFLOW_PYTHON " -m training.synthetic --out " + dir.string() +
+                            " --count " + std::to_string(count) +
+                            " --seed 7 --size 256x320 >/dev/null";
     EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
     return dir;
   }
@@ -82,8 +83,8 @@ class ConsistencyCliTest : public testing::ToolTest {
 TEST_F(ConsistencyCliTest, HelpNamesTheOptions) {
   const auto r = run({"help", "flow"});
   ASSERT_EQ(r.status, 0) << r.err;
-  for (const char* option : {"--backward OUT", "--consistency M.png", "--consistency-alpha",
-                             "--consistency-beta"})
+  for (const char* option :
+       {"--backward OUT", "--consistency M.png", "--consistency-alpha", "--consistency-beta"})
     EXPECT_NE(r.out.find(option), std::string::npos) << option;
 }
 
@@ -97,8 +98,9 @@ TEST_F(ConsistencyCliTest, BackwardFileIsTheSwappedPairsFlow) {
   REQUIRE_OFFICIAL_WEIGHTS();
   const fs::path dir = synthetic_scenes(kScenes);
   const fs::path img1 = dir / (scene(0) + "_img1.ppm"), img2 = dir / (scene(0) + "_img2.ppm");
-  const auto both = flow(img1, img2, {"--iters", "4", "--backward", path("b.flo").string(),
-                                      "--consistency", path("m.png").string()});
+  const auto both = flow(img1, img2,
+                         {"--iters", "4", "--backward", path("b.flo").string(), "--consistency",
+                          path("m.png").string()});
   ASSERT_EQ(both.status, 0) << both.err;
   EXPECT_NE(both.out.find("forward-backward consistent: "), std::string::npos) << both.out;
   const auto swapped = flow(img2, img1, {"--iters", "4", "-o", path("swapped.flo").string()});
@@ -134,9 +136,9 @@ TEST_F(ConsistencyCliTest, AgreesWithSintelOcclusions) {
     const auto r = flow(frames / "frame_0002.png", frames / "frame_0003.png",
                         {"--consistency", path(scene_name + ".png").string()});
     ASSERT_EQ(r.status, 0) << r.err;
-    const double a = agreement(
-        path(scene_name + ".png"),
-        testing::shared_dir() / "data/sintel/occlusions" / scene_name / "frame_0002.png");
+    const double a =
+        agreement(path(scene_name + ".png"),
+                  testing::shared_dir() / "data/sintel/occlusions" / scene_name / "frame_0002.png");
     std::printf("sintel clean %s 2->3: %.2f %% agreement\n", scene_name.c_str(), 100 * a);
     EXPECT_GE(a, bound) << scene_name;
   }

@@ -409,8 +409,8 @@ TEST_F(OpsTest, ConsistencyMaskMatchesReference) {
     backward.data[i] = -forward.data[i] + noise.data[i];
   const float alpha = 0.01f, beta = 0.5f;
   std::vector<double> margin;
-  const ref::Tensor want = ref::consistency_mask(forward, backward, pad.top, pad.left, h, w,
-                                                 alpha, beta, &margin);
+  const ref::Tensor want =
+      ref::consistency_mask(forward, backward, pad.top, pad.left, h, w, alpha, beta, &margin);
   DeviceTensor df = upload(forward, "forward"), db = upload(backward, "backward");
   DeviceTensor dm = make_tensor(ctx(), 1, 1, h, w, "mask");
   run([&](rt::Sequence& seq) { consistency_mask(ctx(), seq, df, db, pad, alpha, beta, dm); });
