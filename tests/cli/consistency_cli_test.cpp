@@ -19,7 +19,7 @@ namespace {
 namespace fs = std::filesystem;
 
 // Measured on lavapipe with the default 12 iterations (README, "Forward-backward
-// consistency"): 85.87 % mean agreement over the 8 generated 320x256 scenes (seed 7), 95.90 %
+// consistency"): 85.86 % mean agreement over the 8 generated 320x256 scenes (seed 7), 95.90 %
 // on Sintel clean alley_1 2->3 and 92.36 % on cave_2 2->3. The bounds sit a little under, for
 // another device's rounding.
 constexpr int kScenes = 8;

@@ -438,23 +438,27 @@ TEST_F(OpsTest, ConsistencyMaskMatchesReference) {
   EXPECT_GT(outside, 10u);
 }
 
-// Hand-computed: a constant flow of (2, 0) with the backward flow (-2, 0) everywhere is
-// consistent wherever x + 2 stays inside; the last two columns leave the image.
+// Hand-computed: rows 0-1 move right by 0.25 px and row 2 left by 0.25 px, each with the exact
+// inverse as backward flow, so every pixel is consistent except those whose p + f(p) leaves
+// the image (the last column of rows 0-1, the first of row 2), where the clamped taps would
+// otherwise find a matching backward flow.
 TEST_F(OpsTest, ConsistencyMaskMarksPixelsLeavingTheImage) {
   const int h = 3, w = 6;
   ref::Tensor forward(1, 2, h, w), backward(1, 2, h, w);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
-      forward.at(0, 0, y, x) = 2.f;
-      backward.at(0, 0, y, x) = -2.f;
+      forward.at(0, 0, y, x) = y < 2 ? 0.25f : -0.25f;
+      backward.at(0, 0, y, x) = -forward.at(0, 0, y, x);
     }
   DeviceTensor df = upload(forward, "forward"), db = upload(backward, "backward");
   DeviceTensor dm = make_tensor(ctx(), 1, 1, h, w, "mask");
   run([&](rt::Sequence& seq) { consistency_mask(ctx(), seq, df, db, Pad{}, 0.01f, 0.5f, dm); });
   const std::vector<float> got = download(dm);
   for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x)
-      EXPECT_EQ(got[size_t(y) * w + x], x + 2 <= w - 1 ? 1.f : 0.f) << x << "," << y;
+    for (int x = 0; x < w; ++x) {
+      const bool leaves = y < 2 ? x == w - 1 : x == 0;
+      EXPECT_EQ(got[size_t(y) * w + x], leaves ? 0.f : 1.f) << x << "," << y;
+    }
 }
 
 TEST_F(OpsTest, PrepareImagePadsAndNormalises) {
