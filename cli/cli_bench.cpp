@@ -120,9 +120,10 @@ int run_bench(std::span<const std::string> arg_list) {
 
   // Warm-up frames pay for pipeline compilation, recording and allocation.
   for (int i = 0; i < warmup; ++i) run();
-  std::map<std::string, std::vector<double>> stage_ms;  // per label, one sample per frame
+  // Per label, one sample per frame; "iteration" pools every iteration of every frame.
+  std::map<std::string, std::vector<double>> stage_ms;
   std::vector<std::string> stage_order;
-  std::vector<double> iteration_ms, gpu_total_ms, wall_ms;
+  std::vector<double> gpu_total_ms, wall_ms;
   for (int r = 0; r < repeats; ++r) {
     const auto start = std::chrono::steady_clock::now();
     run();
@@ -134,14 +135,12 @@ int run_bench(std::span<const std::string> arg_list) {
       total += stage.milliseconds;
       // Every iteration is one sample of the same quantity: pooled, not listed one by one.
       const std::string label = is_iteration(stage.label) ? "iteration" : stage.label;
-      if (label == "iteration") iteration_ms.push_back(stage.milliseconds);
       auto [it, added] = stage_ms.try_emplace(label);
       if (added) stage_order.push_back(label);
-      if (label != "iteration") it->second.push_back(stage.milliseconds);
+      it->second.push_back(stage.milliseconds);
     }
     gpu_total_ms.push_back(total);
   }
-  stage_ms["iteration"] = iteration_ms;
 
   const DeviceDescription& device = engine->device();
   const CorrelationMode used = engine->resolve_correlation(width, height);
