@@ -334,8 +334,9 @@ class Budget:
     def cpu_seconds(self) -> float:
         return self.cpu_before + time.process_time() - self.cpu_start
 
-    def exhausted(self) -> str | None:
-        if self.cpu_limit is not None and self.cpu_seconds >= float(self.cpu_limit):
+    def exhausted(self, cpu_seconds: float) -> str | None:
+        """Judged on the CPU seconds the step logged, so the log shows why the run ended."""
+        if self.cpu_limit is not None and cpu_seconds >= float(self.cpu_limit):
             return "cpu_budget_s"
         if self.wall_limit is not None and time.time() - self.began >= float(self.wall_limit):
             return "wall_budget_s"
@@ -463,10 +464,10 @@ def train(cfg: dict, resume: bool = False) -> dict:
             step=step,
             lr=scheduler.get_last_lr()[0],
             seconds=round(time.time() - began, 2),
-            cpu_seconds=round(cpu_seconds, 2),
+            cpu_seconds=round(cpu_seconds, 6),
         )
         # Budgets end a run early as a completed one (final.pt); every rank must agree.
-        stopped_by = budget.exhausted() if ddp.main else None
+        stopped_by = budget.exhausted(cpu_seconds) if ddp.main else None
         if ddp.enabled:
             flag = torch.tensor([1.0 if stopped_by else 0.0], device=device)
             dist.broadcast(flag, 0)
