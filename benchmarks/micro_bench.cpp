@@ -88,7 +88,7 @@ int main(int argc, char** argv) {
       rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
       raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
       const double flops = 2.0 * s.out_c * s.in_c * s.k * s.k * s.h * s.w;
-      const auto def = raft::default_conv_tiling(ctx.info(), s.k, s.k, 1, s.out_c);
+      const auto def = raft::default_conv_tiling(ctx.info(), s.k, s.k, 1, s.in_c, s.out_c);
       for (const auto& t : tilings) {
         raft::DeviceConv conv =
             raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, 1, s.k / 2, s.k / 2,
@@ -107,6 +107,51 @@ int main(int argc, char** argv) {
             t.pixels, 4 * t.oc_vecs, t.workgroup, ms, gflops, 100.0 * gflops / peak,
             is_default ? "  (default)" : "");
       }
+    }
+
+    // Every 3x3 stride-1 conv shape of RAFT-small and RAFT-large at 440x1024, direct against
+    // Winograd F(4,3); GFLOP/s counts the direct multiplies for both.
+    const ConvShape raft_3x3[] = {{"small enc 8->8     @220x512", 8, 8, 220, 512, 3},
+                                  {"small enc 16->16   @110x256", 16, 16, 110, 256, 3},
+                                  {"small enc 24->24   @55x128 ", 24, 24, 55, 128, 3},
+                                  {"small flow 64->32  @55x128 ", 64, 32, 55, 128, 3},
+                                  {"small motion 128->80 @55x128", 128, 80, 55, 128, 3},
+                                  {"small gru zr 242->192 @55x128", 242, 192, 55, 128, 3},
+                                  {"small gru q 242->96 @55x128", 242, 96, 55, 128, 3},
+                                  {"small head 96->128 @55x128", 96, 128, 55, 128, 3},
+                                  {"small head 128->2  @55x128 ", 128, 2, 55, 128, 3},
+                                  {"large enc 64->64   @220x512", 64, 64, 220, 512, 3},
+                                  {"large enc 96->96   @110x256", 96, 96, 110, 256, 3},
+                                  {"large enc 128->128 @55x128 ", 128, 128, 55, 128, 3},
+                                  {"large corr 256->192 @55x128", 256, 192, 55, 128, 3},
+                                  {"large flow 128->64 @55x128 ", 128, 64, 55, 128, 3},
+                                  {"large motion 256->126 @55x128", 256, 126, 55, 128, 3},
+                                  {"large head 128->256 @55x128", 128, 256, 55, 128, 3},
+                                  {"large head 256->2  @55x128 ", 256, 2, 55, 128, 3}};
+    std::printf("\n3x3 stride-1 convs at RAFT shapes (440x1024): direct | Winograd F(4,3)\n");
+    for (const auto& s : raft_3x3) {
+      auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
+      auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * 9, 0.01f);
+      raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, s.h, s.w, "in");
+      rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
+      raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
+      const double flops = 2.0 * s.out_c * s.in_c * 9 * s.h * s.w;
+      const auto def = raft::default_conv_tiling(ctx.info(), 3, 3, 1, s.in_c, s.out_c);
+      double ms[2];
+      for (int a = 0; a < 2; ++a) {
+        raft::ConvTiling t = def;
+        t.algorithm = a ? raft::ConvAlgorithm::kWinograd : raft::ConvAlgorithm::kDirect;
+        raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, 3, 3, 1, 1, 1,
+                                                raft::Activation::kRelu, "bench", &t);
+        ms[a] = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
+          raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
+        });
+      }
+      std::printf("%-30s %8.2f ms %5.1f%% of peak | %8.2f ms %6.1f%% of peak  x%.2f%s\n", s.name,
+                  ms[0], 100.0 * flops / (ms[0] * 1e6) / peak, ms[1],
+                  100.0 * flops / (ms[1] * 1e6) / peak, ms[0] / ms[1],
+                  def.algorithm == raft::ConvAlgorithm::kWinograd ? "  (default Winograd)"
+                                                                  : "  (default direct)");
     }
   });
   if (!result.ok()) {

@@ -2,6 +2,7 @@
 // from the estimator's timestamps, wall time per frame and peak device memory.
 //   vkflow_raft_bench --weights W.safetensors [--height 440] [--width 1024] [--iters 12]
 //                     [--repeats 2] [--corr auto|volume|onthefly] [--save-pair DIR]
+//                     [--profile]
 // One warm-up frame (pipeline compilation, recording, allocation), then N timed frames.
 // The last line of stdout is one JSON object with the same numbers.
 #include <algorithm>
@@ -34,16 +35,22 @@ struct Args {
   int height = 440, width = 1024, iterations = 12, repeats = 2;
   CorrelationMode corr = CorrelationMode::kAuto;
   std::string save_pair;  // directory for image1.png / image2.png, or empty
+  bool profile = false;   // time every dispatch: GPU ms per shader in each stage
 };
 
 const char* kUsage =
     "usage: vkflow_raft_bench --weights W.safetensors [--height H] [--width W] [--iters N]\n"
-    "                         [--repeats N] [--corr auto|volume|onthefly] [--save-pair DIR]\n";
+    "                         [--repeats N] [--corr auto|volume|onthefly] [--save-pair DIR]\n"
+    "                         [--profile]\n";
 
 Result<Args> parse_args(int argc, char** argv) {
   Args a;
   for (int i = 1; i < argc; ++i) {
     const std::string flag = argv[i];
+    if (flag == "--profile") {
+      a.profile = true;
+      continue;
+    }
     if (i + 1 >= argc) return Error{ErrorCode::kInvalidArgument, flag + " needs a value"};
     const std::string value = argv[++i];
     const auto positive = [&](int& field) -> Status {
@@ -163,6 +170,7 @@ Status run(const Args& a) {
   raft::EstimateOptions options;
   options.iterations = a.iterations;
   options.corr = a.corr;
+  options.profile_dispatches = a.profile;
 
   raft::Estimator estimator(*model);
   const char* arch = to_string(weights->arch);
@@ -182,6 +190,7 @@ Status run(const Args& a) {
   std::vector<std::string> stages;  // in the order the estimator reports them
   std::map<std::string, std::vector<double>> stage_ms;
   std::vector<double> total_ms, wall_ms;
+  std::map<std::string, std::map<std::string, double>> profile;  // group -> shader -> mean ms
   CorrelationMode used = warm->corr_used;
   double flow_mean_u = 0, flow_mean_v = 0;
   for (int r = 0; r < a.repeats; ++r) {
@@ -191,7 +200,13 @@ Status run(const Args& a) {
     if (!result.ok()) return result.error();
     used = result->corr_used;
     double total = 0;
+    std::string stage_group;
     for (const auto& t : result->timings) {
+      if (t.label.rfind("dispatch ", 0) == 0) {  // --profile: one dispatch inside stage_group
+        profile[stage_group][t.label.substr(9)] += t.milliseconds / a.repeats;
+        continue;
+      }
+      stage_group = t.label.rfind("iteration ", 0) == 0 ? "iterations" : t.label;
       if (!stage_ms.count(t.label)) stages.push_back(t.label);
       stage_ms[t.label].push_back(t.milliseconds);
       total += t.milliseconds;
@@ -218,6 +233,16 @@ Status run(const Args& a) {
     stages_json[s] = m;
     if (s.rfind("iteration ", 0) == 0) iteration_medians.push_back(m);
     std::printf("  %-14s %10.2f\n", s.c_str(), m);
+  }
+  for (const auto& [group, shaders] : profile) {
+    std::vector<std::pair<double, std::string>> rows;
+    double sum = 0;
+    for (const auto& [shader, ms] : shaders) rows.emplace_back(ms, shader), sum += ms;
+    std::sort(rows.rbegin(), rows.rend());
+    std::printf("\nprofile of %s (GPU ms per frame, summed over its dispatches): %.2f\n",
+                group.c_str(), sum);
+    for (const auto& [ms, shader] : rows)
+      std::printf("  %-24s %10.2f  %5.1f%%\n", shader.c_str(), ms, 100.0 * ms / sum);
   }
   double iteration_mean = 0;
   for (double m : iteration_medians) iteration_mean += m;

@@ -37,6 +37,19 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fm
       pyramid_[l] = &next;
       level = &next;
     }
+    // The lookup reads 4 channels per load from channel blocks, where the device's texel
+    // buffers hold them (the maps keep their NCHW copies: the backward pass reads them).
+    packed_ = fmap1.c % 4 == 0 && fmap1.elements() / 4 <= rec.ctx.info().max_texel_buffer_elements;
+    if (packed_) {
+      auto pack = [&](const DeviceTensor& t, const std::string& role) {
+        DeviceTensor& blocks = rec.tensor(role + ".blocks", t.n, t.c, t.h, t.w);
+        pack_channel_blocks(rec.ctx, rec.seq, t, blocks);
+        return &blocks;
+      };
+      fmap1_blocks_ = pack(fmap1, "corr.fmap1");
+      for (int l = 0; l < levels; ++l)
+        pyramid_[l] = pack(*pyramid_[l], "corr.fmap2_" + std::to_string(l));
+    }
   }
 }
 
@@ -44,7 +57,8 @@ void CorrBlock::lookup(const DeviceTensor& coords, const ChannelSlice& out) cons
   if (mode_ == CorrelationMode::kVolume)
     corr_lookup_volume(rec_.ctx, rec_.seq, pyramid_, coords, radius_, out);
   else
-    corr_lookup_on_the_fly(rec_.ctx, rec_.seq, fmap1_, pyramid_, coords, radius_, out);
+    corr_lookup_on_the_fly(rec_.ctx, rec_.seq, packed_ ? *fmap1_blocks_ : fmap1_, pyramid_, coords,
+                           radius_, out, packed_);
 }
 
 }  // namespace vkflow::raft

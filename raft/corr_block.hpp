@@ -32,8 +32,10 @@ class CorrBlock {
   Recorder& rec_;
   CorrelationMode mode_;
   const DeviceTensor& fmap1_;
-  std::array<const DeviceTensor*, 4> pyramid_{};
+  std::array<const DeviceTensor*, 4> pyramid_{};  // kOnTheFly with packed_: channel blocks
   int radius_;
+  bool packed_ = false;
+  const DeviceTensor* fmap1_blocks_ = nullptr;
 };
 
 }  // namespace vkflow::raft

@@ -87,6 +87,7 @@ void Estimator::record(const RecordKey& key, CorrelationMode mode) {
   rt::Sequence& seq = *ws.sequence;
   Recorder rec{model_->context(), seq, ws};
   recorded_.reset();  // until the recording completes
+  seq.profile_dispatches(key.profile_dispatches);
   seq.begin();
   if (!key.device_source)
     for (const HostLink& link : ws.image_bytes) link.record_copy_in(seq);
@@ -171,7 +172,9 @@ void Estimator::check_target(const EstimateOptions& options, int height, int wid
 }
 
 void Estimator::begin_frame(int height, int width, const EstimateOptions& options,
-                            const RecordKey& key) {
+                            const RecordKey& frame_key) {
+  RecordKey key = frame_key;
+  key.profile_dispatches = options.profile_dispatches;
   const CorrelationMode mode = resolve_corr_mode(height, width, options.corr);
   prepare(height, width, options, mode,
           std::max(packed_bytes(key.format[0], width, height),

@@ -31,6 +31,8 @@ struct EstimateOptions {
   std::span<const float> flow_init;
   // estimate_bidirectional_into's thresholds of the forward-backward check.
   float consistency_alpha = 0.01f, consistency_beta = 0.5f;
+  // Diagnostics: time every dispatch on its own (timings gain "dispatch <shader>" entries).
+  bool profile_dispatches = false;
 };
 
 // An image in host memory in any PixelFormat; the device converts it to RGB.
@@ -131,6 +133,7 @@ class Estimator {
     PixelFormat format[2] = {PixelFormat::kRgb8, PixelFormat::kRgb8};  // converted on the device
     bool backward = false;
     float consistency_alpha = 0.f, consistency_beta = 0.f;
+    bool profile_dispatches = false;
     bool operator==(const RecordKey&) const = default;
   };
   template <class Image>

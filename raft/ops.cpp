@@ -55,11 +55,16 @@ int conv_out_size(int in, int k, int stride, int pad) {
   return (in + 2 * pad - k) / stride + 1;
 }
 
-ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride,
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
                                int out_c) {
   // Measured on lavapipe (vkflow_micro_bench): 16 pixels per invocation beats 8 by 20-25 %;
   // more output channels per invocation (oc_vecs > 1) made LLVM compile for 25 s a pipeline.
   ConvTiling t;
+  // Winograd F(4,3) against the direct kernel on lavapipe (vkflow_micro_bench, RAFT's 3x3
+  // shapes): 1.4-3.6x faster from 32 channels in and out on, even at 24, 2x slower at 8 or at
+  // 2 outputs (the transforms cost more than the multiplies they save).
+  if (kh == 3 && kw == 3 && stride == 1 && std::min(in_c, out_c) >= 32)
+    t.algorithm = ConvAlgorithm::kWinograd;
   t.pixels = stride == 1 ? 16 : 8;
   t.oc_vecs = 1;
   // On lavapipe, 1x1 convs with enough output channels to fill the SIMD lanes (8 blocks of 4)
@@ -71,6 +76,36 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
   }
   return t;
 }
+
+namespace {
+
+// U[a][c][o] = (G g Gᵀ)[a] for 3x3 kernels g, in double, zero past in_c and out_c.
+std::vector<float> winograd_weights(const std::vector<float>& weight, int out_c, int in_c,
+                                    int padded_in, int padded_out) {
+  static constexpr double G[6][3] = {{1.0 / 4, 0, 0},
+                                     {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+                                     {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+                                     {1.0 / 24, 1.0 / 12, 1.0 / 6},
+                                     {1.0 / 24, -1.0 / 12, 1.0 / 6},
+                                     {0, 0, 1}};
+  std::vector<float> u(size_t(36) * padded_in * padded_out, 0.f);
+  for (int oc = 0; oc < out_c; ++oc)
+    for (int ic = 0; ic < in_c; ++ic) {
+      const float* g = &weight[(size_t(oc) * in_c + ic) * 9];
+      double gg[6][3];  // G g
+      for (int i = 0; i < 6; ++i)
+        for (int j = 0; j < 3; ++j)
+          gg[i][j] = G[i][0] * g[j] + G[i][1] * g[3 + j] + G[i][2] * g[6 + j];
+      for (int i = 0; i < 6; ++i)
+        for (int j = 0; j < 6; ++j) {
+          const double v = gg[i][0] * G[j][0] + gg[i][1] * G[j][1] + gg[i][2] * G[j][2];
+          u[(size_t(i * 6 + j) * padded_in + ic) * padded_out + oc] = static_cast<float>(v);
+        }
+    }
+  return u;
+}
+
+}  // namespace
 
 DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
                      const std::vector<float>& bias, int out_c, int in_c, int kh, int kw,
@@ -90,8 +125,26 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
   conv.pad_y = pad_y;
   conv.pad_x = pad_x;
   conv.activation = activation;
-  conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride, out_c);
+  conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride, in_c, out_c);
 
+  check(conv.tiling.algorithm == ConvAlgorithm::kDirect || (kh == 3 && kw == 3 && stride == 1),
+        name + ": Winograd F(4,3) needs a 3x3 stride-1 conv");
+  std::vector<float> packed_bias;
+  auto pack_bias = [&](int blocks) {
+    packed_bias.assign(size_t(blocks) * 4, 0.f);
+    for (int oc = 0; oc < out_c && !bias.empty(); ++oc) packed_bias[oc] = bias[oc];
+  };
+  if (conv.tiling.algorithm == ConvAlgorithm::kWinograd) {
+    conv.input_blocks = (in_c + 3) / 4;
+    const int per_group = static_cast<int>(conv.tiling.gemm_oc_vecs);
+    conv.weight_blocks = ((out_c + 3) / 4 + per_group - 1) / per_group * per_group;
+    conv.weights = rt::upload_floats(
+        ctx, winograd_weights(weight, out_c, in_c, conv.input_blocks * 4, conv.weight_blocks * 4),
+        name + ".weight");
+    pack_bias(conv.weight_blocks);
+    conv.bias = rt::upload_floats(ctx, packed_bias, name + ".bias");
+    return conv;
+  }
   if (conv.tiling.oc_lanes) {
     conv.tiling.oc_vecs = 1;
     conv.tiling.texel_loads = true;
@@ -113,12 +166,119 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
               conv.tiling.oc_lanes ? tap * blocks + oc / 4 : size_t(oc / 4) * in_c * kh * kw + tap;
           packed[vec * 4 + oc % 4] = weight[src];
         }
-  std::vector<float> packed_bias(size_t(blocks) * 4, 0.f);
-  for (int oc = 0; oc < out_c && !bias.empty(); ++oc) packed_bias[oc] = bias[oc];
+  pack_bias(blocks);
   conv.weights = rt::upload_floats(ctx, packed, name + ".weight");
   conv.bias = rt::upload_floats(ctx, packed_bias, name + ".bias");
   return conv;
 }
+
+namespace {
+
+// Records a checked 3x3 stride-1 conv as Winograd F(4,3) (shaders/winograd.comp): per chunk
+// of 4x4 output tiles, the input transform, the 36 products and the output transform.
+void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
+                   std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {
+  constexpr uint64_t kPositions = 36, kVec4 = 16;
+  const DeviceTensor& first = *inputs.begin()->tensor;
+  const DeviceTensor& out = *output.tensor;
+  const uint32_t oh = u32(out.h), ow = u32(out.w);
+  const uint32_t tiles_x = (ow + 3) / 4, tiles_per_image = tiles_x * ((oh + 3) / 4);
+  const uint64_t tiles = uint64_t(tiles_per_image) * u32(first.n);
+  const uint32_t c4 = u32(conv.input_blocks), o4 = u32(conv.weight_blocks);
+  const ConvTiling& t = conv.tiling;
+
+  // Texel loads where every buffer read fits the device's texel limit.
+  const rt::DeviceInfo& info = ctx.info();
+  const uint64_t max_texels = info.max_texel_buffer_elements;
+  bool texel = t.texel_loads && conv.weights.size() / kVec4 <= max_texels;
+  for (const auto& s : inputs) texel = texel && s.tensor->elements() <= max_texels;
+  uint64_t limit = std::min<uint64_t>(t.scratch_bytes, info.max_storage_buffer_range);
+  if (texel) limit = std::min(limit, max_texels * kVec4);
+  const uint64_t tile_bytes = kPositions * std::max(c4, o4) * kVec4;
+  if (tile_bytes > limit)
+    fail(ErrorCode::kTooLarge, "conv2d: Winograd needs " + std::to_string(tile_bytes) +
+                                   " bytes per tile, more than a scratch buffer may hold");
+  const uint32_t chunk = u32(std::min<uint64_t>(tiles, limit / tile_bytes));
+  const rt::Buffer& transformed = seq.scratch(0, kPositions * c4 * chunk * kVec4);
+  const rt::Buffer& products = seq.scratch(1, kPositions * o4 * chunk * kVec4);
+
+  auto input_arg = [&](const rt::Buffer& b) { return texel ? rt::texels(b) : rt::in(b); };
+  auto vec4_arg = [&](const rt::Buffer& b) { return texel ? rt::texels4(b) : rt::in(b); };
+  const char* suffix = texel ? "_texel" : "";
+  auto stage = [&](const char* name, std::span<const uint32_t> plain,
+                   std::span<const uint32_t> texel_spirv, uint32_t bindings, uint32_t push_bytes,
+                   uint32_t workgroup, std::vector<uint32_t> constants, uint32_t texel_mask) {
+    return &ctx.pipelines().get({std::string(name) + suffix,
+                                 texel ? texel_spirv : plain,
+                                 bindings,
+                                 push_bytes,
+                                 {workgroup, 1, 1},
+                                 std::move(constants),
+                                 texel ? texel_mask : 0u});
+  };
+
+  struct {
+    uint32_t in_h, in_w;
+    int32_t pad_y, pad_x;
+    uint32_t tiles_x, tiles_per_image, tile_offset, chunk;
+    uint32_t c[3], off[3], tot[3];
+    uint32_t c4;
+  } in_push{};
+  in_push.in_h = u32(first.h);
+  in_push.in_w = u32(first.w);
+  in_push.pad_y = conv.pad_y;
+  in_push.pad_x = conv.pad_x;
+  in_push.tiles_x = tiles_x;
+  in_push.tiles_per_image = tiles_per_image;
+  in_push.c4 = c4;
+  std::array<rt::BufferArg, 4> in_args;
+  size_t i = 0;
+  for (const auto& s : inputs) {
+    in_push.c[i] = u32(s.channels());
+    in_push.off[i] = u32(s.offset);
+    in_push.tot[i] = u32(s.tensor->c);
+    in_args[i++] = input_arg(s.tensor->buffer);
+  }
+  for (; i < 3; ++i) in_args[i] = input_arg(first.buffer);  // unused bindings (count 0)
+  in_args[3] = rt::out(transformed);
+
+  struct {
+    uint32_t c4, o4, chunk;
+  } gemm_push{c4, o4, 0};
+  struct {
+    uint32_t out_h, out_w;
+    uint32_t tiles_x, tiles_per_image, tile_offset, chunk;
+    uint32_t out_c, out_c_offset, out_c_total;
+    uint32_t o4;
+  } out_push{oh,         ow, tiles_x, tiles_per_image, 0, 0, u32(conv.out_c), u32(output.offset),
+             u32(out.c), o4};
+
+  const auto* input_stage =
+      stage("winograd_input", shaders::spirv_winograd_input(),
+            shaders::spirv_winograd_input_texel(), 4, sizeof in_push, kWorkgroup, {}, 0b0111u);
+  const auto* gemm_stage =
+      stage("winograd_gemm", shaders::spirv_winograd_gemm(), shaders::spirv_winograd_gemm_texel(),
+            3, sizeof gemm_push, t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
+  const auto* output_stage = stage("winograd_output", shaders::spirv_winograd_output(),
+                                   shaders::spirv_winograd_output_texel(), 3, sizeof out_push,
+                                   kWorkgroup, {static_cast<uint32_t>(conv.activation)}, 0b001u);
+  const uint32_t out_blocks = u32((conv.out_c + 3) / 4);
+  for (uint64_t offset = 0; offset < tiles; offset += chunk) {
+    const uint32_t count = u32(std::min<uint64_t>(chunk, tiles - offset));
+    in_push.tile_offset = out_push.tile_offset = u32(offset);
+    in_push.chunk = gemm_push.chunk = out_push.chunk = count;
+    seq.dispatch(*input_stage, in_args, rt::Sequence::bytes_of(in_push),
+                 {groups_for(count, kWorkgroup), c4, 1});
+    seq.dispatch(
+        *gemm_stage, {vec4_arg(transformed), vec4_arg(conv.weights), rt::out(products)},
+        rt::Sequence::bytes_of(gemm_push),
+        {groups_for(count, t.gemm_workgroup * t.gemm_tiles), o4 / t.gemm_oc_vecs, u32(kPositions)});
+    seq.dispatch(*output_stage, {vec4_arg(products), rt::in(conv.bias), rt::out(out.buffer)},
+                 rt::Sequence::bytes_of(out_push), {groups_for(count, kWorkgroup), out_blocks, 1});
+  }
+}
+
+}  // namespace
 
 void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
             std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {
@@ -142,6 +302,10 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
             std::to_string(oh) + "x" + std::to_string(ow));
   check(output.offset >= 0 && output.offset + conv.out_c <= out.c,
         "conv2d output slice out of range");
+  if (conv.tiling.algorithm == ConvAlgorithm::kWinograd) {
+    winograd_conv(ctx, seq, conv, inputs, output);
+    return;
+  }
 
   struct {
     uint32_t in_h, in_w, out_h, out_w;
@@ -330,10 +494,16 @@ struct LookupPush {
   uint32_t out_c_offset, out_c_total;
 };
 
-void lookup(rt::Context& ctx, rt::Sequence& seq, bool on_the_fly, std::array<rt::BufferArg, 7> args,
-            const LookupPush& push, int radius, size_t pixels) {
-  const auto& p = pipeline(ctx, "corr_lookup", shaders::spirv_corr_lookup(), 7, sizeof push,
-                           kWorkgroup, {u32(radius), on_the_fly ? 1u : 0u});
+void lookup(rt::Context& ctx, rt::Sequence& seq, bool on_the_fly, bool packed,
+            std::array<rt::BufferArg, 7> args, const LookupPush& push, int radius, size_t pixels) {
+  const auto& p = ctx.pipelines().get(
+      {packed ? "corr_lookup_packed" : "corr_lookup",
+       packed ? shaders::spirv_corr_lookup_packed() : shaders::spirv_corr_lookup(),
+       7,
+       sizeof push,
+       {kWorkgroup, 1, 1},
+       {u32(radius), on_the_fly ? 1u : 0u},
+       packed ? 0b11111u : 0u});
   seq.dispatch(p, args, rt::Sequence::bytes_of(push), {groups_for(pixels, kWorkgroup), 4, 1});
 }
 
@@ -362,7 +532,7 @@ void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
   }
   push.out_c_offset = u32(out.offset);
   push.out_c_total = u32(out.tensor->c);
-  lookup(ctx, seq, false,
+  lookup(ctx, seq, false, false,
          {rt::in(pyramid[0]->buffer), rt::in(pyramid[1]->buffer), rt::in(pyramid[2]->buffer),
           rt::in(pyramid[3]->buffer), rt::in(pyramid[3]->buffer), rt::in(coords.buffer),
           rt::out(out.tensor->buffer)},
@@ -371,9 +541,11 @@ void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
 
 void corr_lookup_on_the_fly(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& fmap1,
                             const std::array<const DeviceTensor*, 4>& fmap2_pyramid,
-                            const DeviceTensor& coords, int radius, const ChannelSlice& out) {
+                            const DeviceTensor& coords, int radius, const ChannelSlice& out,
+                            bool packed) {
   check_lookup_output(coords, radius, out);
   check(fmap1.n == 1 && fmap1.h == coords.h && fmap1.w == coords.w, "corr_lookup: fmap1 shape");
+  check(!packed || fmap1.c % 4 == 0, "corr_lookup: packed features need whole channel blocks");
   LookupPush push{};
   push.h = u32(coords.h);
   push.w = u32(coords.w);
@@ -386,11 +558,27 @@ void corr_lookup_on_the_fly(rt::Context& ctx, rt::Sequence& seq, const DeviceTen
   push.channels = u32(fmap1.c);
   push.out_c_offset = u32(out.offset);
   push.out_c_total = u32(out.tensor->c);
-  lookup(ctx, seq, true,
-         {rt::in(fmap1.buffer), rt::in(fmap2_pyramid[0]->buffer), rt::in(fmap2_pyramid[1]->buffer),
-          rt::in(fmap2_pyramid[2]->buffer), rt::in(fmap2_pyramid[3]->buffer), rt::in(coords.buffer),
-          rt::out(out.tensor->buffer)},
+  auto map = [&](const DeviceTensor& t) {
+    return packed ? rt::texels4(t.buffer) : rt::in(t.buffer);
+  };
+  lookup(ctx, seq, true, packed,
+         {map(fmap1), map(*fmap2_pyramid[0]), map(*fmap2_pyramid[1]), map(*fmap2_pyramid[2]),
+          map(*fmap2_pyramid[3]), rt::in(coords.buffer), rt::out(out.tensor->buffer)},
          push, radius, coords.plane());
+}
+
+void pack_channel_blocks(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in,
+                         DeviceTensor& out) {
+  const int blocks = (in.c + 3) / 4;
+  check(out.n == in.n && out.c == 4 * blocks && out.h == in.h && out.w == in.w,
+        "pack_channel_blocks: output must be n x 4*ceil(c/4) x h x w");
+  struct {
+    uint32_t channels, plane, blocks;
+  } push{u32(in.c), u32(in.plane()), u32(size_t(blocks) * in.n)};
+  const auto& p = pipeline(ctx, "channel_blocks", shaders::spirv_channel_blocks(), 2, sizeof push,
+                           kWorkgroup, {});
+  seq.dispatch(p, {rt::in(in.buffer), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
+               flat_groups(size_t(push.blocks) * push.plane, kWorkgroup));
 }
 
 namespace {

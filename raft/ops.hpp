@@ -41,6 +41,10 @@ inline ChannelSlice slice(const DeviceTensor& t, int offset, int count) {
 
 enum class Activation : uint32_t { kNone = 0, kRelu = 1, kSigmoid = 2, kTanh = 3 };
 
+// How a conv is computed: directly (any shape), or, for 3×3 stride-1 convs, through Winograd
+// F(4×4, 3×3) (a quarter of the multiplies, as three dispatches per chunk of tiles).
+enum class ConvAlgorithm : uint32_t { kDirect = 0, kWinograd = 1 };
+
 // How one conv is tiled: output pixels per invocation, groups of 4 output channels per
 // invocation, workgroup width. Chosen per kernel shape and device, overridable for tuning.
 struct ConvTiling {
@@ -53,13 +57,25 @@ struct ConvTiling {
   // Lanes over output-channel blocks (one pixel tile per workgroup) instead of over pixel
   // tiles; `workgroup` is then the number of channel blocks per workgroup. Needs texel loads.
   bool oc_lanes = false;
+  ConvAlgorithm algorithm = ConvAlgorithm::kDirect;
+  // Winograd's products: tiles and groups of 4 output channels per invocation, workgroup
+  // width (lanes over tiles, sharing their weight loads).
+  uint32_t gemm_tiles = 8;
+  uint32_t gemm_oc_vecs = 2;
+  uint32_t gemm_workgroup = 16;
+  // Winograd's intermediate buffers hold at most this many bytes each; larger maps run in
+  // chunks of tiles.
+  uint64_t scratch_bytes = 16u << 20;
 };
-ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int out_c);
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
+                               int out_c);
 
-// Conv weights on the device, repacked as vec4 over output channels for the tiling.
+// Conv weights on the device, repacked as vec4 over output channels for the tiling (Winograd:
+// transformed, U[36][input_blocks*4][weight_blocks]).
 struct DeviceConv {
   int out_c = 0, in_c = 0, kh = 0, kw = 0, stride = 1, pad_y = 0, pad_x = 0;
   int weight_blocks = 0;  // vec4 blocks of output channels in the packed weights
+  int input_blocks = 0;   // vec4 blocks of input channels (Winograd: zero past in_c)
   Activation activation = Activation::kNone;
   ConvTiling tiling;
   rt::Buffer weights, bias;
@@ -118,10 +134,16 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
 void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
                         const std::array<const DeviceTensor*, 4>& pyramid,
                         const DeviceTensor& coords, int radius, const ChannelSlice& out);
-// Lookup from fmap1 and fmap2 pooled 0..3 times (each 1×C×Hl×Wl), no volume.
+// Lookup from fmap1 and fmap2 pooled 0..3 times (each 1×C×Hl×Wl), no volume. `packed`: the
+// five maps are channel blocks (pack_channel_blocks, C a multiple of 4), read as vec4 texels.
 void corr_lookup_on_the_fly(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& fmap1,
                             const std::array<const DeviceTensor*, 4>& fmap2_pyramid,
-                            const DeviceTensor& coords, int radius, const ChannelSlice& out);
+                            const DeviceTensor& coords, int radius, const ChannelSlice& out,
+                            bool packed = false);
+// Blocks of 4 channels: out[n][c/4][y][x][c%4] = in[n][c][y][x], zero past in.c; `out` has the
+// shape n × 4·ceil(c/4) × h × w.
+void pack_channel_blocks(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in,
+                         DeviceTensor& out);
 
 void convex_upsample(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& flow,
                      const DeviceTensor& mask, DeviceTensor& out);

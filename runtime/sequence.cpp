@@ -9,6 +9,7 @@ namespace {
 
 constexpr uint32_t kSetsPerPool = 256;
 constexpr uint32_t kMaxQueries = 512;
+constexpr uint32_t kMaxProfiledQueries = 16384;  // a timestamp pair per dispatch
 
 bool contains(const std::vector<VkBuffer>& v, VkBuffer b) {
   return std::find(v.begin(), v.end(), b) != v.end();
@@ -60,16 +61,27 @@ void CommandBuffer::submit_and_wait() {
 
 Sequence::Sequence(Context& context)
     : context_(context), commands_(context), cmd_(commands_.handle()) {
+  create_queries(kMaxQueries);
+}
+
+void Sequence::create_queries(uint32_t count) {
+  if (!context_.info().timestamps_supported) return;
   VkDevice device = context_.device();
-  if (context_.info().timestamps_supported) {
-    VkQueryPoolCreateInfo qci{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
-    qci.queryType = VK_QUERY_TYPE_TIMESTAMP;
-    qci.queryCount = kMaxQueries;
-    VkQueryPool qp = VK_NULL_HANDLE;
-    vk_check(vkCreateQueryPool(device, &qci, nullptr, &qp), "vkCreateQueryPool");
-    queries_ = own<VkQueryPool, vkDestroyQueryPool>(device, qp);
-    query_capacity_ = kMaxQueries;
-  }
+  VkQueryPoolCreateInfo qci{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
+  qci.queryType = VK_QUERY_TYPE_TIMESTAMP;
+  qci.queryCount = count;
+  VkQueryPool qp = VK_NULL_HANDLE;
+  vk_check(vkCreateQueryPool(device, &qci, nullptr, &qp), "vkCreateQueryPool");
+  queries_ = own<VkQueryPool, vkDestroyQueryPool>(device, qp);
+  query_capacity_ = count;
+}
+
+void Sequence::profile_dispatches(bool on) {
+  if (recording_) fail(ErrorCode::kInternal, "Sequence::profile_dispatches while recording");
+  if (on == profile_dispatches_) return;
+  context_.settle(commands_.fence());  // the query pool may be in use
+  profile_dispatches_ = on;
+  create_queries(on ? kMaxProfiledQueries : kMaxQueries);
 }
 
 // The descriptor and query pools go before commands_: a timed-out run must end first.
@@ -84,6 +96,7 @@ void Sequence::begin() {
   // Keep one pool for reuse; the rest are released.
   if (descriptor_pools_.size() > 1) descriptor_pools_.resize(1);
   sets_in_current_pool_ = 0;
+  retired_scratch_.clear();
   commands_.begin();
   if (queries_) vkCmdResetQueryPool(cmd_, queries_.get(), 0, query_capacity_);
   query_count_ = 0;
@@ -220,7 +233,9 @@ void Sequence::dispatch(const Pipeline& pipeline, std::span<const BufferArg> arg
   if (!push.empty())
     vkCmdPushConstants(cmd_, pipeline.layout(), VK_SHADER_STAGE_COMPUTE_BIT, 0,
                        static_cast<uint32_t>(push.size()), push.data());
+  if (profile_dispatches_) begin_label("dispatch " + desc.shader);
   vkCmdDispatch(cmd_, groups[0], groups[1], groups[2]);
+  if (profile_dispatches_) end_label();
   ++dispatches_;
 
   for (const auto& a : args) {
@@ -244,6 +259,16 @@ void Sequence::copy(const Buffer& src, const Buffer& dst, uint64_t bytes, uint64
   if (!contains(written_, dst.handle())) written_.push_back(dst.handle());
   if (!contains(read_, src.handle())) read_.push_back(src.handle());
   src_stages_ |= VK_PIPELINE_STAGE_TRANSFER_BIT;
+}
+
+const Buffer& Sequence::scratch(uint32_t slot, uint64_t bytes) {
+  if (slot >= scratch_.size()) scratch_.resize(slot + 1);
+  Buffer& b = scratch_[slot];
+  if (!b.valid() || b.size() < bytes) {
+    if (b.valid()) retired_scratch_.push_back(std::move(b));
+    b = context_.allocator().create(bytes, MemoryKind::kDevice, "scratch " + std::to_string(slot));
+  }
+  return b;
 }
 
 void Sequence::begin_label(std::string label) {

@@ -6,6 +6,7 @@
 #include <vulkan/vulkan.h>
 
 #include <cstdint>
+#include <deque>
 #include <initializer_list>
 #include <memory>
 #include <span>
@@ -93,6 +94,14 @@ class Sequence {
   }
   void copy(const Buffer& src, const Buffer& dst, uint64_t bytes, uint64_t src_offset = 0,
             uint64_t dst_offset = 0);
+  // A device buffer of at least `bytes` for temporaries passed between the dispatches of this
+  // recording; `slot` tells temporaries that are alive together apart. A larger request for a
+  // slot makes a new buffer; the old one stays until the next begin(), because commands
+  // already recorded use it.
+  const Buffer& scratch(uint32_t slot, uint64_t bytes);
+  // Diagnostics: with `on`, every dispatch recorded from the next begin() on is a timestamp
+  // scope of its own, labelled "dispatch <shader>" (nested in the open labels).
+  void profile_dispatches(bool on);
   // Timestamp scopes: everything recorded between begin_label and end_label.
   void begin_label(std::string label);
   void end_label();
@@ -109,6 +118,7 @@ class Sequence {
   }
 
  private:
+  void create_queries(uint32_t count);
   void hazard(const Buffer& buffer, Access access, VkPipelineStageFlags stage);
   void flush_barriers(VkPipelineStageFlags dst_stage);
   VkDescriptorSet allocate_set(VkDescriptorSetLayout layout, uint32_t bindings);
@@ -124,8 +134,11 @@ class Sequence {
   std::vector<std::pair<std::string, uint32_t>> labels_;  // label, first query index
   std::vector<uint32_t> open_labels_;
   std::vector<uint64_t> last_results_;
-  bool recording_ = false, recorded_ = false;
+  bool recording_ = false, recorded_ = false, profile_dispatches_ = false;
   size_t dispatches_ = 0;
+
+  std::deque<Buffer> scratch_;  // a deque: growing it keeps references to its buffers valid
+  std::vector<Buffer> retired_scratch_;
 
   // Hazard tracking since the last barrier.
   std::vector<VkBuffer> written_, read_;

@@ -16,11 +16,23 @@ const int GRID = 2 * RADIUS + 2;
 
 // Volume mode: bindings 0..3 are the four levels (binding 4 is unused).
 // On-the-fly: binding 0 is fmap1 (C×H×W), bindings 1..4 are fmap2 pooled 0..3 times.
+// PACKED_FEATURES (on-the-fly only): the five maps in blocks of 4 channels, [C/4][H][W][4],
+// read as vec4 texels: a quarter of the loads, through the faster texture path.
+#ifdef PACKED_FEATURES
+layout(binding = 0) uniform samplerBuffer level0;
+layout(binding = 1) uniform samplerBuffer level1;
+layout(binding = 2) uniform samplerBuffer level2;
+layout(binding = 3) uniform samplerBuffer level3;
+layout(binding = 4) uniform samplerBuffer level4;
+#define LOAD(BUF, INDEX) texelFetch(BUF, int(INDEX)).x
+#else
 layout(std430, binding = 0) readonly buffer L0 { float level0[]; };
 layout(std430, binding = 1) readonly buffer L1 { float level1[]; };
 layout(std430, binding = 2) readonly buffer L2 { float level2[]; };
 layout(std430, binding = 3) readonly buffer L3 { float level3[]; };
 layout(std430, binding = 4) readonly buffer L4 { float level4[]; };
+#define LOAD(BUF, INDEX) BUF[INDEX]
+#endif
 layout(std430, binding = 5) readonly buffer Coords { float coords[]; };  // 1×2×H×W
 layout(std430, binding = 6) writeonly buffer Out { float out_data[]; };  // 1×L·SIDE²×H×W
 
@@ -40,9 +52,30 @@ float g[GRID * GRID];
     for (int gx = 0; gx < GRID; ++gx) {                                                     \
       int qy = y0 + gy, qx = x0 + gx;                                                       \
       bool inside = qy >= 0 && qy < int(pc.lh[L]) && qx >= 0 && qx < int(pc.lw[L]);         \
-      g[gy * GRID + gx] = inside ? BUF[(p * pc.lh[L] + uint(qy)) * pc.lw[L] + uint(qx)] : 0.0; \
+      g[gy * GRID + gx] = inside ? LOAD(BUF, (p * pc.lh[L] + uint(qy)) * pc.lw[L] + uint(qx)) : 0.0; \
     }
 
+#ifdef PACKED_FEATURES
+#define DOT_TAP(BUF, L)                                                                     \
+  {                                                                                         \
+    uint hw = pc.lh[L] * pc.lw[L];                                                          \
+    for (int k = 0; k < GRID * GRID; ++k) g[k] = 0.0;                                       \
+    for (uint c4 = 0u; c4 < (pc.channels + 3u) / 4u; ++c4) {                                \
+      vec4 f = texelFetch(level0, int(c4 * pc.h * pc.w + p));                               \
+      for (int gy = 0; gy < GRID; ++gy) {                                                   \
+        int qy = y0 + gy;                                                                   \
+        if (qy < 0 || qy >= int(pc.lh[L])) continue;                                        \
+        for (int gx = 0; gx < GRID; ++gx) {                                                 \
+          int qx = x0 + gx;                                                                 \
+          if (qx < 0 || qx >= int(pc.lw[L])) continue;                                      \
+          g[gy * GRID + gx] += dot(f, texelFetch(BUF, int(c4 * hw + uint(qy) * pc.lw[L] + uint(qx)))); \
+        }                                                                                   \
+      }                                                                                     \
+    }                                                                                       \
+    float scale = sqrt(float(pc.channels));                                                 \
+    for (int k = 0; k < GRID * GRID; ++k) g[k] /= scale;                                    \
+  }
+#else
 #define DOT_TAP(BUF, L)                                                                     \
   {                                                                                         \
     uint hw = pc.lh[L] * pc.lw[L];                                                          \
@@ -62,6 +95,7 @@ float g[GRID * GRID];
     float scale = sqrt(float(pc.channels));                                                 \
     for (int k = 0; k < GRID * GRID; ++k) g[k] /= scale;                                    \
   }
+#endif
 
 void main() {
   uint p = gl_GlobalInvocationID.x;

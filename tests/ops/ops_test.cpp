@@ -357,6 +357,40 @@ TEST_P(LookupTest, VolumeAndOnTheFlyMatchReference) {
   otf.resize(vol.size());
   expect_close(otf, want.data, {1e-5, 1e-5}, "on-the-fly lookup vs reference");
   expect_close(otf, vol, {1e-5, 1e-5}, "on-the-fly vs volume");
+
+  // The same from channel blocks (4 channels per texel), as the correlation block runs it.
+  auto blocks = [&](const DeviceTensor& t) {
+    return make_tensor(ctx(), t.n, (t.c + 3) / 4 * 4, t.h, t.w, "blocks");
+  };
+  DeviceTensor b1 = blocks(d1);
+  std::vector<DeviceTensor> bfm;
+  for (int l = 0; l < 4; ++l) bfm.push_back(blocks(dfm[l]));
+  DeviceTensor out_packed = make_tensor(ctx(), 1, 4 * side * side, h, w, "lookup_packed");
+  run([&](rt::Sequence& seq) {
+    pack_channel_blocks(ctx(), seq, d1, b1);
+    for (int l = 0; l < 4; ++l) pack_channel_blocks(ctx(), seq, dfm[l], bfm[l]);
+    corr_lookup_on_the_fly(ctx(), seq, b1, {&bfm[0], &bfm[1], &bfm[2], &bfm[3]}, dcoords, radius,
+                           all_of(out_packed), true);
+  });
+  expect_close(download(out_packed), want.data, {1e-5, 1e-5}, "packed on-the-fly lookup");
+}
+
+// Channel blocks of a tensor whose channel count is not a multiple of 4: every value in its
+// block and lane, zeros in the padding lanes.
+TEST_F(OpsTest, ChannelBlocksPackEveryValue) {
+  const int n = 2, c = 6, h = 3, w = 5;
+  ref::Tensor x = random_tensor(n, c, h, w, 401);
+  DeviceTensor dx = upload(x, "x");
+  DeviceTensor packed = make_tensor(ctx(), n, 8, h, w, "packed");
+  run([&](rt::Sequence& seq) { pack_channel_blocks(ctx(), seq, dx, packed); });
+  const auto got = download(packed);
+  for (int b = 0; b < n; ++b)
+    for (int ch = 0; ch < 8; ++ch)
+      for (int y = 0; y < h; ++y)
+        for (int xx = 0; xx < w; ++xx) {
+          const size_t at = (((size_t(b) * 2 + ch / 4) * h + y) * w + xx) * 4 + ch % 4;
+          EXPECT_EQ(got[at], ch < c ? x.at(b, ch, y, xx) : 0.f) << b << " " << ch;
+        }
 }
 
 INSTANTIATE_TEST_SUITE_P(Radii, LookupTest, ::testing::Values(3, 4));
@@ -571,6 +605,67 @@ TEST_F(OpsTest, EveryConvVariantMatchesReference) {
                        (t.oc_lanes ? " channel-lanes" : " pixel-lanes") + " k" +
                        std::to_string(s.k));
     }
+  }
+}
+
+// Winograd F(4,3) in every configuration: storage or texel loads, other GEMM tilings, and a
+// scratch so small that the 4x8 tiles of each image run in chunks of 5 (the last one partial,
+// one chunk spanning both images), at an odd size (partial tiles), 3 inputs, channel counts
+// that are not multiples of 4, into a channel range of the output.
+TEST_F(OpsTest, WinogradMatchesReference) {
+  const int n = 2, h = 13, w = 29, out_c = 37, out_offset = 3, out_total = 45;
+  const int in_channels[] = {7, 5, 2};
+  const int in_c = 14;
+  std::vector<ref::Tensor> x;
+  for (int i = 0; i < 3; ++i) x.push_back(random_tensor(n, in_channels[i], h, w, 301 + i));
+  const float bound = std::sqrt(3.f / float(in_c * 9));
+  auto weight = random_floats(size_t(out_c) * in_c * 9, 305, -bound, bound);
+  auto bias = random_floats(out_c, 306);
+  ref::Tensor want = ref::conv2d({&x[0], &x[1], &x[2]}, weight, bias, out_c, 3, 3,
+                                 {1, 1, 1, ref::Activation::kTanh});
+  DeviceTensor d0 = upload(x[0], "x0"), d1 = upload(x[1], "x1"), d2 = upload(x[2], "x2");
+
+  ConvTiling base = default_conv_tiling(ctx().info(), 3, 3, 1, in_c, out_c);
+  base.algorithm = ConvAlgorithm::kWinograd;
+  struct Variant {
+    const char* name;
+    bool texel;
+    uint32_t tiles, oc_vecs, workgroup;
+    uint64_t scratch_bytes;
+  };
+  // One tile of the widest stage (36 positions x 10 output blocks x 16 bytes) is 5760 bytes.
+  const Variant variants[] = {{"texel", true, 8, 2, 16, 16u << 20},
+                              {"storage", false, 8, 2, 16, 16u << 20},
+                              {"texel 4x1 wg8", true, 4, 1, 8, 16u << 20},
+                              {"storage chunks of 5", false, 8, 2, 16, 5 * 5760},
+                              {"texel chunks of 5", true, 3, 2, 8, 5 * 5760}};
+  for (const auto& v : variants) {
+    ConvTiling t = base;
+    t.texel_loads = v.texel;
+    t.gemm_tiles = v.tiles;
+    t.gemm_oc_vecs = v.oc_vecs;
+    t.gemm_workgroup = v.workgroup;
+    t.scratch_bytes = v.scratch_bytes;
+    DeviceConv conv =
+        make_conv(ctx(), weight, bias, out_c, in_c, 3, 3, 1, 1, 1, Activation::kTanh, v.name, &t);
+    DeviceTensor out = make_tensor(ctx(), n, out_total, want.h, want.w, "out");
+    std::vector<float> sentinel(out.elements(), 7.f);
+    rt::upload(ctx(), out.buffer, sentinel.data(), sentinel.size() * sizeof(float));
+    run([&](rt::Sequence& seq) {
+      conv2d(ctx(), seq, conv, {all_of(d0), all_of(d1), all_of(d2)}, slice(out, out_offset, out_c));
+    });
+    const auto got = download(out);
+    std::vector<float> in_range, untouched;
+    for (int b = 0; b < n; ++b)
+      for (int c = 0; c < out_total; ++c) {
+        auto first = got.begin() + (size_t(b) * out_total + c) * out.plane();
+        auto& dst = (c >= out_offset && c < out_offset + out_c) ? in_range : untouched;
+        dst.insert(dst.end(), first, first + out.plane());
+      }
+    // The transforms scale values by up to 5 (input) and 8 (output) on 126-term sums of
+    // O(1) values: measured ≤ 5.9e-6 here; 1e-5 still catches a wrong tap or tile (O(0.1)).
+    expect_close(in_range, want.data, {1e-5, 1e-5}, v.name);
+    EXPECT_EQ(untouched, std::vector<float>(untouched.size(), 7.f)) << v.name;
   }
 }
 

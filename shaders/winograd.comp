@@ -1,0 +1,211 @@
+#version 450
+// 3×3 stride-1 convolution through Winograd F(4×4, 3×3): every 4×4 output tile comes from a
+// 6×6 input patch, and its 9·16 multiplies per channel pair become 36 in the transformed
+// domain. Three stages, one per STAGE define, run in order on a chunk of tiles:
+//  - INPUT:  V[a][c4][t] = Bᵀ d B for the 6×6 patch d of tile t, 4 input channels per vec4;
+//            reads NCHW over the concatenation of up to three channel slices, zero padding.
+//  - GEMM:   M[a][o4][t] = Σ_c U[a][c][o4] · V[a][c/4][t].c%4, for each of the 36 positions a;
+//            U = G g Gᵀ is transformed on the host in double precision.
+//  - OUTPUT: y = Aᵀ M A + bias, activated, written as 4×4 pixels of 4 output channels into a
+//            channel range of an NCHW tensor.
+// Tiles are numbered over (image, tile row, tile column); a dispatch covers tiles
+// [tile_offset, tile_offset + chunk), and V and M hold one chunk.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
+
+const int ALPHA = 6;   // transformed patch side
+const int TILE = 4;    // output tile side
+const int POSITIONS = ALPHA * ALPHA;
+
+#ifdef TEXEL_INPUT
+#define READ_SCALAR(BUF, INDEX) texelFetch(BUF, int(INDEX)).x
+#define READ_VEC4(BUF, INDEX) texelFetch(BUF, int(INDEX))
+#define SCALAR_INPUT(B, NAME) layout(binding = B) uniform samplerBuffer NAME
+#define VEC4_INPUT(B, NAME) layout(binding = B) uniform samplerBuffer NAME
+#else
+#define READ_SCALAR(BUF, INDEX) BUF.v[INDEX]
+#define READ_VEC4(BUF, INDEX) BUF.v[INDEX]
+#define SCALAR_INPUT(B, NAME) layout(std430, binding = B) readonly buffer NAME##_block { float v[]; } NAME
+#define VEC4_INPUT(B, NAME) layout(std430, binding = B) readonly buffer NAME##_block { vec4 v[]; } NAME
+#endif
+
+#if defined(STAGE_INPUT)
+// ---- input transform: one invocation per (tile, block of 4 input channels) -------------------
+SCALAR_INPUT(0, in0);
+SCALAR_INPUT(1, in1);
+SCALAR_INPUT(2, in2);
+layout(std430, binding = 3) writeonly buffer Transformed { vec4 transformed[]; };
+
+layout(push_constant) uniform Push {
+  uint in_h, in_w;
+  int pad_y, pad_x;
+  uint tiles_x, tiles_per_image, tile_offset, chunk;
+  uint c0, c1, c2;        // channels taken from each input (0 = unused)
+  uint off0, off1, off2;  // first channel taken from each input
+  uint tot0, tot1, tot2;  // channel count of each input tensor
+  uint c4;                // blocks of 4 channels over the concatenation (zero past the end)
+} pc;
+
+// One value of channel `c` of the concatenated input, zero outside the image.
+float sample_input(uint n, uint c, int y, int x) {
+  if (y < 0 || y >= int(pc.in_h) || x < 0 || x >= int(pc.in_w)) return 0.0;
+  uint pixel = uint(y) * pc.in_w + uint(x);
+  uint plane = pc.in_h * pc.in_w;
+  if (c < pc.c0) return READ_SCALAR(in0, (n * pc.tot0 + pc.off0 + c) * plane + pixel);
+  c -= pc.c0;
+  if (c < pc.c1) return READ_SCALAR(in1, (n * pc.tot1 + pc.off1 + c) * plane + pixel);
+  c -= pc.c1;
+  if (c < pc.c2) return READ_SCALAR(in2, (n * pc.tot2 + pc.off2 + c) * plane + pixel);
+  return 0.0;
+}
+
+// Bᵀ x for one line of six values.
+void transform_line(inout vec4 x[ALPHA]) {
+  vec4 r0 = 4.0 * x[0] - 5.0 * x[2] + x[4];
+  vec4 r1 = -4.0 * (x[1] + x[2]) + x[3] + x[4];
+  vec4 r2 = 4.0 * (x[1] - x[2]) - x[3] + x[4];
+  vec4 r3 = 2.0 * (x[3] - x[1]) - x[2] + x[4];
+  vec4 r4 = 2.0 * (x[1] - x[3]) - x[2] + x[4];
+  vec4 r5 = 4.0 * x[1] - 5.0 * x[3] + x[5];
+  x[0] = r0; x[1] = r1; x[2] = r2; x[3] = r3; x[4] = r4; x[5] = r5;
+}
+
+void main() {
+  uint local = gl_GlobalInvocationID.x;
+  uint c4 = gl_GlobalInvocationID.y;
+  if (local >= pc.chunk || c4 >= pc.c4) return;
+  uint tile = pc.tile_offset + local;
+  uint n = tile / pc.tiles_per_image;
+  uint in_image = tile % pc.tiles_per_image;
+  int y0 = int(in_image / pc.tiles_x) * TILE - pc.pad_y;
+  int x0 = int(in_image % pc.tiles_x) * TILE - pc.pad_x;
+
+  vec4 d[ALPHA][ALPHA];
+  for (int i = 0; i < ALPHA; ++i)
+    for (int j = 0; j < ALPHA; ++j)
+      for (int k = 0; k < 4; ++k) d[i][j][k] = sample_input(n, c4 * 4u + uint(k), y0 + i, x0 + j);
+
+  vec4 line[ALPHA];
+  for (int i = 0; i < ALPHA; ++i) {  // rows: d[i][*] B
+    for (int j = 0; j < ALPHA; ++j) line[j] = d[i][j];
+    transform_line(line);
+    for (int j = 0; j < ALPHA; ++j) d[i][j] = line[j];
+  }
+  for (int j = 0; j < ALPHA; ++j) {  // columns: Bᵀ d[*][j]
+    for (int i = 0; i < ALPHA; ++i) line[i] = d[i][j];
+    transform_line(line);
+    for (int i = 0; i < ALPHA; ++i)
+      transformed[(uint(i * ALPHA + j) * pc.c4 + c4) * pc.chunk + local] = line[i];
+  }
+}
+
+#elif defined(STAGE_GEMM)
+// ---- the 36 products: lanes over tiles, every lane of a workgroup on the same output channels,
+// so the weight loads are uniform; TILES tiles × OC_VECS blocks of 4 channels per invocation.
+layout(constant_id = 3) const int TILES = 8;
+layout(constant_id = 4) const int OC_VECS = 2;
+
+VEC4_INPUT(0, transformed);
+VEC4_INPUT(1, weights);  // U[a][c][o4], c over c4 * 4 channels, o4 over o4 blocks (padded)
+layout(std430, binding = 2) writeonly buffer Products { vec4 products[]; };
+
+layout(push_constant) uniform Push {
+  uint c4, o4, chunk;
+} pc;
+
+vec4 acc[TILES * OC_VECS];
+
+void main() {
+  uint a = gl_WorkGroupID.z;
+  uint ob = gl_WorkGroupID.y * uint(OC_VECS);
+  uint lanes = gl_WorkGroupSize.x;
+  uint first = gl_WorkGroupID.x * lanes * uint(TILES) + gl_LocalInvocationID.x;
+  for (int i = 0; i < TILES * OC_VECS; ++i) acc[i] = vec4(0.0);
+
+  uint v_base = a * pc.c4 * pc.chunk;
+  uint u_base = a * pc.c4 * 4u * pc.o4 + ob;
+  for (uint c4 = 0u; c4 < pc.c4; ++c4) {
+    vec4 v[TILES];
+    for (int t = 0; t < TILES; ++t) {
+      uint tile = min(first + uint(t) * lanes, pc.chunk - 1u);  // clamped: stores are guarded
+      v[t] = READ_VEC4(transformed, v_base + c4 * pc.chunk + tile);
+    }
+    for (int k = 0; k < 4; ++k) {
+      uint u_row = u_base + (c4 * 4u + uint(k)) * pc.o4;
+      for (int o = 0; o < OC_VECS; ++o) {
+        vec4 u = READ_VEC4(weights, u_row + uint(o));
+        for (int t = 0; t < TILES; ++t) acc[o * TILES + t] += u * v[t][k];
+      }
+    }
+  }
+  for (int o = 0; o < OC_VECS; ++o)
+    for (int t = 0; t < TILES; ++t) {
+      uint tile = first + uint(t) * lanes;
+      if (tile < pc.chunk)
+        products[(a * pc.o4 + ob + uint(o)) * pc.chunk + tile] = acc[o * TILES + t];
+    }
+}
+
+#elif defined(STAGE_OUTPUT)
+// ---- output transform: one invocation per (tile, block of 4 output channels) -----------------
+layout(constant_id = 3) const int ACTIVATION = ACT_NONE;
+
+VEC4_INPUT(0, products);
+layout(std430, binding = 1) readonly buffer Bias { vec4 bias[]; };
+layout(std430, binding = 2) writeonly buffer Out { float out_data[]; };
+
+layout(push_constant) uniform Push {
+  uint out_h, out_w;
+  uint tiles_x, tiles_per_image, tile_offset, chunk;
+  uint out_c, out_c_offset, out_c_total;
+  uint o4;
+} pc;
+
+// Aᵀ x: four values from a line of six.
+void transform_line(inout vec4 x[ALPHA]) {
+  vec4 y0 = x[0] + x[1] + x[2] + x[3] + x[4];
+  vec4 y1 = x[1] - x[2] + 2.0 * (x[3] - x[4]);
+  vec4 y2 = x[1] + x[2] + 4.0 * (x[3] + x[4]);
+  vec4 y3 = x[1] - x[2] + 8.0 * (x[3] - x[4]) + x[5];
+  x[0] = y0; x[1] = y1; x[2] = y2; x[3] = y3;
+}
+
+void main() {
+  uint local = gl_GlobalInvocationID.x;
+  uint ob = gl_GlobalInvocationID.y;
+  if (local >= pc.chunk || ob * 4u >= pc.out_c) return;
+  uint tile = pc.tile_offset + local;
+  uint n = tile / pc.tiles_per_image;
+  uint in_image = tile % pc.tiles_per_image;
+  uint y0 = (in_image / pc.tiles_x) * uint(TILE);
+  uint x0 = (in_image % pc.tiles_x) * uint(TILE);
+
+  vec4 m[ALPHA][ALPHA];
+  vec4 line[ALPHA];
+  for (int i = 0; i < ALPHA; ++i) {  // rows: m[i][*] A
+    for (int j = 0; j < ALPHA; ++j)
+      line[j] = READ_VEC4(products, (uint(i * ALPHA + j) * pc.o4 + ob) * pc.chunk + local);
+    transform_line(line);
+    for (int j = 0; j < TILE; ++j) m[i][j] = line[j];
+  }
+  vec4 b = bias[ob];
+  uint plane = pc.out_h * pc.out_w;
+  for (int j = 0; j < TILE; ++j) {  // columns: Aᵀ m[*][j]
+    for (int i = 0; i < ALPHA; ++i) line[i] = m[i][j];
+    transform_line(line);
+    uint x = x0 + uint(j);
+    for (int i = 0; i < TILE; ++i) {
+      uint y = y0 + uint(i);
+      if (x >= pc.out_w || y >= pc.out_h) continue;
+      vec4 r = activate(line[i] + b, ACTIVATION);
+      for (int k = 0; k < 4; ++k) {
+        uint oc = ob * 4u + uint(k);
+        if (oc < pc.out_c)
+          out_data[(n * pc.out_c_total + pc.out_c_offset + oc) * plane + y * pc.out_w + x] = r[k];
+      }
+    }
+  }
+}
+#endif
