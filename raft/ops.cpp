@@ -55,6 +55,10 @@ int conv_out_size(int in, int k, int stride, int pad) {
   return (in + 2 * pad - k) / stride + 1;
 }
 
+bool winograd_kernel(int kh, int kw, int stride) {
+  return stride == 1 && ((kh == 3 && kw == 3) || (kh == 1 && kw == 5) || (kh == 5 && kw == 1));
+}
+
 ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
                                int out_c) {
   // Measured on lavapipe (vkflow_micro_bench): 16 pixels per invocation beats 8 by 20-25 %;
@@ -63,7 +67,7 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
   // Winograd F(4,3) against the direct kernel on lavapipe (vkflow_micro_bench, RAFT's 3x3
   // shapes): 1.4-3.6x faster from 32 channels in and out on, even at 24, 2x slower at 8 or at
   // 2 outputs (the transforms cost more than the multiplies they save).
-  if (kh == 3 && kw == 3 && stride == 1 && std::min(in_c, out_c) >= 32)
+  if (winograd_kernel(kh, kw, stride) && std::min(in_c, out_c) >= 32)
     t.algorithm = ConvAlgorithm::kWinograd;
   t.pixels = stride == 1 ? 16 : 8;
   t.oc_vecs = 1;
@@ -79,27 +83,51 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
 
 namespace {
 
-// U[a][c][o] = (G g Gᵀ)[a] for 3x3 kernels g, in double, zero past in_c and out_c.
-std::vector<float> winograd_weights(const std::vector<float>& weight, int out_c, int in_c,
-                                    int padded_in, int padded_out) {
-  static constexpr double G[6][3] = {{1.0 / 4, 0, 0},
-                                     {-1.0 / 6, -1.0 / 6, -1.0 / 6},
-                                     {-1.0 / 6, 1.0 / 6, -1.0 / 6},
-                                     {1.0 / 24, 1.0 / 12, 1.0 / 6},
-                                     {1.0 / 24, -1.0 / 12, 1.0 / 6},
-                                     {0, 0, 1}};
-  std::vector<float> u(size_t(36) * padded_in * padded_out, 0.f);
+// Winograd's filter transform G along one axis: F(4,3) (6x3), F(4,5) (8x5) or, for a kernel
+// of size 1, the identity (1x1). Rows are patch positions, columns kernel taps.
+std::vector<std::vector<double>> winograd_filter_transform(int k) {
+  if (k == 1) return {{1.0}};
+  if (k == 3)
+    return {{1.0 / 4, 0, 0},
+            {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+            {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+            {1.0 / 24, 1.0 / 12, 1.0 / 6},
+            {1.0 / 24, -1.0 / 12, 1.0 / 6},
+            {0, 0, 1}};
+  // k == 5, points 0, 1, -1, 2, -2, 1/2, -1/2, infinity: row j is p^i / prod_{l != j}(p - p_l).
+  const double points[7] = {0, 1, -1, 2, -2, 0.5, -0.5};
+  std::vector<std::vector<double>> g(8, std::vector<double>(5, 0.0));
+  for (int j = 0; j < 7; ++j) {
+    double f = 1.0;
+    for (int l = 0; l < 7; ++l)
+      if (l != j) f *= points[j] - points[l];
+    for (int i = 0; i < 5; ++i) g[j][i] = std::pow(points[j], i) / f;
+  }
+  g[7][4] = 1.0;
+  return g;
+}
+
+// U[a][c][o] = (G_y g G_xᵀ)[a] for the kh x kw kernels g, in double, zero past in_c and out_c.
+std::vector<float> winograd_weights(const std::vector<float>& weight, int out_c, int in_c, int kh,
+                                    int kw, int padded_in, int padded_out) {
+  const auto gy = winograd_filter_transform(kh), gx = winograd_filter_transform(kw);
+  const size_t ay = gy.size(), ax = gx.size();
+  std::vector<float> u(ay * ax * padded_in * padded_out, 0.f);
+  std::vector<double> rows(ay * size_t(kw));  // G_y g
   for (int oc = 0; oc < out_c; ++oc)
     for (int ic = 0; ic < in_c; ++ic) {
-      const float* g = &weight[(size_t(oc) * in_c + ic) * 9];
-      double gg[6][3];  // G g
-      for (int i = 0; i < 6; ++i)
-        for (int j = 0; j < 3; ++j)
-          gg[i][j] = G[i][0] * g[j] + G[i][1] * g[3 + j] + G[i][2] * g[6 + j];
-      for (int i = 0; i < 6; ++i)
-        for (int j = 0; j < 6; ++j) {
-          const double v = gg[i][0] * G[j][0] + gg[i][1] * G[j][1] + gg[i][2] * G[j][2];
-          u[(size_t(i * 6 + j) * padded_in + ic) * padded_out + oc] = static_cast<float>(v);
+      const float* g = &weight[(size_t(oc) * in_c + ic) * kh * kw];
+      for (size_t i = 0; i < ay; ++i)
+        for (int x = 0; x < kw; ++x) {
+          double v = 0;
+          for (int y = 0; y < kh; ++y) v += gy[i][y] * g[y * kw + x];
+          rows[i * kw + x] = v;
+        }
+      for (size_t i = 0; i < ay; ++i)
+        for (size_t j = 0; j < ax; ++j) {
+          double v = 0;
+          for (int x = 0; x < kw; ++x) v += rows[i * kw + x] * gx[j][x];
+          u[((i * ax + j) * padded_in + ic) * padded_out + oc] = static_cast<float>(v);
         }
     }
   return u;
@@ -127,8 +155,8 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
   conv.activation = activation;
   conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride, in_c, out_c);
 
-  check(conv.tiling.algorithm == ConvAlgorithm::kDirect || (kh == 3 && kw == 3 && stride == 1),
-        name + ": Winograd F(4,3) needs a 3x3 stride-1 conv");
+  check(conv.tiling.algorithm == ConvAlgorithm::kDirect || winograd_kernel(kh, kw, stride),
+        name + ": Winograd needs a 3x3, 1x5 or 5x1 stride-1 conv");
   std::vector<float> packed_bias;
   auto pack_bias = [&](int blocks) {
     packed_bias.assign(size_t(blocks) * 4, 0.f);
@@ -138,9 +166,11 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
     conv.input_blocks = (in_c + 3) / 4;
     const int per_group = static_cast<int>(conv.tiling.gemm_oc_vecs);
     conv.weight_blocks = ((out_c + 3) / 4 + per_group - 1) / per_group * per_group;
-    conv.weights = rt::upload_floats(
-        ctx, winograd_weights(weight, out_c, in_c, conv.input_blocks * 4, conv.weight_blocks * 4),
-        name + ".weight");
+    conv.weights =
+        rt::upload_floats(ctx,
+                          winograd_weights(weight, out_c, in_c, kh, kw, conv.input_blocks * 4,
+                                           conv.weight_blocks * 4),
+                          name + ".weight");
     pack_bias(conv.weight_blocks);
     conv.bias = rt::upload_floats(ctx, packed_bias, name + ".bias");
     return conv;
@@ -174,15 +204,19 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
 
 namespace {
 
-// Records a checked 3x3 stride-1 conv as Winograd F(4,3) (shaders/winograd.comp): per chunk
-// of 4x4 output tiles, the input transform, the 36 products and the output transform.
+// Records a checked conv as Winograd (shaders/winograd.comp): per chunk of output tiles, the
+// input transform, the products at every patch position and the output transform.
 void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
                    std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {
-  constexpr uint64_t kPositions = 36, kVec4 = 16;
+  constexpr uint64_t kVec4 = 16;
   const DeviceTensor& first = *inputs.begin()->tensor;
   const DeviceTensor& out = *output.tensor;
   const uint32_t oh = u32(out.h), ow = u32(out.w);
-  const uint32_t tiles_x = (ow + 3) / 4, tiles_per_image = tiles_x * ((oh + 3) / 4);
+  // Output tiles of 4 along each axis whose kernel is longer than 1 (shaders/winograd.comp).
+  const uint32_t tile_y = conv.kh == 1 ? 1 : 4, tile_x = conv.kw == 1 ? 1 : 4;
+  const uint64_t kPositions = (tile_y + u32(conv.kh) - 1) * (tile_x + u32(conv.kw) - 1);
+  const uint32_t tiles_x = (ow + tile_x - 1) / tile_x;
+  const uint32_t tiles_per_image = tiles_x * ((oh + tile_y - 1) / tile_y);
   const uint64_t tiles = uint64_t(tiles_per_image) * u32(first.n);
   const uint32_t c4 = u32(conv.input_blocks), o4 = u32(conv.weight_blocks);
   const ConvTiling& t = conv.tiling;
@@ -253,15 +287,29 @@ void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   } out_push{oh,         ow, tiles_x, tiles_per_image, 0, 0, u32(conv.out_c), u32(output.offset),
              u32(out.c), o4};
 
-  const auto* input_stage =
-      stage("winograd_input", shaders::spirv_winograd_input(),
-            shaders::spirv_winograd_input_texel(), 4, sizeof in_push, kWorkgroup, {}, 0b0111u);
+  // The transforms are compiled per kernel shape (shaders/CMakeLists.txt).
+  const int shape = conv.kh == 3 ? 0 : conv.kh == 1 ? 1 : 2;  // 3x3, 1x5, 5x1
+  using Spirv = std::span<const uint32_t> (*)();
+  static constexpr Spirv kInput[3][2] = {
+      {shaders::spirv_winograd_input_3x3, shaders::spirv_winograd_input_3x3_texel},
+      {shaders::spirv_winograd_input_1x5, shaders::spirv_winograd_input_1x5_texel},
+      {shaders::spirv_winograd_input_5x1, shaders::spirv_winograd_input_5x1_texel}};
+  static constexpr Spirv kOutput[3][2] = {
+      {shaders::spirv_winograd_output_3x3, shaders::spirv_winograd_output_3x3_texel},
+      {shaders::spirv_winograd_output_1x5, shaders::spirv_winograd_output_1x5_texel},
+      {shaders::spirv_winograd_output_5x1, shaders::spirv_winograd_output_5x1_texel}};
+  static constexpr const char* kInputName[3] = {"winograd_input_3x3", "winograd_input_1x5",
+                                                "winograd_input_5x1"};
+  static constexpr const char* kOutputName[3] = {"winograd_output_3x3", "winograd_output_1x5",
+                                                 "winograd_output_5x1"};
+  const auto* input_stage = stage(kInputName[shape], kInput[shape][0](), kInput[shape][1](), 4,
+                                  sizeof in_push, kWorkgroup, {}, 0b0111u);
   const auto* gemm_stage =
       stage("winograd_gemm", shaders::spirv_winograd_gemm(), shaders::spirv_winograd_gemm_texel(),
             3, sizeof gemm_push, t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
-  const auto* output_stage = stage("winograd_output", shaders::spirv_winograd_output(),
-                                   shaders::spirv_winograd_output_texel(), 3, sizeof out_push,
-                                   kWorkgroup, {static_cast<uint32_t>(conv.activation)}, 0b001u);
+  const auto* output_stage =
+      stage(kOutputName[shape], kOutput[shape][0](), kOutput[shape][1](), 3, sizeof out_push,
+            kWorkgroup, {static_cast<uint32_t>(conv.activation)}, 0b001u);
   const uint32_t out_blocks = u32((conv.out_c + 3) / 4);
   for (uint64_t offset = 0; offset < tiles; offset += chunk) {
     const uint32_t count = u32(std::min<uint64_t>(chunk, tiles - offset));

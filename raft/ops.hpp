@@ -41,9 +41,11 @@ inline ChannelSlice slice(const DeviceTensor& t, int offset, int count) {
 
 enum class Activation : uint32_t { kNone = 0, kRelu = 1, kSigmoid = 2, kTanh = 3 };
 
-// How a conv is computed: directly (any shape), or, for 3×3 stride-1 convs, through Winograd
-// F(4×4, 3×3) (a quarter of the multiplies, as three dispatches per chunk of tiles).
+// How a conv is computed: directly (any shape), or, for 3×3, 1×5 and 5×1 stride-1 convs,
+// through Winograd F(4×4, 3×3) or F(4, 5) along one axis (a quarter or 2/5 of the multiplies,
+// as three dispatches per chunk of tiles).
 enum class ConvAlgorithm : uint32_t { kDirect = 0, kWinograd = 1 };
+bool winograd_kernel(int kh, int kw, int stride);  // a shape ConvAlgorithm::kWinograd computes
 
 // How one conv is tiled: output pixels per invocation, groups of 4 output channels per
 // invocation, workgroup width. Chosen per kernel shape and device, overridable for tuning.

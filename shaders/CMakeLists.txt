@@ -1,11 +1,20 @@
 file(GLOB shader_sources RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS *.comp)
-# winograd.comp is three kernels, one per STAGE define; it has no variant without one.
+# winograd.comp is three kernels, one per STAGE define, the transforms one per kernel shape;
+# it has no variant without them.
 list(REMOVE_ITEM shader_sources winograd.comp)
 set(winograd_variants "")
-foreach(stage input gemm output)
+list(APPEND winograd_variants "winograd_gemm|winograd.comp|-DSTAGE_GEMM=1"
+     "winograd_gemm_texel|winograd.comp|-DSTAGE_GEMM=1 -DTEXEL_INPUT=1")
+foreach(stage input output)
   string(TOUPPER ${stage} upper)
-  list(APPEND winograd_variants "winograd_${stage}|winograd.comp|-DSTAGE_${upper}=1"
-       "winograd_${stage}_texel|winograd.comp|-DSTAGE_${upper}=1 -DTEXEL_INPUT=1")
+  foreach(kernel 3x3 1x5 5x1)
+    string(REPLACE "x" ";" k ${kernel})
+    list(GET k 0 ky)
+    list(GET k 1 kx)
+    set(defs "-DSTAGE_${upper}=1 -DWINOGRAD_KY=${ky} -DWINOGRAD_KX=${kx}")
+    list(APPEND winograd_variants "winograd_${stage}_${kernel}|winograd.comp|${defs}"
+         "winograd_${stage}_${kernel}_texel|winograd.comp|${defs} -DTEXEL_INPUT=1")
+  endforeach()
 endforeach()
 # *_texel: the same kernel reading its large inputs through uniform texel buffers (faster
 # loads on lavapipe); corr_lookup_packed: on-the-fly lookup from vec4-packed features;

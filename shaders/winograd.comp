@@ -1,12 +1,14 @@
 #version 450
-// 3×3 stride-1 convolution through Winograd F(4×4, 3×3): every 4×4 output tile comes from a
-// 6×6 input patch, and its 9·16 multiplies per channel pair become 36 in the transformed
-// domain. Three stages, one per STAGE define, run in order on a chunk of tiles:
-//  - INPUT:  V[a][c4][t] = Bᵀ d B for the 6×6 patch d of tile t, 4 input channels per vec4;
+// Convolutions through Winograd's minimal filtering: each output tile comes from an input
+// patch, and the per-channel-pair multiplies of the tile become one per patch position in the
+// transformed domain. Kernels (KY × KX, stride 1, one variant each): 3×3 as F(4×4, 3×3) (6×6 patches, 36
+// positions for 144 multiplies), 1×5 as F(1×4, 1×5) and 5×1 as F(4×1, 5×1) (8 positions for
+// 20). Three stages, one per STAGE define, run in order on a chunk of tiles:
+//  - INPUT:  V[a][c4][t] = Bᵀ d B for the patch d of tile t, 4 input channels per vec4;
 //            reads NCHW over the concatenation of up to three channel slices, zero padding.
-//  - GEMM:   M[a][o4][t] = Σ_c U[a][c][o4] · V[a][c/4][t].c%4, for each of the 36 positions a;
+//  - GEMM:   M[a][o4][t] = Σ_c U[a][c][o4] · V[a][c/4][t].c%4, for every position a;
 //            U = G g Gᵀ is transformed on the host in double precision.
-//  - OUTPUT: y = Aᵀ M A + bias, activated, written as 4×4 pixels of 4 output channels into a
+//  - OUTPUT: y = Aᵀ M A + bias, activated, written as a tile of 4 output channels into a
 //            channel range of an NCHW tensor.
 // Tiles are numbered over (image, tile row, tile column); a dispatch covers tiles
 // [tile_offset, tile_offset + chunk), and V and M hold one chunk.
@@ -15,9 +17,73 @@
 
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
-const int ALPHA = 6;   // transformed patch side
-const int TILE = 4;    // output tile side
-const int POSITIONS = ALPHA * ALPHA;
+#if defined(STAGE_INPUT) || defined(STAGE_OUTPUT)
+// The kernel shape is a define (one variant per shape): the patch stays in registers only
+// when every index into it is known to glslc.
+#if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
+const int ALPHA = 6;        // patch side, both axes
+#else
+const int ALPHA = 8;        // patch length along the kernel's axis
+const bool ALONG_Y = WINOGRAD_KY == 5;
+#endif
+const int TILE = 4;         // outputs per tile along each transformed axis
+
+// F(4,5) at the points 0, ±1, ±2, ±1/2, ∞: Bᵀ (8×8) and Aᵀ (4×8), exact in binary.
+const float BT8[64] = float[](
+    -1.0, 0.0, 5.25, 0.0, -5.25, 0.0, 1.0, 0.0,
+    0.0, 1.0, 1.0, -4.25, -4.25, 1.0, 1.0, 0.0,
+    0.0, -1.0, 1.0, 4.25, -4.25, -1.0, 1.0, 0.0,
+    0.0, 0.5, 0.25, -2.5, -1.25, 2.0, 1.0, 0.0,
+    0.0, -0.5, 0.25, 2.5, -1.25, -2.0, 1.0, 0.0,
+    0.0, 2.0, 4.0, -2.5, -5.0, 0.5, 1.0, 0.0,
+    0.0, -2.0, 4.0, 2.5, -5.0, -0.5, 1.0, 0.0,
+    0.0, -1.0, 0.0, 5.25, 0.0, -5.25, 0.0, 1.0);
+const float AT8[32] = float[](
+    1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0,
+    0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5, 0.0,
+    0.0, 1.0, 1.0, 4.0, 4.0, 0.25, 0.25, 0.0,
+    0.0, 1.0, -1.0, 8.0, -8.0, 0.125, -0.125, 1.0);
+
+// Bᵀ x for one line of the patch.
+void input_line(inout vec4 x[ALPHA]) {
+#if WINOGRAD_KY == 3 && WINOGRAD_KX == 3  // F(4,3), written out: most of Bᵀ is zero
+  vec4 r0 = 4.0 * x[0] - 5.0 * x[2] + x[4];
+  vec4 r1 = -4.0 * (x[1] + x[2]) + x[3] + x[4];
+  vec4 r2 = 4.0 * (x[1] - x[2]) - x[3] + x[4];
+  vec4 r3 = 2.0 * (x[3] - x[1]) - x[2] + x[4];
+  vec4 r4 = 2.0 * (x[1] - x[3]) - x[2] + x[4];
+  vec4 r5 = 4.0 * x[1] - 5.0 * x[3] + x[5];
+  x[0] = r0; x[1] = r1; x[2] = r2; x[3] = r3; x[4] = r4; x[5] = r5;
+#else
+  vec4 r[8];
+  for (int i = 0; i < 8; ++i) {
+    r[i] = vec4(0.0);
+    for (int j = 0; j < 8; ++j)
+      if (BT8[i * 8 + j] != 0.0) r[i] += BT8[i * 8 + j] * x[j];
+  }
+  x = r;
+#endif
+}
+
+// Aᵀ x: one line of the patch becomes its first TILE values.
+void output_line(inout vec4 x[ALPHA]) {
+#if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
+  vec4 y0 = x[0] + x[1] + x[2] + x[3] + x[4];
+  vec4 y1 = x[1] - x[2] + 2.0 * (x[3] - x[4]);
+  vec4 y2 = x[1] + x[2] + 4.0 * (x[3] + x[4]);
+  vec4 y3 = x[1] - x[2] + 8.0 * (x[3] - x[4]) + x[5];
+  x[0] = y0; x[1] = y1; x[2] = y2; x[3] = y3;
+#else
+  vec4 r[4];
+  for (int i = 0; i < 4; ++i) {
+    r[i] = vec4(0.0);
+    for (int j = 0; j < 8; ++j)
+      if (AT8[i * 8 + j] != 0.0) r[i] += AT8[i * 8 + j] * x[j];
+  }
+  for (int i = 0; i < 4; ++i) x[i] = r[i];
+#endif
+}
+#endif
 
 #ifdef TEXEL_INPUT
 #define READ_SCALAR(BUF, INDEX) texelFetch(BUF, int(INDEX)).x
@@ -61,17 +127,6 @@ float sample_input(uint n, uint c, int y, int x) {
   return 0.0;
 }
 
-// Bᵀ x for one line of six values.
-void transform_line(inout vec4 x[ALPHA]) {
-  vec4 r0 = 4.0 * x[0] - 5.0 * x[2] + x[4];
-  vec4 r1 = -4.0 * (x[1] + x[2]) + x[3] + x[4];
-  vec4 r2 = 4.0 * (x[1] - x[2]) - x[3] + x[4];
-  vec4 r3 = 2.0 * (x[3] - x[1]) - x[2] + x[4];
-  vec4 r4 = 2.0 * (x[1] - x[3]) - x[2] + x[4];
-  vec4 r5 = 4.0 * x[1] - 5.0 * x[3] + x[5];
-  x[0] = r0; x[1] = r1; x[2] = r2; x[3] = r3; x[4] = r4; x[5] = r5;
-}
-
 void main() {
   uint local = gl_GlobalInvocationID.x;
   uint c4 = gl_GlobalInvocationID.y;
@@ -79,26 +134,35 @@ void main() {
   uint tile = pc.tile_offset + local;
   uint n = tile / pc.tiles_per_image;
   uint in_image = tile % pc.tiles_per_image;
-  int y0 = int(in_image / pc.tiles_x) * TILE - pc.pad_y;
-  int x0 = int(in_image % pc.tiles_x) * TILE - pc.pad_x;
-
+  int ty = int(in_image / pc.tiles_x), tx = int(in_image % pc.tiles_x);
+  uint channel = c4 * 4u;
+  uint stride = pc.c4 * pc.chunk;  // between patch positions in V
+  uint first = c4 * pc.chunk + local;
+  vec4 line[ALPHA];
+#if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
+  int y0 = ty * TILE - pc.pad_y, x0 = tx * TILE - pc.pad_x;
   vec4 d[ALPHA][ALPHA];
   for (int i = 0; i < ALPHA; ++i)
     for (int j = 0; j < ALPHA; ++j)
-      for (int k = 0; k < 4; ++k) d[i][j][k] = sample_input(n, c4 * 4u + uint(k), y0 + i, x0 + j);
-
-  vec4 line[ALPHA];
-  for (int i = 0; i < ALPHA; ++i) {  // rows: d[i][*] B
+      for (int k = 0; k < 4; ++k) d[i][j][k] = sample_input(n, channel + uint(k), y0 + i, x0 + j);
+  for (int i = 0; i < ALPHA; ++i) {  // rows: d B
     for (int j = 0; j < ALPHA; ++j) line[j] = d[i][j];
-    transform_line(line);
+    input_line(line);
     for (int j = 0; j < ALPHA; ++j) d[i][j] = line[j];
   }
-  for (int j = 0; j < ALPHA; ++j) {  // columns: Bᵀ d[*][j]
+  for (int j = 0; j < ALPHA; ++j) {  // columns: Bᵀ d, stored as they come
     for (int i = 0; i < ALPHA; ++i) line[i] = d[i][j];
-    transform_line(line);
-    for (int i = 0; i < ALPHA; ++i)
-      transformed[(uint(i * ALPHA + j) * pc.c4 + c4) * pc.chunk + local] = line[i];
+    input_line(line);
+    for (int i = 0; i < ALPHA; ++i) transformed[uint(i * ALPHA + j) * stride + first] = line[i];
   }
+#else
+  int y0 = (ALONG_Y ? ty * TILE : ty) - pc.pad_y, x0 = (ALONG_Y ? tx : tx * TILE) - pc.pad_x;
+  for (int i = 0; i < ALPHA; ++i)
+    for (int k = 0; k < 4; ++k)
+      line[i][k] = sample_input(n, channel + uint(k), ALONG_Y ? y0 + i : y0, ALONG_Y ? x0 : x0 + i);
+  input_line(line);
+  for (int i = 0; i < ALPHA; ++i) transformed[uint(i) * stride + first] = line[i];
+#endif
 }
 
 #elif defined(STAGE_GEMM)
@@ -163,13 +227,16 @@ layout(push_constant) uniform Push {
   uint o4;
 } pc;
 
-// Aᵀ x: four values from a line of six.
-void transform_line(inout vec4 x[ALPHA]) {
-  vec4 y0 = x[0] + x[1] + x[2] + x[3] + x[4];
-  vec4 y1 = x[1] - x[2] + 2.0 * (x[3] - x[4]);
-  vec4 y2 = x[1] + x[2] + 4.0 * (x[3] + x[4]);
-  vec4 y3 = x[1] - x[2] + 8.0 * (x[3] - x[4]) + x[5];
-  x[0] = y0; x[1] = y1; x[2] = y2; x[3] = y3;
+// The activated tile value at (y, x), written for every output channel of block ob.
+void store(uint n, uint ob, uint y, uint x, vec4 value) {
+  if (x >= pc.out_w || y >= pc.out_h) return;
+  vec4 r = activate(value + bias[ob], ACTIVATION);
+  uint plane = pc.out_h * pc.out_w;
+  for (int k = 0; k < 4; ++k) {
+    uint oc = ob * 4u + uint(k);
+    if (oc < pc.out_c)
+      out_data[(n * pc.out_c_total + pc.out_c_offset + oc) * plane + y * pc.out_w + x] = r[k];
+  }
 }
 
 void main() {
@@ -179,33 +246,30 @@ void main() {
   uint tile = pc.tile_offset + local;
   uint n = tile / pc.tiles_per_image;
   uint in_image = tile % pc.tiles_per_image;
-  uint y0 = (in_image / pc.tiles_x) * uint(TILE);
-  uint x0 = (in_image % pc.tiles_x) * uint(TILE);
-
-  vec4 m[ALPHA][ALPHA];
+  uint ty = in_image / pc.tiles_x, tx = in_image % pc.tiles_x;
+  uint stride = pc.o4 * pc.chunk;  // between patch positions in M
+  uint first = ob * pc.chunk + local;
   vec4 line[ALPHA];
-  for (int i = 0; i < ALPHA; ++i) {  // rows: m[i][*] A
+#if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
+  uint y0 = ty * uint(TILE), x0 = tx * uint(TILE);
+  vec4 m[ALPHA][TILE];
+  for (int i = 0; i < ALPHA; ++i) {  // rows: m A
     for (int j = 0; j < ALPHA; ++j)
-      line[j] = READ_VEC4(products, (uint(i * ALPHA + j) * pc.o4 + ob) * pc.chunk + local);
-    transform_line(line);
+      line[j] = READ_VEC4(products, uint(i * ALPHA + j) * stride + first);
+    output_line(line);
     for (int j = 0; j < TILE; ++j) m[i][j] = line[j];
   }
-  vec4 b = bias[ob];
-  uint plane = pc.out_h * pc.out_w;
-  for (int j = 0; j < TILE; ++j) {  // columns: Aᵀ m[*][j]
+  for (int j = 0; j < TILE; ++j) {  // columns: Aᵀ m
     for (int i = 0; i < ALPHA; ++i) line[i] = m[i][j];
-    transform_line(line);
-    uint x = x0 + uint(j);
-    for (int i = 0; i < TILE; ++i) {
-      uint y = y0 + uint(i);
-      if (x >= pc.out_w || y >= pc.out_h) continue;
-      vec4 r = activate(line[i] + b, ACTIVATION);
-      for (int k = 0; k < 4; ++k) {
-        uint oc = ob * 4u + uint(k);
-        if (oc < pc.out_c)
-          out_data[(n * pc.out_c_total + pc.out_c_offset + oc) * plane + y * pc.out_w + x] = r[k];
-      }
-    }
+    output_line(line);
+    for (int i = 0; i < TILE; ++i) store(n, ob, y0 + uint(i), x0 + uint(j), line[i]);
   }
+#else
+  for (int i = 0; i < ALPHA; ++i) line[i] = READ_VEC4(products, uint(i) * stride + first);
+  output_line(line);
+  for (int i = 0; i < TILE; ++i)
+    store(n, ob, ALONG_Y ? ty * uint(TILE) + uint(i) : ty, ALONG_Y ? tx : tx * uint(TILE) + uint(i),
+          line[i]);
+#endif
 }
 #endif

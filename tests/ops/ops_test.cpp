@@ -608,64 +608,73 @@ TEST_F(OpsTest, EveryConvVariantMatchesReference) {
   }
 }
 
-// Winograd F(4,3) in every configuration: storage or texel loads, other GEMM tilings, and a
-// scratch so small that the 4x8 tiles of each image run in chunks of 5 (the last one partial,
-// one chunk spanning both images), at an odd size (partial tiles), 3 inputs, channel counts
-// that are not multiples of 4, into a channel range of the output.
+// Winograd for each kernel it computes (3x3, 1x5, 5x1) in every configuration: storage or
+// texel loads, other GEMM tilings, and a scratch so small that the tiles run in chunks of 5
+// (the last one partial, one chunk spanning both images), at an odd size (partial tiles), 3
+// inputs, channel counts that are not multiples of 4, into a channel range of the output.
 TEST_F(OpsTest, WinogradMatchesReference) {
   const int n = 2, h = 13, w = 29, out_c = 37, out_offset = 3, out_total = 45;
   const int in_channels[] = {7, 5, 2};
   const int in_c = 14;
   std::vector<ref::Tensor> x;
   for (int i = 0; i < 3; ++i) x.push_back(random_tensor(n, in_channels[i], h, w, 301 + i));
-  const float bound = std::sqrt(3.f / float(in_c * 9));
-  auto weight = random_floats(size_t(out_c) * in_c * 9, 305, -bound, bound);
-  auto bias = random_floats(out_c, 306);
-  ref::Tensor want = ref::conv2d({&x[0], &x[1], &x[2]}, weight, bias, out_c, 3, 3,
-                                 {1, 1, 1, ref::Activation::kTanh});
   DeviceTensor d0 = upload(x[0], "x0"), d1 = upload(x[1], "x1"), d2 = upload(x[2], "x2");
-
-  ConvTiling base = default_conv_tiling(ctx().info(), 3, 3, 1, in_c, out_c);
-  base.algorithm = ConvAlgorithm::kWinograd;
-  struct Variant {
-    const char* name;
-    bool texel;
-    uint32_t tiles, oc_vecs, workgroup;
-    uint64_t scratch_bytes;
+  struct Kernel {
+    int kh, kw, positions;
   };
-  // One tile of the widest stage (36 positions x 10 output blocks x 16 bytes) is 5760 bytes.
-  const Variant variants[] = {{"texel", true, 8, 2, 16, 16u << 20},
-                              {"storage", false, 8, 2, 16, 16u << 20},
-                              {"texel 4x1 wg8", true, 4, 1, 8, 16u << 20},
-                              {"storage chunks of 5", false, 8, 2, 16, 5 * 5760},
-                              {"texel chunks of 5", true, 3, 2, 8, 5 * 5760}};
-  for (const auto& v : variants) {
-    ConvTiling t = base;
-    t.texel_loads = v.texel;
-    t.gemm_tiles = v.tiles;
-    t.gemm_oc_vecs = v.oc_vecs;
-    t.gemm_workgroup = v.workgroup;
-    t.scratch_bytes = v.scratch_bytes;
-    DeviceConv conv =
-        make_conv(ctx(), weight, bias, out_c, in_c, 3, 3, 1, 1, 1, Activation::kTanh, v.name, &t);
-    DeviceTensor out = make_tensor(ctx(), n, out_total, want.h, want.w, "out");
-    std::vector<float> sentinel(out.elements(), 7.f);
-    rt::upload(ctx(), out.buffer, sentinel.data(), sentinel.size() * sizeof(float));
-    run([&](rt::Sequence& seq) {
-      conv2d(ctx(), seq, conv, {all_of(d0), all_of(d1), all_of(d2)}, slice(out, out_offset, out_c));
-    });
-    const auto got = download(out);
-    std::vector<float> in_range, untouched;
-    for (int b = 0; b < n; ++b)
-      for (int c = 0; c < out_total; ++c) {
-        auto first = got.begin() + (size_t(b) * out_total + c) * out.plane();
-        auto& dst = (c >= out_offset && c < out_offset + out_c) ? in_range : untouched;
-        dst.insert(dst.end(), first, first + out.plane());
-      }
-    // The transforms scale values by up to 5 (input) and 8 (output) on 126-term sums of
-    // O(1) values: measured ≤ 5.9e-6 here; 1e-5 still catches a wrong tap or tile (O(0.1)).
-    expect_close(in_range, want.data, {1e-5, 1e-5}, v.name);
-    EXPECT_EQ(untouched, std::vector<float>(untouched.size(), 7.f)) << v.name;
+  for (const Kernel k : {Kernel{3, 3, 36}, Kernel{1, 5, 8}, Kernel{5, 1, 8}}) {
+    const std::string shape = std::to_string(k.kh) + "x" + std::to_string(k.kw) + " ";
+    const float bound = std::sqrt(3.f / float(in_c * k.kh * k.kw));
+    auto weight = random_floats(size_t(out_c) * in_c * k.kh * k.kw, 305, -bound, bound);
+    auto bias = random_floats(out_c, 306);
+    ref::Tensor want = ref::conv2d({&x[0], &x[1], &x[2]}, weight, bias, out_c, k.kh, k.kw,
+                                   {1, k.kh / 2, k.kw / 2, ref::Activation::kTanh});
+    ConvTiling base = default_conv_tiling(ctx().info(), k.kh, k.kw, 1, in_c, out_c);
+    base.algorithm = ConvAlgorithm::kWinograd;
+    struct Variant {
+      const char* name;
+      bool texel;
+      uint32_t tiles, oc_vecs, workgroup;
+      uint64_t scratch_tiles;  // 0: the default scratch size
+      bool every_kernel;       // false: 3x3 only (each variant compiles its own pipelines)
+    };
+    const Variant variants[] = {{"texel", true, 8, 2, 16, 0, true},
+                                {"storage", false, 8, 2, 16, 0, false},
+                                {"texel 4x1 wg8", true, 4, 1, 8, 0, false},
+                                {"storage chunks of 5", false, 8, 2, 16, 5, true},
+                                {"texel chunks of 5", true, 3, 2, 8, 5, false}};
+    for (const auto& v : variants) {
+      if (!v.every_kernel && k.kh != 3) continue;
+      ConvTiling t = base;
+      t.texel_loads = v.texel;
+      t.gemm_tiles = v.tiles;
+      t.gemm_oc_vecs = v.oc_vecs;
+      t.gemm_workgroup = v.workgroup;
+      // One tile of the widest stage: positions x 10 blocks of 4 output channels x 16 bytes.
+      if (v.scratch_tiles) t.scratch_bytes = v.scratch_tiles * k.positions * 10 * 16;
+      DeviceConv conv = make_conv(ctx(), weight, bias, out_c, in_c, k.kh, k.kw, 1, k.kh / 2,
+                                  k.kw / 2, Activation::kTanh, v.name, &t);
+      DeviceTensor out = make_tensor(ctx(), n, out_total, want.h, want.w, "out");
+      std::vector<float> sentinel(out.elements(), 7.f);
+      rt::upload(ctx(), out.buffer, sentinel.data(), sentinel.size() * sizeof(float));
+      run([&](rt::Sequence& seq) {
+        conv2d(ctx(), seq, conv, {all_of(d0), all_of(d1), all_of(d2)},
+               slice(out, out_offset, out_c));
+      });
+      const auto got = download(out);
+      std::vector<float> in_range, untouched;
+      for (int b = 0; b < n; ++b)
+        for (int c = 0; c < out_total; ++c) {
+          auto first = got.begin() + (size_t(b) * out_total + c) * out.plane();
+          auto& dst = (c >= out_offset && c < out_offset + out_c) ? in_range : untouched;
+          dst.insert(dst.end(), first, first + out.plane());
+        }
+      // The transforms scale values by up to 5.25 (input) and 8 (output) on 70- to 126-term
+      // sums of O(1) values: measured 5.9e-6 (3x3), 1.9e-6 (1x5), 1.5e-6 (5x1); 1e-5 still
+      // catches a wrong tap or tile (O(0.1)).
+      expect_close(in_range, want.data, {1e-5, 1e-5}, shape + v.name);
+      EXPECT_EQ(untouched, std::vector<float>(untouched.size(), 7.f)) << shape << v.name;
+    }
   }
 }
 
