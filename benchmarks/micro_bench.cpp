@@ -153,6 +153,38 @@ int main(int argc, char** argv) {
                   def.algorithm == raft::ConvAlgorithm::kWinograd ? "  (default Winograd)"
                                                                   : "  (default direct)");
     }
+
+    // Winograd's products under other tilings (tiles x blocks of 4 output channels per
+    // invocation, workgroup width) at the two heaviest 3x3 shapes.
+    struct GemmTiling {
+      uint32_t tiles, oc_vecs, workgroup;
+    };
+    const GemmTiling gemm_tilings[] = {{8, 2, 16}, {8, 2, 8},  {8, 2, 32}, {4, 4, 16},
+                                       {16, 1, 16}, {4, 2, 16}, {8, 3, 16}, {12, 2, 16},
+                                       {8, 4, 16}, {6, 2, 16}};
+    std::printf("\nWinograd products, tiles x output vec4s per invocation, workgroup\n");
+    for (const auto& s : {raft_3x3[5], raft_3x3[12]}) {
+      auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
+      auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * 9, 0.01f);
+      raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, s.h, s.w, "in");
+      rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
+      raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
+      const double flops = 2.0 * s.out_c * s.in_c * 9 * s.h * s.w;
+      for (const auto& g : gemm_tilings) {
+        raft::ConvTiling t = raft::default_conv_tiling(ctx.info(), 3, 3, 1, s.in_c, s.out_c);
+        t.algorithm = raft::ConvAlgorithm::kWinograd;
+        t.gemm_tiles = g.tiles;
+        t.gemm_oc_vecs = g.oc_vecs;
+        t.gemm_workgroup = g.workgroup;
+        raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, 3, 3, 1, 1, 1,
+                                                raft::Activation::kRelu, "bench", &t);
+        const double ms = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
+          raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
+        });
+        std::printf("%-30s %2ux%u wg %2u: %8.2f ms %6.1f%% of peak\n", s.name, g.tiles,
+                    g.oc_vecs, g.workgroup, ms, 100.0 * flops / (ms * 1e6) / peak);
+      }
+    }
   });
   if (!result.ok()) {
     std::fprintf(stderr, "vkflow_micro_bench: %s\n", result.error().message.c_str());
