@@ -159,9 +159,8 @@ int main(int argc, char** argv) {
     struct GemmTiling {
       uint32_t tiles, oc_vecs, workgroup;
     };
-    const GemmTiling gemm_tilings[] = {{8, 2, 16}, {8, 2, 8},  {8, 2, 32}, {4, 4, 16},
-                                       {16, 1, 16}, {4, 2, 16}, {8, 3, 16}, {12, 2, 16},
-                                       {8, 4, 16}, {6, 2, 16}};
+    const GemmTiling gemm_tilings[] = {{8, 2, 16}, {8, 2, 8},  {8, 2, 32},  {4, 4, 16}, {16, 1, 16},
+                                       {4, 2, 16}, {8, 3, 16}, {12, 2, 16}, {8, 4, 16}, {6, 2, 16}};
     std::printf("\nWinograd products, tiles x output vec4s per invocation, workgroup\n");
     for (const auto& s : {raft_3x3[5], raft_3x3[12]}) {
       auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
@@ -181,8 +180,8 @@ int main(int argc, char** argv) {
         const double ms = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
           raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
         });
-        std::printf("%-30s %2ux%u wg %2u: %8.2f ms %6.1f%% of peak\n", s.name, g.tiles,
-                    g.oc_vecs, g.workgroup, ms, 100.0 * flops / (ms * 1e6) / peak);
+        std::printf("%-30s %2ux%u wg %2u: %8.2f ms %6.1f%% of peak\n", s.name, g.tiles, g.oc_vecs,
+                    g.workgroup, ms, 100.0 * flops / (ms * 1e6) / peak);
       }
     }
   });

@@ -9,6 +9,17 @@ uint64_t CorrBlock::volume_bytes(int h8, int w8) {
   return pixels * pixels * sizeof(float);
 }
 
+bool CorrBlock::texel_volume(const rt::DeviceInfo& info, int h8, int w8, int feature_dim) {
+  const uint64_t pixels = uint64_t(h8) * w8;
+  return feature_dim % 4 == 0 && pixels * pixels <= info.max_texel_buffer_elements &&
+         pixels * feature_dim / 4 <= info.max_texel_buffer_elements;
+}
+
+bool CorrBlock::volume_fits(const rt::DeviceInfo& info, int h8, int w8, int feature_dim) {
+  return volume_bytes(h8, w8) <= info.max_storage_buffer_range ||
+         texel_volume(info, h8, w8, feature_dim);
+}
+
 CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fmap1,
                      const DeviceTensor& fmap2, int levels, int radius)
     : rec_(rec), mode_(mode), fmap1_(fmap1), radius_(radius) {
@@ -16,9 +27,26 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fm
     fail(ErrorCode::kInternal, "the correlation pyramid has 1 to 4 levels");
   const int h8 = fmap1.h, w8 = fmap1.w;
   const int pairs = h8 * w8;  // volume planes: one per pixel of fmap1
+  // Channel blocks of a feature map, for the kernels that read 4 channels per texel (the maps
+  // keep their NCHW copies: the backward pass reads them).
+  auto pack = [&](const DeviceTensor& t, const std::string& role) {
+    DeviceTensor& blocks = rec.tensor(role + ".blocks", t.n, t.c, t.h, t.w);
+    pack_channel_blocks(rec.ctx, rec.seq, t, blocks);
+    return &blocks;
+  };
   if (mode == CorrelationMode::kVolume) {
-    DeviceTensor* level = &rec.tensor("corr0", pairs, 1, h8, w8);
-    correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, *level);
+    // The volume as a product of channel blocks, read back through texel buffers where the
+    // device's texel limit allows: then at any size past the storage binding (written and
+    // pooled in ranges of planes).
+    texel_ = texel_volume(rec.ctx.info(), h8, w8, fmap1.c);
+    DeviceTensor* level =
+        &rec.tensor("corr0", pairs, 1, h8, w8,
+                    texel_ ? rt::MemoryKind::kDeviceRanged : rt::MemoryKind::kDevice);
+    if (texel_)
+      correlation_volume(rec.ctx, rec.seq, *pack(fmap1, "corr.fmap1"), *pack(fmap2, "corr.fmap2_0"),
+                         *level, true);
+    else
+      correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, *level);
     pyramid_[0] = level;
     for (int l = 1; l < levels; ++l) {
       DeviceTensor& next =
@@ -38,14 +66,9 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fm
       level = &next;
     }
     // The lookup reads 4 channels per load from channel blocks, where the device's texel
-    // buffers hold them (the maps keep their NCHW copies: the backward pass reads them).
-    packed_ = fmap1.c % 4 == 0 && fmap1.elements() / 4 <= rec.ctx.info().max_texel_buffer_elements;
-    if (packed_) {
-      auto pack = [&](const DeviceTensor& t, const std::string& role) {
-        DeviceTensor& blocks = rec.tensor(role + ".blocks", t.n, t.c, t.h, t.w);
-        pack_channel_blocks(rec.ctx, rec.seq, t, blocks);
-        return &blocks;
-      };
+    // buffers hold them.
+    texel_ = fmap1.c % 4 == 0 && fmap1.elements() / 4 <= rec.ctx.info().max_texel_buffer_elements;
+    if (texel_) {
       fmap1_blocks_ = pack(fmap1, "corr.fmap1");
       for (int l = 0; l < levels; ++l)
         pyramid_[l] = pack(*pyramid_[l], "corr.fmap2_" + std::to_string(l));
@@ -55,10 +78,10 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fm
 
 void CorrBlock::lookup(const DeviceTensor& coords, const ChannelSlice& out) const {
   if (mode_ == CorrelationMode::kVolume)
-    corr_lookup_volume(rec_.ctx, rec_.seq, pyramid_, coords, radius_, out);
+    corr_lookup_volume(rec_.ctx, rec_.seq, pyramid_, coords, radius_, out, texel_);
   else
-    corr_lookup_on_the_fly(rec_.ctx, rec_.seq, packed_ ? *fmap1_blocks_ : fmap1_, pyramid_, coords,
-                           radius_, out, packed_);
+    corr_lookup_on_the_fly(rec_.ctx, rec_.seq, texel_ ? *fmap1_blocks_ : fmap1_, pyramid_, coords,
+                           radius_, out, texel_);
 }
 
 }  // namespace vkflow::raft

@@ -17,6 +17,10 @@ class CorrBlock {
  public:
   // Bytes of the level-0 volume on a 1/8 grid: one float per pair of pixels.
   static uint64_t volume_bytes(int h8, int w8);
+  // Whether the volume is built from channel blocks and read through texel buffers (then it
+  // may exceed the storage binding limit), and whether the device can hold it either way.
+  static bool texel_volume(const rt::DeviceInfo& info, int h8, int w8, int feature_dim);
+  static bool volume_fits(const rt::DeviceInfo& info, int h8, int w8, int feature_dim);
 
   // Records the pyramid of `levels` levels: kVolume correlates fmap1 with fmap2 and pools the
   // volume; kOnTheFly pools fmap2 only, and each lookup computes the dot products it samples
@@ -32,9 +36,9 @@ class CorrBlock {
   Recorder& rec_;
   CorrelationMode mode_;
   const DeviceTensor& fmap1_;
-  std::array<const DeviceTensor*, 4> pyramid_{};  // kOnTheFly with packed_: channel blocks
+  std::array<const DeviceTensor*, 4> pyramid_{};  // kOnTheFly with texel_: channel blocks
   int radius_;
-  bool packed_ = false;
+  bool texel_ = false;  // the levels (or channel blocks) are read through texel buffers
   const DeviceTensor* fmap1_blocks_ = nullptr;
 };
 

@@ -47,10 +47,10 @@ CorrelationMode Estimator::resolve_corr_mode(int height, int width,
   const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
   const auto& info = model_->context().info();
   const uint64_t bytes = CorrBlock::volume_bytes(h8, w8);
-  // The volume must fit one storage binding, and all four levels (≈ 4/3 of level 0) should
-  // leave most of the device's memory to everything else.
+  // The device must hold the volume (one storage binding, or texel buffers), and all four
+  // levels (≈ 4/3 of level 0) should leave most of the device's memory to everything else.
   const bool fits =
-      bytes <= info.max_storage_buffer_range &&
+      CorrBlock::volume_fits(info, h8, w8, model_->config().feature_dim) &&
       (info.device_local_heap_bytes == 0 || bytes * 4 / 3 <= info.device_local_heap_bytes / 4);
   return fits ? CorrelationMode::kVolume : CorrelationMode::kOnTheFly;
 }
@@ -65,13 +65,14 @@ void Estimator::prepare(int height, int width, const EstimateOptions& options, C
   if (mode == CorrelationMode::kVolume) {
     const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
     const uint64_t bytes = CorrBlock::volume_bytes(h8, w8);
-    const uint64_t limit = ctx.info().max_storage_buffer_range;
-    if (bytes > limit)
+    const auto& info = ctx.info();
+    if (!CorrBlock::volume_fits(info, h8, w8, model_->config().feature_dim))
       fail(ErrorCode::kTooLarge,
            "a " + std::to_string(width) + "x" + std::to_string(height) +
                " input needs a correlation volume of " + std::to_string(bytes >> 20) +
-               " MiB but the device binds at most " + std::to_string(limit >> 20) +
-               " MiB per buffer",
+               " MiB but the device binds at most " +
+               std::to_string(info.max_storage_buffer_range >> 20) + " MiB per buffer and " +
+               std::to_string(info.max_texel_buffer_elements) + " values per texel buffer",
            ErrorHint::kUseOnTheFlyCorrelation);
   }
   has_result_ = false;  // the old workspace's flow goes with it

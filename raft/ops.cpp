@@ -40,14 +40,15 @@ void check(bool ok, const std::string& message) {
 
 }  // namespace
 
-DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name) {
+DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name,
+                         rt::MemoryKind kind) {
   check(n > 0 && c > 0 && h > 0 && w > 0, "tensor '" + name + "' has an empty shape");
   DeviceTensor t;
   t.n = n;
   t.c = c;
   t.h = h;
   t.w = w;
-  t.buffer = ctx.allocator().create(t.elements() * sizeof(float), rt::MemoryKind::kDevice, name);
+  t.buffer = ctx.allocator().create(t.elements() * sizeof(float), kind, name);
   return t;
 }
 
@@ -504,33 +505,109 @@ void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delt
       push);
 }
 
+namespace {
+
+// Ranges of whole planes that a binding of at most `limit` bytes holds, every range starting
+// at an offset aligned for a storage binding in both the input and the output.
+uint64_t planes_per_binding(const rt::DeviceInfo& info, uint64_t in_plane_bytes,
+                            uint64_t out_plane_bytes, uint64_t limit) {
+  const uint64_t align = std::max<uint64_t>(1, info.min_storage_buffer_offset_alignment);
+  uint64_t planes = limit / std::max(in_plane_bytes, out_plane_bytes);
+  while (planes > 0 && ((planes * in_plane_bytes) % align || (planes * out_plane_bytes) % align))
+    --planes;
+  if (planes == 0) fail(ErrorCode::kTooLarge, "a volume plane does not fit a storage binding");
+  return planes;
+}
+
+uint64_t binding_limit(const rt::Context& ctx, uint64_t max_binding) {
+  const uint64_t device = ctx.info().max_storage_buffer_range;
+  return max_binding ? std::min(max_binding, device) : device;
+}
+
+}  // namespace
+
 void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
-                        const DeviceTensor& f2, DeviceTensor& corr) {
+                        const DeviceTensor& f2, DeviceTensor& corr, bool packed,
+                        uint64_t max_binding) {
   check(f1.n == 1 && f2.n == 1 && f1.c == f2.c && f1.h == f2.h && f1.w == f2.w,
         "correlation: feature maps must both be 1xCxHxW");
   const size_t pixels = f1.plane();
   check(corr.elements() == pixels * pixels, "correlation: volume has the wrong size");
-  struct {
-    uint32_t channels, pixels;
-  } push{u32(f1.c), u32(pixels)};
-  constexpr uint32_t kTileP = 4, kTileQ = 8;
-  const auto& p = pipeline(ctx, "correlation", shaders::spirv_correlation(), 3, sizeof push,
-                           kWorkgroup, {kTileP, kTileQ});
-  seq.dispatch(p, {rt::in(f1.buffer), rt::in(f2.buffer), rt::out(corr.buffer)},
-               rt::Sequence::bytes_of(push),
-               {groups_for(groups_for(pixels, kTileQ), kWorkgroup), groups_for(pixels, kTileP), 1});
+  if (!packed) {
+    struct {
+      uint32_t channels, pixels;
+    } push{u32(f1.c), u32(pixels)};
+    constexpr uint32_t kTileP = 4, kTileQ = 8;
+    const auto& p = pipeline(ctx, "correlation", shaders::spirv_correlation(), 3, sizeof push,
+                             kWorkgroup, {kTileP, kTileQ});
+    seq.dispatch(
+        p, {rt::in(f1.buffer), rt::in(f2.buffer), rt::out(corr.buffer)},
+        rt::Sequence::bytes_of(push),
+        {groups_for(groups_for(pixels, kTileQ), kWorkgroup), groups_for(pixels, kTileP), 1});
+    return;
+  }
+  check(f1.c % 4 == 0, "correlation: packed features need whole channel blocks");
+  // Lanes over q, 8 rows p per workgroup (uniform f1 loads), 4 columns q per lane.
+  constexpr uint32_t kTileP = 8, kTileQ = 4;
+  const auto& p = ctx.pipelines().get({"correlation_packed",
+                                       shaders::spirv_correlation_packed(),
+                                       3,
+                                       4 * sizeof(uint32_t),
+                                       {kWorkgroup, 1, 1},
+                                       {kTileP, kTileQ},
+                                       0b011u});
+  const uint64_t row_bytes = pixels * sizeof(float);
+  const uint64_t rows =
+      planes_per_binding(ctx.info(), row_bytes, row_bytes, binding_limit(ctx, max_binding));
+  for (uint64_t begin = 0; begin < pixels; begin += rows) {
+    const uint64_t count = std::min<uint64_t>(rows, pixels - begin);
+    struct {
+      uint32_t channels, pixels, p_begin, p_count;
+    } push{u32(f1.c), u32(pixels), u32(begin), u32(count)};
+    seq.dispatch(
+        p,
+        {rt::texels4(f1.buffer), rt::texels4(f2.buffer),
+         rt::out_range(corr.buffer, begin * row_bytes, count * row_bytes)},
+        rt::Sequence::bytes_of(push),
+        {groups_for(groups_for(pixels, kTileQ), kWorkgroup), groups_for(count, kTileP), 1});
+  }
 }
 
-void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, DeviceTensor& out) {
+void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, DeviceTensor& out,
+                 uint64_t max_binding) {
   check(out.n * out.c == in.n * in.c && out.h == in.h / 2 && out.w == in.w / 2,
         "avg_pool2x2: output shape must be floor(input / 2)");
-  struct {
-    uint32_t planes, in_h, in_w, out_h, out_w;
-  } push{u32(size_t(in.n) * in.c), u32(in.h), u32(in.w), u32(out.h), u32(out.w)};
+  // The input through a texel buffer where it fits one, else as one storage buffer; the
+  // output in ranges of planes where it exceeds a binding.
+  const bool texel = in.elements() <= ctx.info().max_texel_buffer_elements;
   const auto& p =
-      pipeline(ctx, "avg_pool", shaders::spirv_avg_pool(), 2, sizeof push, kWorkgroup, {});
-  seq.dispatch(p, {rt::in(in.buffer), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
-               flat_groups(out.elements(), kWorkgroup));
+      ctx.pipelines().get({texel ? "avg_pool_texel" : "avg_pool",
+                           texel ? shaders::spirv_avg_pool_texel() : shaders::spirv_avg_pool(),
+                           2,
+                           6 * sizeof(uint32_t),
+                           {kWorkgroup, 1, 1},
+                           {},
+                           texel ? 1u : 0u});
+  const uint64_t planes = uint64_t(in.n) * in.c;
+  const uint64_t in_bytes = in.plane() * sizeof(float), out_bytes = out.plane() * sizeof(float);
+  const uint64_t limit = binding_limit(ctx, max_binding);
+  check(texel || planes * in_bytes <= limit, "avg_pool2x2: the input exceeds every binding");
+  const uint64_t per_range = planes * out_bytes <= limit
+                                 ? planes
+                                 : planes_per_binding(ctx.info(), out_bytes, out_bytes, limit);
+  for (uint64_t begin = 0; begin < planes; begin += per_range) {
+    const uint64_t count = std::min(per_range, planes - begin);
+    const bool whole = count == planes;
+    struct {
+      uint32_t planes, in_h, in_w, out_h, out_w, first_plane;
+    } push{u32(count), u32(in.h), u32(in.w), u32(out.h), u32(out.w), u32(begin)};
+    const rt::BufferArg src = texel ? rt::texels(in.buffer) : rt::in(in.buffer);
+    const rt::BufferArg dst = whole
+                                  ? rt::out(out.buffer)
+                                  : rt::out_range(out.buffer, begin * out_bytes, count * out_bytes);
+    seq.dispatch(p, {src, dst}, rt::Sequence::bytes_of(push),
+                 flat_groups(count * out.plane(), kWorkgroup));
+  }
 }
 
 namespace {
@@ -542,16 +619,16 @@ struct LookupPush {
   uint32_t out_c_offset, out_c_total;
 };
 
-void lookup(rt::Context& ctx, rt::Sequence& seq, bool on_the_fly, bool packed,
+void lookup(rt::Context& ctx, rt::Sequence& seq, bool on_the_fly, bool texel,
             std::array<rt::BufferArg, 7> args, const LookupPush& push, int radius, size_t pixels) {
   const auto& p = ctx.pipelines().get(
-      {packed ? "corr_lookup_packed" : "corr_lookup",
-       packed ? shaders::spirv_corr_lookup_packed() : shaders::spirv_corr_lookup(),
+      {texel ? "corr_lookup_texel" : "corr_lookup",
+       texel ? shaders::spirv_corr_lookup_texel() : shaders::spirv_corr_lookup(),
        7,
        sizeof push,
        {kWorkgroup, 1, 1},
        {u32(radius), on_the_fly ? 1u : 0u},
-       packed ? 0b11111u : 0u});
+       texel ? 0b11111u : 0u});
   seq.dispatch(p, args, rt::Sequence::bytes_of(push), {groups_for(pixels, kWorkgroup), 4, 1});
 }
 
@@ -567,7 +644,8 @@ void check_lookup_output(const DeviceTensor& coords, int radius, const ChannelSl
 
 void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
                         const std::array<const DeviceTensor*, 4>& pyramid,
-                        const DeviceTensor& coords, int radius, const ChannelSlice& out) {
+                        const DeviceTensor& coords, int radius, const ChannelSlice& out,
+                        bool texel) {
   check_lookup_output(coords, radius, out);
   LookupPush push{};
   push.h = u32(coords.h);
@@ -580,9 +658,11 @@ void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
   }
   push.out_c_offset = u32(out.offset);
   push.out_c_total = u32(out.tensor->c);
-  lookup(ctx, seq, false, false,
-         {rt::in(pyramid[0]->buffer), rt::in(pyramid[1]->buffer), rt::in(pyramid[2]->buffer),
-          rt::in(pyramid[3]->buffer), rt::in(pyramid[3]->buffer), rt::in(coords.buffer),
+  auto level = [&](int l) {
+    return texel ? rt::texels(pyramid[l]->buffer) : rt::in(pyramid[l]->buffer);
+  };
+  lookup(ctx, seq, false, texel,
+         {level(0), level(1), level(2), level(3), level(3), rt::in(coords.buffer),
           rt::out(out.tensor->buffer)},
          push, radius, coords.plane());
 }

@@ -23,7 +23,10 @@ struct DeviceTensor {
   size_t plane() const { return size_t(h) * w; }
 };
 
-DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name);
+// kDeviceRanged: a tensor that kernels bind in ranges or read as texels (may exceed the
+// storage binding limit).
+DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name,
+                         rt::MemoryKind kind = rt::MemoryKind::kDevice);
 
 // A channel range of a tensor, used as one part of a concatenated conv input or output.
 struct ChannelSlice {
@@ -126,16 +129,23 @@ void relu_of(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d out, size_t c
 void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delta,
                    DeviceTensor& coords1, const ChannelSlice& flow_out);
 
-// corr: (H*W) × 1 × H × W planes.
+// corr: (H*W) × 1 × H × W planes. `packed`: f1 and f2 are channel blocks
+// (pack_channel_blocks), and the volume may exceed the device's storage binding: it is written
+// in ranges of planes of at most `max_binding` bytes (0: the device's maxStorageBufferRange).
 void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
-                        const DeviceTensor& f2, DeviceTensor& corr);
-// 2×2 floor average pool over the last two axes of every plane (n*c planes).
-void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, DeviceTensor& out);
+                        const DeviceTensor& f2, DeviceTensor& corr, bool packed = false,
+                        uint64_t max_binding = 0);
+// 2×2 floor average pool over the last two axes of every plane (n*c planes), the output in
+// ranges of planes of at most `max_binding` bytes (0: the device's limit).
+void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, DeviceTensor& out,
+                 uint64_t max_binding = 0);
 
-// Lookup from a 4-level volume pyramid (each level: (H*W) planes of Hl×Wl).
+// Lookup from a 4-level volume pyramid (each level: (H*W) planes of Hl×Wl). `texel`: the
+// levels are read as texel buffers (each within maxTexelBufferElements, any binding size).
 void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
                         const std::array<const DeviceTensor*, 4>& pyramid,
-                        const DeviceTensor& coords, int radius, const ChannelSlice& out);
+                        const DeviceTensor& coords, int radius, const ChannelSlice& out,
+                        bool texel = false);
 // Lookup from fmap1 and fmap2 pooled 0..3 times (each 1×C×Hl×Wl), no volume. `packed`: the
 // five maps are channel blocks (pack_channel_blocks, C a multiple of 4), read as vec4 texels.
 void corr_lookup_on_the_fly(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& fmap1,

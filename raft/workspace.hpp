@@ -61,7 +61,8 @@ struct Workspace {
   Backward& backward_links(rt::Context& ctx);
   // The tensor called `name`, made (or remade, if its shape changed) on first use, so a
   // re-recording with other options reuses every buffer it can.
-  DeviceTensor& tensor(rt::Context& ctx, const std::string& name, int n, int c, int h, int w);
+  DeviceTensor& tensor(rt::Context& ctx, const std::string& name, int n, int c, int h, int w,
+                       rt::MemoryKind kind = rt::MemoryKind::kDevice);
 };
 
 // What every module's recorder works with: the device, the sequence being recorded and the
@@ -70,8 +71,9 @@ struct Recorder {
   rt::Context& ctx;
   rt::Sequence& seq;
   Workspace& ws;
-  DeviceTensor& tensor(const std::string& name, int n, int c, int h, int w) {
-    return ws.tensor(ctx, name, n, c, h, w);
+  DeviceTensor& tensor(const std::string& name, int n, int c, int h, int w,
+                       rt::MemoryKind kind = rt::MemoryKind::kDevice) {
+    return ws.tensor(ctx, name, n, c, h, w, kind);
   }
 };
 

@@ -106,6 +106,7 @@ DeviceInfo query_info(VkPhysicalDevice pd, uint32_t index) {
   info.api_version = p.apiVersion;
   info.driver_version = p.driverVersion;
   info.max_storage_buffer_range = p.limits.maxStorageBufferRange;
+  info.min_storage_buffer_offset_alignment = p.limits.minStorageBufferOffsetAlignment;
   info.max_texel_buffer_elements = p.limits.maxTexelBufferElements;
   info.max_memory_allocation_size = maint3.maxMemoryAllocationSize;
   info.max_compute_shared_memory = p.limits.maxComputeSharedMemorySize;

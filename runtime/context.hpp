@@ -30,6 +30,7 @@ struct DeviceInfo {
   uint32_t api_version = 0;
   uint32_t driver_version = 0;
   uint64_t max_storage_buffer_range = 0;
+  uint64_t min_storage_buffer_offset_alignment = 0;
   uint64_t max_texel_buffer_elements = 0;
   uint64_t max_memory_allocation_size = 0;
   uint64_t device_local_heap_bytes = 0;

@@ -108,7 +108,7 @@ uint32_t Allocator::choose_memory_type(uint32_t type_bits, MemoryKind kind,
   const VkMemoryPropertyFlags host =
       VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT;
   int type = -1;
-  if (kind == MemoryKind::kDevice) {
+  if (kind != MemoryKind::kStaging) {
     if (!context_.options().force_staging) type = find(VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT | host);
     if (type < 0) type = find(VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
     if (type < 0) type = find(0);
@@ -119,7 +119,7 @@ uint32_t Allocator::choose_memory_type(uint32_t type_bits, MemoryKind kind,
   if (type < 0) fail(ErrorCode::kUnsupported, "no suitable Vulkan memory type");
   const auto flags = mem.memoryTypes[type].propertyFlags;
   host_visible =
-      (flags & host) == host && !(kind == MemoryKind::kDevice && context_.options().force_staging);
+      (flags & host) == host && !(kind != MemoryKind::kStaging && context_.options().force_staging);
   return static_cast<uint32_t>(type);
 }
 

@@ -18,7 +18,10 @@ class Context;
 class Allocator;
 
 enum class MemoryKind {
-  kDevice,   // storage buffer for kernels; host-mapped only on unified-memory devices
+  kDevice,  // storage buffer for kernels; host-mapped only on unified-memory devices
+  // The same, for a buffer that kernels bind in ranges or read as texel buffers: it may be
+  // larger than the device's maxStorageBufferRange.
+  kDeviceRanged,
   kStaging,  // host-visible transfer buffer
 };
 

@@ -216,11 +216,14 @@ void Sequence::dispatch(const Pipeline& pipeline, std::span<const BufferArg> arg
     writes[i].dstBinding = static_cast<uint32_t>(i);
     writes[i].descriptorCount = 1;
     if (texel) {
+      if (args[i].offset != 0 || args[i].range != VK_WHOLE_SIZE)
+        fail(ErrorCode::kInternal,
+             desc.shader + ": binding " + std::to_string(i) + " is a texel buffer, bound whole");
       views[i] = args[i].buffer->texel_view(args[i].texel_format);
       writes[i].descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
       writes[i].pTexelBufferView = &views[i];
     } else {
-      infos[i] = {args[i].buffer->handle(), 0, VK_WHOLE_SIZE};
+      infos[i] = {args[i].buffer->handle(), args[i].offset, args[i].range};
       writes[i].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
       writes[i].pBufferInfo = &infos[i];
     }

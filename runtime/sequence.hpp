@@ -27,6 +27,10 @@ struct BufferArg {
   const Buffer* buffer;
   Access access;
   VkFormat texel_format = VK_FORMAT_UNDEFINED;  // set: bound as a uniform texel buffer
+  // Storage buffers only: the bound byte range (a buffer larger than the device's
+  // maxStorageBufferRange is bound a range at a time; the offset a multiple of
+  // minStorageBufferOffsetAlignment).
+  uint64_t offset = 0, range = VK_WHOLE_SIZE;
 };
 
 inline BufferArg in(const Buffer& b) {
@@ -37,6 +41,9 @@ inline BufferArg out(const Buffer& b) {
 }
 inline BufferArg inout(const Buffer& b) {
   return {&b, Access::kReadWrite};
+}
+inline BufferArg out_range(const Buffer& b, uint64_t offset, uint64_t bytes) {
+  return {&b, Access::kWrite, VK_FORMAT_UNDEFINED, offset, bytes};
 }
 // Read through the texture path: one float, or one vec4, per texel.
 inline BufferArg texels(const Buffer& b) {

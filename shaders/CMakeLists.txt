@@ -17,11 +17,14 @@ foreach(stage input output)
   endforeach()
 endforeach()
 # *_texel: the same kernel reading its large inputs through uniform texel buffers (faster
-# loads on lavapipe); corr_lookup_packed: on-the-fly lookup from vec4-packed features;
+# loads on lavapipe; corr_lookup_texel reads the volume levels, or the features as vec4
+# channel blocks); correlation_packed: the volume from vec4 channel blocks, by row ranges;
 # conv2d_oc_lanes: lanes over output channels (uniform input loads).
 # Chosen per device and shape in raft/ops.cpp.
 vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
                      VARIANTS "conv2d_texel|conv2d.comp|-DTEXEL_INPUT=1"
                               "conv2d_oc_lanes|conv2d.comp|-DTEXEL_INPUT=1 -DOC_LANES=1"
-                              "corr_lookup_packed|corr_lookup.comp|-DPACKED_FEATURES=1"
+                              "corr_lookup_texel|corr_lookup.comp|-DTEXEL_INPUT=1"
+                              "correlation_packed|correlation.comp|-DPACKED_FEATURES=1"
+                              "avg_pool_texel|avg_pool.comp|-DTEXEL_INPUT=1"
                               ${winograd_variants})

@@ -16,9 +16,10 @@ const int GRID = 2 * RADIUS + 2;
 
 // Volume mode: bindings 0..3 are the four levels (binding 4 is unused).
 // On-the-fly: binding 0 is fmap1 (C×H×W), bindings 1..4 are fmap2 pooled 0..3 times.
-// PACKED_FEATURES (on-the-fly only): the five maps in blocks of 4 channels, [C/4][H][W][4],
-// read as vec4 texels: a quarter of the loads, through the faster texture path.
-#ifdef PACKED_FEATURES
+// TEXEL_INPUT: every level through uniform texel buffers (the faster texture path), which
+// also reach past the storage binding limit; on the fly, the five maps are then blocks of 4
+// channels, [C/4][H][W][4], read as vec4 texels: a quarter of the loads.
+#ifdef TEXEL_INPUT
 layout(binding = 0) uniform samplerBuffer level0;
 layout(binding = 1) uniform samplerBuffer level1;
 layout(binding = 2) uniform samplerBuffer level2;
@@ -55,7 +56,7 @@ float g[GRID * GRID];
       g[gy * GRID + gx] = inside ? LOAD(BUF, (p * pc.lh[L] + uint(qy)) * pc.lw[L] + uint(qx)) : 0.0; \
     }
 
-#ifdef PACKED_FEATURES
+#ifdef TEXEL_INPUT
 #define DOT_TAP(BUF, L)                                                                     \
   {                                                                                         \
     uint hw = pc.lh[L] * pc.lw[L];                                                          \

@@ -176,16 +176,15 @@ TEST(ErrorHints, VolumeTooLargeSuggestsOnTheFly) {
   VKFLOW_REQUIRE_GOLDEN();
   const auto engine = make_engine("raft_small");
   ASSERT_TRUE(engine);
-  // 640x640 -> an 80x80 grid: a 156 MiB level-0 volume, over lavapipe's 128 MiB binding.
-  // A device property, read before the run: not a missing input, so no CI failure.
-  if (engine->device().max_storage_buffer_bytes >= (160ull << 20))
-    GTEST_SKIP() << "this device binds the whole volume";
+  // 2048x2048 -> a 256x256 grid: a 16 GiB level-0 volume of 2^32 values, past every device's
+  // storage binding (maxStorageBufferRange is 32-bit) and texel buffer limit.
   auto session = engine->create_session();
   ASSERT_TRUE(session.ok()) << session.error().message;
-  const std::vector<uint8_t> image(640 * 640 * 3);
+  const std::vector<uint8_t> image(2048 * 2048 * 3);
   EstimateOptions options;
   options.correlation = CorrelationMode::kVolume;
-  const auto r = (*session)->estimate({image.data(), 640, 640}, {image.data(), 640, 640}, options);
+  const auto r =
+      (*session)->estimate({image.data(), 2048, 2048}, {image.data(), 2048, 2048}, options);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, ErrorCode::kTooLarge) << r.error().message;
   EXPECT_EQ(r.error().hint, ErrorHint::kUseOnTheFlyCorrelation) << r.error().message;

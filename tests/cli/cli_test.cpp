@@ -191,14 +191,17 @@ TEST_F(CliTest, VkflowWeightsChoosesTheModelAndWeightsOptionOverridesIt) {
 }
 
 TEST_F(CliTest, VolumeTooLargeForTheDeviceSuggestsOnTheFly) {
-  // 1024×1024 -> a 128×128 grid: a 1 GiB level-0 volume. The device's limit decides whether
-  // the refusal can be tested here (lavapipe binds at most 128 MiB per buffer), never the run.
-  constexpr uint64_t kVolumeBytes = uint64_t{128 * 128} * (128 * 128) * sizeof(float);
+  // 1024×1024 -> a 128×128 grid: a 1 GiB level-0 volume, 268 M values. The device's limits
+  // decide whether the refusal can be tested here (lavapipe binds at most 128 MiB per storage
+  // buffer and 134 M values per texel buffer), never the run.
+  constexpr uint64_t kVolumeValues = uint64_t{128 * 128} * (128 * 128);
   {
     const auto ctx = rt::Context::create();
     ASSERT_TRUE(ctx.ok()) << ctx.error().message;
-    if ((*ctx)->info().max_storage_buffer_range >= kVolumeBytes)
-      GTEST_SKIP() << "this device binds a 1 GiB buffer (a device property, not a failure)";
+    const auto& info = (*ctx)->info();
+    if (info.max_storage_buffer_range >= kVolumeValues * sizeof(float) ||
+        info.max_texel_buffer_elements >= kVolumeValues)
+      GTEST_SKIP() << "this device holds a 1 GiB volume (a device property, not a failure)";
   }
   const std::string a = noise_png("big.png", 1024, 1024).string();
   const CliRun r = run({"flow", a, a, "-o", path("x.flo").string(), "--weights",

@@ -307,6 +307,48 @@ TEST_F(OpsTest, CorrelationVolumeAndPyramidMatchReference) {
     expect_close(download(levels[l]), want[l].data, {1e-5, 1e-5}, "level " + std::to_string(l));
 }
 
+// The volume from channel blocks, written and pooled in ranges of planes as for a volume
+// past the storage binding (here a binding of 16 KiB, forced: 14 ranges of 16 of the 221
+// volume rows, 3 of level 1's), then read through texel buffers by the lookup: the same
+// values as the reference.
+TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
+  const int c = 32, h = 13, w = 17, radius = 3, side = 2 * radius + 1;
+  ref::Tensor f1 = random_tensor(1, c, h, w, 53), f2 = random_tensor(1, c, h, w, 54);
+  std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2)};
+  for (int l = 1; l < 4; ++l) want.push_back(ref::avg_pool2x2(want.back()));
+  ref::Tensor coords(1, 2, h, w);
+  std::mt19937 rng(55);
+  std::uniform_real_distribution<float> flow(-5.f, 5.f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      coords.at(0, 0, y, x) = float(x) + flow(rng);
+      coords.at(0, 1, y, x) = float(y) + flow(rng);
+    }
+  ref::Tensor want_lookup = ref::corr_lookup(want, coords, radius);
+
+  DeviceTensor d1 = upload(f1, "f1"), d2 = upload(f2, "f2"), dcoords = upload(coords, "coords");
+  DeviceTensor b1 = make_tensor(ctx(), 1, c, h, w, "b1"), b2 = make_tensor(ctx(), 1, c, h, w, "b2");
+  std::vector<DeviceTensor> levels;
+  levels.push_back(make_tensor(ctx(), h * w, 1, h, w, "corr0"));
+  for (int l = 1; l < 4; ++l)
+    levels.push_back(
+        make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2, "corr"));
+  DeviceTensor out = make_tensor(ctx(), 1, 4 * side * side, h, w, "lookup");
+  constexpr uint64_t kBinding = 16 << 10;
+  run([&](rt::Sequence& seq) {
+    pack_channel_blocks(ctx(), seq, d1, b1);
+    pack_channel_blocks(ctx(), seq, d2, b2);
+    correlation_volume(ctx(), seq, b1, b2, levels[0], true, kBinding);
+    for (int l = 1; l < 4; ++l) avg_pool2x2(ctx(), seq, levels[l - 1], levels[l], kBinding);
+    corr_lookup_volume(ctx(), seq, {&levels[0], &levels[1], &levels[2], &levels[3]}, dcoords,
+                       radius, all_of(out), true);
+  });
+  // 32-term dot products of U(-1,1) values (~1e-6), as the storage-buffer volume.
+  for (int l = 0; l < 4; ++l)
+    expect_close(download(levels[l]), want[l].data, {1e-5, 1e-5}, "level " + std::to_string(l));
+  expect_close(download(out), want_lookup.data, {1e-5, 1e-5}, "texel volume lookup");
+}
+
 class LookupTest : public OpsTest, public ::testing::WithParamInterface<int> {};
 
 TEST_P(LookupTest, VolumeAndOnTheFlyMatchReference) {
