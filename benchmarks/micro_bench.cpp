@@ -54,7 +54,22 @@ double fma_peak_gflops(rt::Context& ctx, int repeats) {
 struct ConvShape {
   const char* name;
   int in_c, out_c, h, w, k;
+  double flops() const { return 2.0 * out_c * in_c * k * k * h * w; }
 };
+
+// Median GPU ms of one `same`-padded stride-1 conv of shape `s` under tiling `t`.
+double conv_ms(rt::Context& ctx, int repeats, const ConvShape& s, const raft::ConvTiling& t) {
+  auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
+  auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * s.k * s.k, 0.01f);
+  raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, s.h, s.w, "in");
+  rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
+  raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
+  raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, 1, s.k / 2,
+                                          s.k / 2, raft::Activation::kRelu, "bench", &t);
+  return time_ms(ctx, repeats, [&](rt::Sequence& seq) {
+    raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
+  });
+}
 
 }  // namespace
 
@@ -82,24 +97,13 @@ int main(int argc, char** argv) {
                                         {16, 1, 16, true, true},   {16, 1, 32, true, true},
                                         {16, 1, 64, true, true},   {8, 1, 64, true, true}};
     for (const auto& s : shapes) {
-      auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
-      auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * s.k * s.k, 0.01f);
-      raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, s.h, s.w, "in");
-      rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
-      raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
-      const double flops = 2.0 * s.out_c * s.in_c * s.k * s.k * s.h * s.w;
       const auto def = raft::default_conv_tiling(ctx.info(), s.k, s.k, 1, s.in_c, s.out_c);
       for (const auto& t : tilings) {
-        raft::DeviceConv conv =
-            raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, 1, s.k / 2, s.k / 2,
-                            raft::Activation::kRelu, "bench", &t);
-        const double ms = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
-          raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
-        });
-        const double gflops = flops / (ms * 1e6);
-        const bool is_default = t.pixels == def.pixels && t.oc_vecs == def.oc_vecs &&
-                                t.workgroup == def.workgroup && t.texel_loads == def.texel_loads &&
-                                t.oc_lanes == def.oc_lanes;
+        const double ms = conv_ms(ctx, repeats, s, t);
+        const double gflops = s.flops() / (ms * 1e6);
+        const bool is_default = t.algorithm == def.algorithm && t.pixels == def.pixels &&
+                                t.oc_vecs == def.oc_vecs && t.workgroup == def.workgroup &&
+                                t.texel_loads == def.texel_loads && t.oc_lanes == def.oc_lanes;
         std::printf(
             "%s  %s loads, lanes over %s, tile %2ux%u, wg %3u: %8.2f ms  %6.1f GFLOP/s  "
             "%5.1f%% of peak%s\n",
@@ -130,22 +134,13 @@ int main(int argc, char** argv) {
                                   {"large head 256->2  @55x128 ", 256, 2, 55, 128, 3}};
     std::printf("\n3x3 stride-1 convs at RAFT shapes (440x1024): direct | Winograd F(4,3)\n");
     for (const auto& s : raft_3x3) {
-      auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
-      auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * 9, 0.01f);
-      raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, s.h, s.w, "in");
-      rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
-      raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
-      const double flops = 2.0 * s.out_c * s.in_c * 9 * s.h * s.w;
       const auto def = raft::default_conv_tiling(ctx.info(), 3, 3, 1, s.in_c, s.out_c);
+      const double flops = s.flops();
       double ms[2];
       for (int a = 0; a < 2; ++a) {
         raft::ConvTiling t = def;
         t.algorithm = a ? raft::ConvAlgorithm::kWinograd : raft::ConvAlgorithm::kDirect;
-        raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, 3, 3, 1, 1, 1,
-                                                raft::Activation::kRelu, "bench", &t);
-        ms[a] = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
-          raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
-        });
+        ms[a] = conv_ms(ctx, repeats, s, t);
       }
       std::printf("%-30s %8.2f ms %5.1f%% of peak | %8.2f ms %6.1f%% of peak  x%.2f%s\n", s.name,
                   ms[0], 100.0 * flops / (ms[0] * 1e6) / peak, ms[1],
@@ -163,25 +158,15 @@ int main(int argc, char** argv) {
                                        {4, 2, 16}, {8, 3, 16}, {12, 2, 16}, {8, 4, 16}, {6, 2, 16}};
     std::printf("\nWinograd products, tiles x output vec4s per invocation, workgroup\n");
     for (const auto& s : {raft_3x3[5], raft_3x3[12]}) {
-      auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
-      auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * 9, 0.01f);
-      raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, s.h, s.w, "in");
-      rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
-      raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
-      const double flops = 2.0 * s.out_c * s.in_c * 9 * s.h * s.w;
       for (const auto& g : gemm_tilings) {
         raft::ConvTiling t = raft::default_conv_tiling(ctx.info(), 3, 3, 1, s.in_c, s.out_c);
         t.algorithm = raft::ConvAlgorithm::kWinograd;
         t.gemm_tiles = g.tiles;
         t.gemm_oc_vecs = g.oc_vecs;
         t.gemm_workgroup = g.workgroup;
-        raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, 3, 3, 1, 1, 1,
-                                                raft::Activation::kRelu, "bench", &t);
-        const double ms = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
-          raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
-        });
+        const double ms = conv_ms(ctx, repeats, s, t);
         std::printf("%-30s %2ux%u wg %2u: %8.2f ms %6.1f%% of peak\n", s.name, g.tiles, g.oc_vecs,
-                    g.workgroup, ms, 100.0 * flops / (ms * 1e6) / peak);
+                    g.workgroup, ms, 100.0 * s.flops() / (ms * 1e6) / peak);
       }
     }
   });

@@ -4,13 +4,16 @@
 #
 #   benchmarks/run_raft_bench.sh [--large W.safetensors] [--small W.safetensors]
 #       [--build DIR] [--out DIR] [--height 440] [--width 1024] [--iters 12] [--repeats 2]
-#       [--corr auto|volume|onthefly] [--threads T] [--wait-idle] [--max-load L]
+#       [--corr auto|volume|onthefly] [--threads T] [--wait-idle] [--max-load L] [--busy-ok]
 #
 # Without --large/--small, seeded random weights are generated (timing does not depend on
 # the values). --threads sets torchvision's threads (default: torch's default, all cores).
 # --wait-idle waits, before timing, until no vkflow test binary runs (up to 30 min) and then
 # until the 1-minute load average is below --max-load (default 1; up to 10 min, then it goes
 # on with a warning). The load averages before and after are printed with the results.
+# Before timing, the CPU time other processes use is sampled for 3 s: above a quarter of one
+# core the run refuses (exit 3), since the numbers would be the neighbours' as much as ours,
+# unless --busy-ok is given.
 set -euo pipefail
 
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -18,7 +21,7 @@ python=/usr/bin/python3
 build="$repo/build"
 out=""
 large="" small=""
-height=440 width=1024 iters=12 repeats=2 corr=auto threads=0 wait_idle=0 max_load=1
+height=440 width=1024 iters=12 repeats=2 corr=auto threads=0 wait_idle=0 max_load=1 busy_ok=0
 
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -33,8 +36,9 @@ while [[ $# -gt 0 ]]; do
     --corr) corr=$2; shift 2 ;;
     --threads) threads=$2; shift 2 ;;
     --wait-idle) wait_idle=1; shift ;;
+    --busy-ok) busy_ok=1; shift ;;
     --max-load) max_load=$2; shift 2 ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
     *) echo "run_raft_bench.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -68,6 +72,25 @@ if [[ $wait_idle -eq 1 ]]; then
   done
   awk -v l="$(cut -d' ' -f1 /proc/loadavg)" -v m="$max_load" 'BEGIN { exit !(l < m) }' ||
     echo "run_raft_bench.sh: warning: load still at or above $max_load; timing anyway" >&2
+fi
+# Busy share of the machine's CPUs over 3 s (from /proc/stat: everything but idle and iowait).
+busy_cores() {
+  local a b
+  a=$(head -1 /proc/stat)
+  sleep 3
+  b=$(head -1 /proc/stat)
+  awk -v a="$a" -v b="$b" -v n="$(nproc)" 'BEGIN {
+    split(a, x); split(b, y); total = 0; idle = 0
+    for (i = 2; i <= 11; ++i) total += y[i] - x[i]
+    idle = (y[5] - x[5]) + (y[6] - x[6])
+    printf "%.2f", (total > 0 ? n * (total - idle) / total : 0) }'
+}
+busy=$(busy_cores)
+echo "== other work on the CPUs before timing: $busy cores busy (sampled for 3 s)"
+if awk -v b="$busy" 'BEGIN { exit !(b > 0.25) }' && [[ $busy_ok -eq 0 ]]; then
+  echo "run_raft_bench.sh: the machine is busy ($busy cores in use by other processes);" \
+    "stop them, use --wait-idle, or time anyway with --busy-ok" >&2
+  exit 3
 fi
 echo "== load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 

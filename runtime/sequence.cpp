@@ -77,9 +77,10 @@ void Sequence::create_queries(uint32_t count) {
 }
 
 void Sequence::profile_dispatches(bool on) {
-  if (recording_) fail(ErrorCode::kInternal, "Sequence::profile_dispatches while recording");
   if (on == profile_dispatches_) return;
   context_.settle(commands_.fence());  // the query pool may be in use
+  // A recording in progress (one abandoned by an error) used the old pool: begin() starts anew.
+  recording_ = false;
   profile_dispatches_ = on;
   create_queries(on ? kMaxProfiledQueries : kMaxQueries);
 }

@@ -107,7 +107,8 @@ class Sequence {
   // already recorded use it.
   const Buffer& scratch(uint32_t slot, uint64_t bytes);
   // Diagnostics: with `on`, every dispatch recorded from the next begin() on is a timestamp
-  // scope of its own, labelled "dispatch <shader>" (nested in the open labels).
+  // scope of its own, labelled "dispatch <shader>" (nested in the open labels). A change
+  // discards a recording in progress.
   void profile_dispatches(bool on);
   // Timestamp scopes: everything recorded between begin_label and end_label.
   void begin_label(std::string label);

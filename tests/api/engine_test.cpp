@@ -188,18 +188,16 @@ TEST_F(ApiErrors, WrongOutputSize) {
 }
 
 TEST_F(ApiErrors, TooLargeForTheVolume) {
-  // 640x640 -> an 80x80 grid: a 6400^2 float volume (156 MiB) over lavapipe's 128 MiB binding.
-  // The limit is checked before anything is allocated, so this is quick.
-  // A device property, read before the run: not a missing input, so no CI failure.
-  if (engine_->device().max_storage_buffer_bytes >= (160ull << 20))
-    GTEST_SKIP() << "this device binds the whole volume";
-  std::vector<uint8_t> a(640 * 640 * 3);
+  // 2048x2048 -> a 256x256 grid: a 65536^2 float volume (16 GiB, 2^32 values), past every
+  // device's storage binding and texel buffer limit (both 32-bit). The limits are checked
+  // before anything is allocated, so this is quick.
+  std::vector<uint8_t> a(2048 * 2048 * 3);
   EstimateOptions options;
   options.correlation = CorrelationMode::kVolume;
-  auto r = session_->estimate({a.data(), 640, 640}, {a.data(), 640, 640}, options);
+  auto r = session_->estimate({a.data(), 2048, 2048}, {a.data(), 2048, 2048}, options);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, ErrorCode::kTooLarge) << r.error().message;
-  EXPECT_EQ(engine_->resolve_correlation(640, 640), CorrelationMode::kOnTheFly);
+  EXPECT_EQ(engine_->resolve_correlation(2048, 2048), CorrelationMode::kOnTheFly);
   EXPECT_EQ(engine_->resolve_correlation(160, 128), CorrelationMode::kVolume);
 }
 

@@ -301,15 +301,15 @@ TEST(ApiPublic, CApiEngineOptionsReachTheEngine) {
   EXPECT_EQ(vkflow_engine_architecture(engine), VKFLOW_ARCHITECTURE_SMALL);
   EXPECT_EQ(std::string(vkflow_engine_device_name(engine)), devices->back().name);
 
-  // 640x640 -> an 80x80 grid: a 156 MiB level-0 volume. A device property, read before the
-  // run, decides whether the refusal can be seen here (lavapipe binds 128 MiB).
-  if (devices->back().max_storage_buffer_bytes < (156ull << 20)) {
+  // 2048x2048 -> a 256x256 grid: a 16 GiB level-0 volume of 2^32 values, past every device's
+  // storage binding and texel buffer limit: refused before anything is allocated.
+  {
     vkflow_session session = nullptr;
     ASSERT_EQ(vkflow_session_create(engine, &session), VKFLOW_OK);
-    const std::vector<uint8_t> big(size_t(640) * 640 * 3, 100);
-    const vkflow_image image{big.data(), 640, 640, 0, VKFLOW_PIXEL_RGB8};
-    std::vector<float> flow(size_t(2) * 640 * 640);
-    const vkflow_flow_buffer out{flow.data(), 640, 640, 0};
+    const std::vector<uint8_t> big(size_t(2048) * 2048 * 3, 100);
+    const vkflow_image image{big.data(), 2048, 2048, 0, VKFLOW_PIXEL_RGB8};
+    std::vector<float> flow(size_t(2) * 2048 * 2048);
+    const vkflow_flow_buffer out{flow.data(), 2048, 2048, 0};
     vkflow_estimate_options volume;
     vkflow_estimate_options_init(&volume);
     volume.correlation = VKFLOW_CORRELATION_VOLUME;
