@@ -74,8 +74,11 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
   t.oc_vecs = 1;
   // On lavapipe, 1x1 convs with enough output channels to fill the SIMD lanes (8 blocks of 4)
   // run 15-20 % faster with lanes over channels; 3x3 ones run 5-10 % slower.
+  // Channel lanes read through texel buffers only: not on a device whose texel buffers may not
+  // hold RAFT's tensors (fewer than 2^27 values; lavapipe's hold 2^27).
   const int blocks = (out_c + 3) / 4;
-  if (device.is_cpu && kh == 1 && kw == 1 && blocks >= 8) {
+  if (device.is_cpu && kh == 1 && kw == 1 && blocks >= 8 &&
+      device.max_texel_buffer_elements >= (uint64_t{1} << 27)) {
     t.oc_lanes = true;
     t.workgroup = static_cast<uint32_t>(std::min(64, (blocks + 7) / 8 * 8));
   }
@@ -426,6 +429,19 @@ void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool re
     float eps;
   } push{u32(x.plane()), eps};
   constexpr uint32_t kThreads = 256;  // power of two: the tree reduction relies on it
+  // Reads through a texel view where the tensor fits the device's texel limit.
+  if (x.elements() <= ctx.info().max_texel_buffer_elements) {
+    const auto& p = ctx.pipelines().get({"instance_norm_texel",
+                                         shaders::spirv_instance_norm_texel(),
+                                         2,
+                                         sizeof push,
+                                         {kThreads, 1, 1},
+                                         {relu ? 1u : 0u},
+                                         0b10u});
+    seq.dispatch(p, {rt::inout(x.buffer), rt::texels(x.buffer)}, rt::Sequence::bytes_of(push),
+                 {u32(x.n * x.c), 1, 1});
+    return;
+  }
   const auto& p = pipeline(ctx, "instance_norm", shaders::spirv_instance_norm(), 1, sizeof push,
                            kThreads, {relu ? 1u : 0u});
   seq.dispatch(p, {rt::inout(x.buffer)}, rt::Sequence::bytes_of(push), {u32(x.n * x.c), 1, 1});
@@ -439,8 +455,20 @@ struct PointwisePush {
 
 void pointwise(rt::Context& ctx, rt::Sequence& seq, Pointwise op, std::array<rt::BufferArg, 4> args,
                const PointwisePush& push) {
-  const auto& p = pipeline(ctx, "pointwise", shaders::spirv_pointwise(), 4, sizeof push, kWorkgroup,
-                           {static_cast<uint32_t>(op)});
+  // The two inputs through texel buffers where they fit the device's texel limit.
+  const uint64_t max_texels = ctx.info().max_texel_buffer_elements;
+  const bool texel = args[0].buffer->size() / sizeof(float) <= max_texels &&
+                     args[1].buffer->size() / sizeof(float) <= max_texels;
+  if (texel)
+    for (int i = 0; i < 2; ++i) args[i] = rt::texels(*args[i].buffer);
+  const auto& p =
+      ctx.pipelines().get({texel ? "pointwise_texel" : "pointwise",
+                           texel ? shaders::spirv_pointwise_texel() : shaders::spirv_pointwise(),
+                           4,
+                           sizeof push,
+                           {kWorkgroup, 1, 1},
+                           {static_cast<uint32_t>(op)},
+                           texel ? 0b11u : 0u});
   seq.dispatch(p, args, rt::Sequence::bytes_of(push), flat_groups(push.count, kWorkgroup));
 }
 

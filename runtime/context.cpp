@@ -37,6 +37,21 @@ uint64_t resolve_fence_timeout_ms(uint64_t option) {
   return ms == 0 ? kDefaultFenceTimeoutMs : ms;
 }
 
+// VKFLOW_MAX_TEXEL_ELEMENTS caps the texel buffer limit the kernels plan with: the storage-
+// buffer variants then run as on a device with a small limit (Mali's is 65536).
+uint64_t texel_limit(uint64_t device) {
+  const char* env = std::getenv("VKFLOW_MAX_TEXEL_ELEMENTS");
+  if (!env || !*env) return device;
+  const std::string text(env);
+  const bool digits = text.size() <= 12 && std::all_of(text.begin(), text.end(), [](char c) {
+                        return std::isdigit(static_cast<unsigned char>(c));
+                      });
+  if (!digits)
+    fail(ErrorCode::kInvalidArgument,
+         "VKFLOW_MAX_TEXEL_ELEMENTS is '" + text + "', not a number of texels");
+  return std::min<uint64_t>(device, std::stoull(text));
+}
+
 std::string hex_uuid(const uint8_t* bytes) {
   std::string s;
   char buf[3];
@@ -107,7 +122,7 @@ DeviceInfo query_info(VkPhysicalDevice pd, uint32_t index) {
   info.driver_version = p.driverVersion;
   info.max_storage_buffer_range = p.limits.maxStorageBufferRange;
   info.min_storage_buffer_offset_alignment = p.limits.minStorageBufferOffsetAlignment;
-  info.max_texel_buffer_elements = p.limits.maxTexelBufferElements;
+  info.max_texel_buffer_elements = texel_limit(p.limits.maxTexelBufferElements);
   info.max_memory_allocation_size = maint3.maxMemoryAllocationSize;
   info.max_compute_shared_memory = p.limits.maxComputeSharedMemorySize;
   info.max_workgroup_invocations = p.limits.maxComputeWorkGroupInvocations;

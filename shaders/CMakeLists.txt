@@ -27,4 +27,6 @@ vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
                               "corr_lookup_texel|corr_lookup.comp|-DTEXEL_INPUT=1"
                               "correlation_packed|correlation.comp|-DPACKED_FEATURES=1"
                               "avg_pool_texel|avg_pool.comp|-DTEXEL_INPUT=1"
+                              "pointwise_texel|pointwise.comp|-DTEXEL_INPUT=1"
+                              "instance_norm_texel|instance_norm.comp|-DTEXEL_INPUT=1"
                               ${winograd_variants})

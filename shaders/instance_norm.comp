@@ -9,7 +9,16 @@ layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool RELU = false;
 const uint THREADS = gl_WorkGroupSize.x;
 
+// TEXEL_INPUT: the reads through a uniform texel view of the same buffer (binding 1), the
+// writes through binding 0 (faster loads on CPU drivers); each value is read before the
+// invocation that reads it last writes it.
 layout(std430, binding = 0) buffer Data { float data[]; };
+#ifdef TEXEL_INPUT
+layout(binding = 1) uniform samplerBuffer data_texels;
+#define LOAD(INDEX) texelFetch(data_texels, int(INDEX)).x
+#else
+#define LOAD(INDEX) data[INDEX]
+#endif
 layout(push_constant) uniform Push { uint plane_size; float eps; } pc;
 
 shared float partial[THREADS];
@@ -33,18 +42,18 @@ void main() {
   float n = float(pc.plane_size);
 
   float s = 0.0;
-  for (uint i = t; i < pc.plane_size; i += THREADS) s += data[base + i];
+  for (uint i = t; i < pc.plane_size; i += THREADS) s += LOAD(base + i);
   float mean = workgroup_sum(s) / n;
 
   float q = 0.0;
   for (uint i = t; i < pc.plane_size; i += THREADS) {
-    float d = data[base + i] - mean;
+    float d = LOAD(base + i) - mean;
     q += d * d;
   }
   float inv_std = 1.0 / sqrt(workgroup_sum(q) / n + pc.eps);
 
   for (uint i = t; i < pc.plane_size; i += THREADS) {
-    float v = (data[base + i] - mean) * inv_std;
+    float v = (LOAD(base + i) - mean) * inv_std;
     data[base + i] = RELU ? max(v, 0.0) : v;
   }
 }

@@ -15,8 +15,18 @@
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const int OP = OP_ADD_RELU;
 
-layout(std430, binding = 0) readonly buffer A { float a[]; };
-layout(std430, binding = 1) readonly buffer B { float b[]; };
+// TEXEL_INPUT: a and b through uniform texel buffers (faster loads on CPU drivers).
+#ifdef TEXEL_INPUT
+layout(binding = 0) uniform samplerBuffer a_texels;
+layout(binding = 1) uniform samplerBuffer b_texels;
+#define A(INDEX) texelFetch(a_texels, int(INDEX)).x
+#define B(INDEX) texelFetch(b_texels, int(INDEX)).x
+#else
+layout(std430, binding = 0) readonly buffer A_ { float a[]; };
+layout(std430, binding = 1) readonly buffer B_ { float b[]; };
+#define A(INDEX) a[INDEX]
+#define B(INDEX) b[INDEX]
+#endif
 layout(std430, binding = 2) buffer Out { float out_data[]; };
 layout(std430, binding = 3) writeonly buffer Aux { float aux[]; };
 
@@ -28,19 +38,19 @@ layout(push_constant) uniform Push {
 void process(uint i) {
   uint o = pc.out_offset + i;
   if (OP == OP_ADD_RELU) {
-    out_data[o] = max(a[pc.a_offset + i] + b[pc.b_offset + i], 0.0);
+    out_data[o] = max(A(pc.a_offset + i) + B(pc.b_offset + i), 0.0);
   } else if (OP == OP_MUL) {
-    out_data[o] = a[pc.a_offset + i] * b[pc.b_offset + i];
+    out_data[o] = A(pc.a_offset + i) * B(pc.b_offset + i);
   } else if (OP == OP_GRU_UPDATE) {
-    float z = a[pc.a_offset + i];
-    out_data[o] = (1.0 - z) * out_data[o] + z * b[pc.b_offset + i];
+    float z = A(pc.a_offset + i);
+    out_data[o] = (1.0 - z) * out_data[o] + z * B(pc.b_offset + i);
   } else if (OP == OP_TANH) {
-    out_data[o] = safe_tanh(a[pc.a_offset + i]);
+    out_data[o] = safe_tanh(A(pc.a_offset + i));
   } else if (OP == OP_RELU) {
-    out_data[o] = max(a[pc.a_offset + i], 0.0);
+    out_data[o] = max(A(pc.a_offset + i), 0.0);
   } else if (OP == OP_UPDATE_COORDS) {
     // i runs over the two planes (x then y) of a 1×2×H×W tensor.
-    float c = out_data[o] + a[pc.a_offset + i];
+    float c = out_data[o] + A(pc.a_offset + i);
     out_data[o] = c;
     uint p = i % pc.plane_size;
     float grid = (i < pc.plane_size) ? float(p % pc.width) : float(p / pc.width);

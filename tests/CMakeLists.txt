@@ -47,6 +47,11 @@ foreach(area runtime ops raft io)
                          PROPERTIES ENVIRONMENT VKFLOW_VALIDATION=1 FIXTURES_REQUIRED vkflow_data)
   endif()
 endforeach()
+# The operators again as on a device whose texel buffers hold one value: every kernel's
+# storage-buffer variant (the texel ones run above). One variable: the property is split.
+gtest_discover_tests(vkflow_ops_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "storage_buffers/"
+                     PROPERTIES ENVIRONMENT VKFLOW_MAX_TEXEL_ELEMENTS=1
+                     FIXTURES_REQUIRED vkflow_data)
 
 # Python: the converter, the fixture script and the trainer (pytest; `slow` tests excluded).
 add_test(NAME python_tests

@@ -313,6 +313,8 @@ TEST_F(OpsTest, CorrelationVolumeAndPyramidMatchReference) {
 // values as the reference.
 TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
   const int c = 32, h = 13, w = 17, radius = 3, side = 2 * radius + 1;
+  if (ctx().info().max_texel_buffer_elements < uint64_t(h * w) * (h * w))
+    GTEST_SKIP() << "this device's texel buffers do not hold the volume (a device property)";
   ref::Tensor f1 = random_tensor(1, c, h, w, 53), f2 = random_tensor(1, c, h, w, 54);
   std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2)};
   for (int l = 1; l < 4; ++l) want.push_back(ref::avg_pool2x2(want.back()));
@@ -400,7 +402,9 @@ TEST_P(LookupTest, VolumeAndOnTheFlyMatchReference) {
   expect_close(otf, want.data, {1e-5, 1e-5}, "on-the-fly lookup vs reference");
   expect_close(otf, vol, {1e-5, 1e-5}, "on-the-fly vs volume");
 
-  // The same from channel blocks (4 channels per texel), as the correlation block runs it.
+  // The same from channel blocks (4 channels per texel), as the correlation block runs it,
+  // where the device's texel buffers hold them (a device property, not a failure).
+  if (ctx().info().max_texel_buffer_elements < d1.elements()) return;
   auto blocks = [&](const DeviceTensor& t) {
     return make_tensor(ctx(), t.n, (t.c + 3) / 4 * 4, t.h, t.w, "blocks");
   };
@@ -635,6 +639,8 @@ TEST_F(OpsTest, EveryConvVariantMatchesReference) {
                                    {s.stride, s.pad, s.pad, ref::Activation::kRelu});
     DeviceTensor da = upload(a, "a"), db = upload(b, "b");
     for (const auto& t : variants) {
+      // Texel variants where the device's texel buffers hold the tensors (a device property).
+      if (t.texel_loads && ctx().info().max_texel_buffer_elements < weight.size()) continue;
       DeviceConv conv = make_conv(ctx(), weight, bias, s.out_c, in_c, s.k, s.k, s.stride, s.pad,
                                   s.pad, Activation::kRelu, "variant", &t);
       DeviceTensor out = make_tensor(ctx(), want.n, want.c, want.h, want.w, "out");
