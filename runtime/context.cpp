@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <optional>
 #include <sstream>
 
 #include "runtime/memory.hpp"
@@ -21,35 +22,31 @@ bool env_flag(const char* name) {
   return v && *v && std::string(v) != "0";
 }
 
-// The fence timeout: VKFLOW_FENCE_TIMEOUT_MS, else the option, else the default.
-uint64_t resolve_fence_timeout_ms(uint64_t option) {
-  uint64_t ms = option;
-  if (const char* env = std::getenv("VKFLOW_FENCE_TIMEOUT_MS"); env && *env) {
-    const std::string text(env);
-    const bool digits = text.size() <= 12 && std::all_of(text.begin(), text.end(), [](char c) {
-                          return std::isdigit(static_cast<unsigned char>(c));
-                        });
-    if (!digits)
-      fail(ErrorCode::kInvalidArgument,
-           "VKFLOW_FENCE_TIMEOUT_MS is '" + text + "', not a number of milliseconds");
-    ms = std::stoull(text);
-  }
-  return ms == 0 ? kDefaultFenceTimeoutMs : ms;
-}
-
-// VKFLOW_MAX_TEXEL_ELEMENTS caps the texel buffer limit the kernels plan with: the storage-
-// buffer variants then run as on a device with a small limit (Mali's is 65536).
-uint64_t texel_limit(uint64_t device) {
-  const char* env = std::getenv("VKFLOW_MAX_TEXEL_ELEMENTS");
-  if (!env || !*env) return device;
+// The environment variable `name` as a whole number, if it is set; anything else in it is an
+// error naming it and what it should count.
+std::optional<uint64_t> env_count(const char* name, const char* unit) {
+  const char* env = std::getenv(name);
+  if (!env || !*env) return std::nullopt;
   const std::string text(env);
   const bool digits = text.size() <= 12 && std::all_of(text.begin(), text.end(), [](char c) {
                         return std::isdigit(static_cast<unsigned char>(c));
                       });
   if (!digits)
     fail(ErrorCode::kInvalidArgument,
-         "VKFLOW_MAX_TEXEL_ELEMENTS is '" + text + "', not a number of texels");
-  return std::min<uint64_t>(device, std::stoull(text));
+         std::string(name) + " is '" + text + "', not a number of " + unit);
+  return std::stoull(text);
+}
+
+// The fence timeout: VKFLOW_FENCE_TIMEOUT_MS, else the option, else the default.
+uint64_t resolve_fence_timeout_ms(uint64_t option) {
+  const uint64_t ms = env_count("VKFLOW_FENCE_TIMEOUT_MS", "milliseconds").value_or(option);
+  return ms == 0 ? kDefaultFenceTimeoutMs : ms;
+}
+
+// VKFLOW_MAX_TEXEL_ELEMENTS caps the texel buffer limit the kernels plan with: the storage-
+// buffer variants then run as on a device with a small limit (Mali's is 65536).
+uint64_t texel_limit(uint64_t device) {
+  return std::min(device, env_count("VKFLOW_MAX_TEXEL_ELEMENTS", "texels").value_or(device));
 }
 
 std::string hex_uuid(const uint8_t* bytes) {
