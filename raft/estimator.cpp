@@ -88,8 +88,7 @@ void Estimator::record(const RecordKey& key, CorrelationMode mode) {
   rt::Sequence& seq = *ws.sequence;
   Recorder rec{model_->context(), seq, ws};
   recorded_.reset();  // until the recording completes
-  seq.profile_dispatches(key.profile_dispatches);
-  seq.begin();
+  seq.begin(key.profile_dispatches);
   if (!key.device_source)
     for (const HostLink& link : ws.image_bytes) link.record_copy_in(seq);
   ws.init_coords.record_copy_in(seq);

@@ -34,6 +34,26 @@ const rt::Pipeline& pipeline(rt::Context& ctx, const char* name, std::span<const
       {name, spirv, bindings, push_bytes, {workgroup, 1, 1}, std::move(constants)});
 }
 
+// A kernel with a texel-load variant: the `<name>_texel` shader, whose `texel_mask` bindings
+// are uniform texel buffers, or its storage-buffer twin `<name>`.
+const rt::Pipeline& variant(rt::Context& ctx, bool texel, const std::string& name,
+                            std::span<const uint32_t> plain, std::span<const uint32_t> texel_spirv,
+                            uint32_t bindings, uint32_t push_bytes, uint32_t workgroup,
+                            std::vector<uint32_t> constants, uint32_t texel_mask) {
+  return ctx.pipelines().get({texel ? name + "_texel" : name,
+                              texel ? texel_spirv : plain,
+                              bindings,
+                              push_bytes,
+                              {workgroup, 1, 1},
+                              std::move(constants),
+                              texel ? texel_mask : 0u});
+}
+
+// Whether `values` floats fit one of the device's texel buffers.
+bool fits_texels(const rt::Context& ctx, uint64_t values) {
+  return values <= ctx.info().max_texel_buffer_elements;
+}
+
 void check(bool ok, const std::string& message) {
   if (!ok) fail(ErrorCode::kInvalidArgument, message);
 }
@@ -208,6 +228,15 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
 
 namespace {
 
+// Whether a conv reads through texel buffers: where its tiling asks for it and the weights
+// (vec4 texels) and every input fit the device's texel limit.
+bool conv_texel_loads(const rt::Context& ctx, const DeviceConv& conv,
+                      std::initializer_list<ChannelSlice> inputs) {
+  bool texel = conv.tiling.texel_loads && fits_texels(ctx, conv.weights.size() / 16);
+  for (const auto& s : inputs) texel = texel && fits_texels(ctx, s.tensor->elements());
+  return texel;
+}
+
 // Records a checked conv as Winograd (shaders/winograd.comp): per chunk of output tiles, the
 // input transform, the products at every patch position and the output transform.
 void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
@@ -225,13 +254,10 @@ void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   const uint32_t c4 = u32(conv.input_blocks), o4 = u32(conv.weight_blocks);
   const ConvTiling& t = conv.tiling;
 
-  // Texel loads where every buffer read fits the device's texel limit.
   const rt::DeviceInfo& info = ctx.info();
-  const uint64_t max_texels = info.max_texel_buffer_elements;
-  bool texel = t.texel_loads && conv.weights.size() / kVec4 <= max_texels;
-  for (const auto& s : inputs) texel = texel && s.tensor->elements() <= max_texels;
+  const bool texel = conv_texel_loads(ctx, conv, inputs);
   uint64_t limit = std::min<uint64_t>(t.scratch_bytes, info.max_storage_buffer_range);
-  if (texel) limit = std::min(limit, max_texels * kVec4);
+  if (texel) limit = std::min(limit, info.max_texel_buffer_elements * kVec4);
   const uint64_t tile_bytes = kPositions * std::max(c4, o4) * kVec4;
   if (tile_bytes > limit)
     fail(ErrorCode::kTooLarge, "conv2d: Winograd needs " + std::to_string(tile_bytes) +
@@ -242,17 +268,11 @@ void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
 
   auto input_arg = [&](const rt::Buffer& b) { return texel ? rt::texels(b) : rt::in(b); };
   auto vec4_arg = [&](const rt::Buffer& b) { return texel ? rt::texels4(b) : rt::in(b); };
-  const char* suffix = texel ? "_texel" : "";
   auto stage = [&](const char* name, std::span<const uint32_t> plain,
                    std::span<const uint32_t> texel_spirv, uint32_t bindings, uint32_t push_bytes,
                    uint32_t workgroup, std::vector<uint32_t> constants, uint32_t texel_mask) {
-    return &ctx.pipelines().get({std::string(name) + suffix,
-                                 texel ? texel_spirv : plain,
-                                 bindings,
-                                 push_bytes,
-                                 {workgroup, 1, 1},
-                                 std::move(constants),
-                                 texel ? texel_mask : 0u});
+    return &variant(ctx, texel, name, plain, texel_spirv, bindings, push_bytes, workgroup,
+                    std::move(constants), texel_mask);
   };
 
   struct {
@@ -375,9 +395,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   push.out_c = u32(conv.out_c);
   push.out_c_offset = u32(output.offset);
   push.out_c_total = u32(out.c);
-  const uint64_t max_texels = ctx.info().max_texel_buffer_elements;
-  bool texel = conv.tiling.texel_loads && conv.weights.size() / 16 <= max_texels;
-  for (const auto& s : inputs) texel = texel && s.tensor->elements() <= max_texels;
+  const bool texel = conv_texel_loads(ctx, conv, inputs);
   std::array<rt::BufferArg, 6> args;
   auto input_arg = [&](const rt::Buffer& b) { return texel ? rt::texels(b) : rt::in(b); };
   size_t i = 0;
@@ -429,22 +447,13 @@ void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool re
     float eps;
   } push{u32(x.plane()), eps};
   constexpr uint32_t kThreads = 256;  // power of two: the tree reduction relies on it
-  // Reads through a texel view where the tensor fits the device's texel limit.
-  if (x.elements() <= ctx.info().max_texel_buffer_elements) {
-    const auto& p = ctx.pipelines().get({"instance_norm_texel",
-                                         shaders::spirv_instance_norm_texel(),
-                                         2,
-                                         sizeof push,
-                                         {kThreads, 1, 1},
-                                         {relu ? 1u : 0u},
-                                         0b10u});
-    seq.dispatch(p, {rt::inout(x.buffer), rt::texels(x.buffer)}, rt::Sequence::bytes_of(push),
-                 {u32(x.n * x.c), 1, 1});
-    return;
-  }
-  const auto& p = pipeline(ctx, "instance_norm", shaders::spirv_instance_norm(), 1, sizeof push,
-                           kThreads, {relu ? 1u : 0u});
-  seq.dispatch(p, {rt::inout(x.buffer)}, rt::Sequence::bytes_of(push), {u32(x.n * x.c), 1, 1});
+  // Reads through a texel view (binding 1) where the tensor fits the device's texel limit.
+  const bool texel = fits_texels(ctx, x.elements());
+  const auto& p = variant(ctx, texel, "instance_norm", shaders::spirv_instance_norm(),
+                          shaders::spirv_instance_norm_texel(), 2, sizeof push, kThreads,
+                          {relu ? 1u : 0u}, 0b10u);
+  seq.dispatch(p, {rt::inout(x.buffer), texel ? rt::texels(x.buffer) : rt::in(x.buffer)},
+               rt::Sequence::bytes_of(push), {u32(x.n * x.c), 1, 1});
 }
 
 namespace {
@@ -456,19 +465,13 @@ struct PointwisePush {
 void pointwise(rt::Context& ctx, rt::Sequence& seq, Pointwise op, std::array<rt::BufferArg, 4> args,
                const PointwisePush& push) {
   // The two inputs through texel buffers where they fit the device's texel limit.
-  const uint64_t max_texels = ctx.info().max_texel_buffer_elements;
-  const bool texel = args[0].buffer->size() / sizeof(float) <= max_texels &&
-                     args[1].buffer->size() / sizeof(float) <= max_texels;
+  const bool texel = fits_texels(ctx, args[0].buffer->size() / sizeof(float)) &&
+                     fits_texels(ctx, args[1].buffer->size() / sizeof(float));
   if (texel)
     for (int i = 0; i < 2; ++i) args[i] = rt::texels(*args[i].buffer);
   const auto& p =
-      ctx.pipelines().get({texel ? "pointwise_texel" : "pointwise",
-                           texel ? shaders::spirv_pointwise_texel() : shaders::spirv_pointwise(),
-                           4,
-                           sizeof push,
-                           {kWorkgroup, 1, 1},
-                           {static_cast<uint32_t>(op)},
-                           texel ? 0b11u : 0u});
+      variant(ctx, texel, "pointwise", shaders::spirv_pointwise(), shaders::spirv_pointwise_texel(),
+              4, sizeof push, kWorkgroup, {static_cast<uint32_t>(op)}, 0b11u);
   seq.dispatch(p, args, rt::Sequence::bytes_of(push), flat_groups(push.count, kWorkgroup));
 }
 
@@ -607,15 +610,10 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
         "avg_pool2x2: output shape must be floor(input / 2)");
   // The input through a texel buffer where it fits one, else as one storage buffer; the
   // output in ranges of planes where it exceeds a binding.
-  const bool texel = in.elements() <= ctx.info().max_texel_buffer_elements;
+  const bool texel = fits_texels(ctx, in.elements());
   const auto& p =
-      ctx.pipelines().get({texel ? "avg_pool_texel" : "avg_pool",
-                           texel ? shaders::spirv_avg_pool_texel() : shaders::spirv_avg_pool(),
-                           2,
-                           6 * sizeof(uint32_t),
-                           {kWorkgroup, 1, 1},
-                           {},
-                           texel ? 1u : 0u});
+      variant(ctx, texel, "avg_pool", shaders::spirv_avg_pool(), shaders::spirv_avg_pool_texel(), 2,
+              6 * sizeof(uint32_t), kWorkgroup, {}, 0b1u);
   const uint64_t planes = uint64_t(in.n) * in.c;
   const uint64_t in_bytes = in.plane() * sizeof(float), out_bytes = out.plane() * sizeof(float);
   const uint64_t limit = binding_limit(ctx, max_binding);
@@ -649,14 +647,9 @@ struct LookupPush {
 
 void lookup(rt::Context& ctx, rt::Sequence& seq, bool on_the_fly, bool texel,
             std::array<rt::BufferArg, 7> args, const LookupPush& push, int radius, size_t pixels) {
-  const auto& p = ctx.pipelines().get(
-      {texel ? "corr_lookup_texel" : "corr_lookup",
-       texel ? shaders::spirv_corr_lookup_texel() : shaders::spirv_corr_lookup(),
-       7,
-       sizeof push,
-       {kWorkgroup, 1, 1},
-       {u32(radius), on_the_fly ? 1u : 0u},
-       texel ? 0b11111u : 0u});
+  const auto& p = variant(ctx, texel, "corr_lookup", shaders::spirv_corr_lookup(),
+                          shaders::spirv_corr_lookup_texel(), 7, sizeof push, kWorkgroup,
+                          {u32(radius), on_the_fly ? 1u : 0u}, 0b11111u);
   seq.dispatch(p, args, rt::Sequence::bytes_of(push), {groups_for(pixels, kWorkgroup), 4, 1});
 }
 

@@ -76,22 +76,17 @@ void Sequence::create_queries(uint32_t count) {
   query_capacity_ = count;
 }
 
-void Sequence::profile_dispatches(bool on) {
-  if (on == profile_dispatches_) return;
-  context_.settle(commands_.fence());  // the query pool may be in use
-  // A recording in progress (one abandoned by an error) used the old pool: begin() starts anew.
-  recording_ = false;
-  profile_dispatches_ = on;
-  create_queries(on ? kMaxProfiledQueries : kMaxQueries);
-}
-
 // The descriptor and query pools go before commands_: a timed-out run must end first.
 Sequence::~Sequence() {
   context_.settle(commands_.fence());
 }
 
-void Sequence::begin() {
+void Sequence::begin(bool profile_dispatches) {
   context_.settle(commands_.fence());  // the pools below may still be in use after a timeout
+  if (profile_dispatches != profile_dispatches_) {
+    profile_dispatches_ = profile_dispatches;
+    create_queries(profile_dispatches ? kMaxProfiledQueries : kMaxQueries);
+  }
   for (auto& p : descriptor_pools_)
     vk_check(vkResetDescriptorPool(context_.device(), p.get(), 0), "vkResetDescriptorPool");
   // Keep one pool for reuse; the rest are released.

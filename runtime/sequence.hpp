@@ -90,8 +90,10 @@ class Sequence {
   Sequence(const Sequence&) = delete;
   Sequence& operator=(const Sequence&) = delete;
 
-  // Starts a new recording (discarding any previous one).
-  void begin();
+  // Starts a new recording (discarding any previous one). `profile_dispatches` (diagnostics):
+  // every dispatch is a timestamp scope of its own, labelled "dispatch <shader>", nested in
+  // the open labels.
+  void begin(bool profile_dispatches = false);
   // Binds `args` to bindings 0..n-1, pushes `push` bytes, dispatches `groups`.
   void dispatch(const Pipeline& pipeline, std::span<const BufferArg> args,
                 std::span<const std::byte> push, std::array<uint32_t, 3> groups);
@@ -106,10 +108,6 @@ class Sequence {
   // slot makes a new buffer; the old one stays until the next begin(), because commands
   // already recorded use it.
   const Buffer& scratch(uint32_t slot, uint64_t bytes);
-  // Diagnostics: with `on`, every dispatch recorded from the next begin() on is a timestamp
-  // scope of its own, labelled "dispatch <shader>" (nested in the open labels). A change
-  // discards a recording in progress.
-  void profile_dispatches(bool on);
   // Timestamp scopes: everything recorded between begin_label and end_label.
   void begin_label(std::string label);
   void end_label();

@@ -56,47 +56,39 @@ float g[GRID * GRID];
       g[gy * GRID + gx] = inside ? LOAD(BUF, (p * pc.lh[L] + uint(qy)) * pc.lw[L] + uint(qx)) : 0.0; \
     }
 
+// On the fly, a feature is one channel (storage buffers) or a block of 4 (texel buffers, the
+// maps in channel blocks); FEATURE_PRODUCT is their contribution to a dot product.
 #ifdef TEXEL_INPUT
-#define DOT_TAP(BUF, L)                                                                     \
-  {                                                                                         \
-    uint hw = pc.lh[L] * pc.lw[L];                                                          \
-    for (int k = 0; k < GRID * GRID; ++k) g[k] = 0.0;                                       \
-    for (uint c4 = 0u; c4 < (pc.channels + 3u) / 4u; ++c4) {                                \
-      vec4 f = texelFetch(level0, int(c4 * pc.h * pc.w + p));                               \
-      for (int gy = 0; gy < GRID; ++gy) {                                                   \
-        int qy = y0 + gy;                                                                   \
-        if (qy < 0 || qy >= int(pc.lh[L])) continue;                                        \
-        for (int gx = 0; gx < GRID; ++gx) {                                                 \
-          int qx = x0 + gx;                                                                 \
-          if (qx < 0 || qx >= int(pc.lw[L])) continue;                                      \
-          g[gy * GRID + gx] += dot(f, texelFetch(BUF, int(c4 * hw + uint(qy) * pc.lw[L] + uint(qx)))); \
-        }                                                                                   \
-      }                                                                                     \
-    }                                                                                       \
-    float scale = sqrt(float(pc.channels));                                                 \
-    for (int k = 0; k < GRID * GRID; ++k) g[k] /= scale;                                    \
-  }
+#define FEATURE vec4
+#define FEATURE_STEPS ((pc.channels + 3u) / 4u)
+#define FEATURE_AT(BUF, INDEX) texelFetch(BUF, int(INDEX))
+#define FEATURE_PRODUCT(A, B) dot(A, B)
 #else
+#define FEATURE float
+#define FEATURE_STEPS pc.channels
+#define FEATURE_AT(BUF, INDEX) BUF[INDEX]
+#define FEATURE_PRODUCT(A, B) ((A) * (B))
+#endif
 #define DOT_TAP(BUF, L)                                                                     \
   {                                                                                         \
     uint hw = pc.lh[L] * pc.lw[L];                                                          \
     for (int k = 0; k < GRID * GRID; ++k) g[k] = 0.0;                                       \
-    for (uint c = 0u; c < pc.channels; ++c) {                                               \
-      float f = level0[c * pc.h * pc.w + p];                                                \
+    for (uint c = 0u; c < FEATURE_STEPS; ++c) {                                             \
+      FEATURE f = FEATURE_AT(level0, c * pc.h * pc.w + p);                                  \
       for (int gy = 0; gy < GRID; ++gy) {                                                   \
         int qy = y0 + gy;                                                                   \
         if (qy < 0 || qy >= int(pc.lh[L])) continue;                                        \
         for (int gx = 0; gx < GRID; ++gx) {                                                 \
           int qx = x0 + gx;                                                                 \
           if (qx < 0 || qx >= int(pc.lw[L])) continue;                                      \
-          g[gy * GRID + gx] += f * BUF[c * hw + uint(qy) * pc.lw[L] + uint(qx)];            \
+          g[gy * GRID + gx] +=                                                              \
+              FEATURE_PRODUCT(f, FEATURE_AT(BUF, c * hw + uint(qy) * pc.lw[L] + uint(qx))); \
         }                                                                                   \
       }                                                                                     \
     }                                                                                       \
     float scale = sqrt(float(pc.channels));                                                 \
     for (int k = 0; k < GRID * GRID; ++k) g[k] /= scale;                                    \
   }
-#endif
 
 void main() {
   uint p = gl_GlobalInvocationID.x;

@@ -227,10 +227,11 @@ layout(push_constant) uniform Push {
   uint o4;
 } pc;
 
-// The activated tile value at (y, x), written for every output channel of block ob.
-void store(uint n, uint ob, uint y, uint x, vec4 value) {
+// The activated tile value at (y, x) plus the block's bias b, written for every output
+// channel of block ob.
+void store(uint n, uint ob, vec4 b, uint y, uint x, vec4 value) {
   if (x >= pc.out_w || y >= pc.out_h) return;
-  vec4 r = activate(value + bias[ob], ACTIVATION);
+  vec4 r = activate(value + b, ACTIVATION);
   uint plane = pc.out_h * pc.out_w;
   for (int k = 0; k < 4; ++k) {
     uint oc = ob * 4u + uint(k);
@@ -249,6 +250,7 @@ void main() {
   uint ty = in_image / pc.tiles_x, tx = in_image % pc.tiles_x;
   uint stride = pc.o4 * pc.chunk;  // between patch positions in M
   uint first = ob * pc.chunk + local;
+  vec4 b = bias[ob];
   vec4 line[ALPHA];
 #if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
   uint y0 = ty * uint(TILE), x0 = tx * uint(TILE);
@@ -262,13 +264,13 @@ void main() {
   for (int j = 0; j < TILE; ++j) {  // columns: Aᵀ m
     for (int i = 0; i < ALPHA; ++i) line[i] = m[i][j];
     output_line(line);
-    for (int i = 0; i < TILE; ++i) store(n, ob, y0 + uint(i), x0 + uint(j), line[i]);
+    for (int i = 0; i < TILE; ++i) store(n, ob, b, y0 + uint(i), x0 + uint(j), line[i]);
   }
 #else
   for (int i = 0; i < ALPHA; ++i) line[i] = READ_VEC4(products, uint(i) * stride + first);
   output_line(line);
   for (int i = 0; i < TILE; ++i)
-    store(n, ob, ALONG_Y ? ty * uint(TILE) + uint(i) : ty, ALONG_Y ? tx : tx * uint(TILE) + uint(i),
+    store(n, ob, b, ALONG_Y ? ty * uint(TILE) + uint(i) : ty, ALONG_Y ? tx : tx * uint(TILE) + uint(i),
           line[i]);
 #endif
 }

@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
+#include <vector>
+
 #include <cstring>
 #include <opencv2/core.hpp>
 #include <opencv2/video/tracking.hpp>
@@ -184,24 +187,22 @@ TEST_F(OpenCvAdapter, WorksThroughTheDenseOpticalFlowInterfaceAsDisDoes) {
 // Errors throw cv::Exception with vkflow's message and OpenCV's codes.
 TEST_F(OpenCvAdapter, ErrorsAreCvExceptions) {
   cv::Ptr<cv::DenseOpticalFlow> of = create_raft(engine_, short_run());
-  cv::Mat flow;
-  const cv::Mat small(64, 64, CV_8UC3, cv::Scalar::all(0));
-  try {
-    of->calc(small, small, flow);
-    ADD_FAILURE() << "a 64x64 input was accepted";
-  } catch (const cv::Exception& e) {
-    EXPECT_EQ(e.code, cv::Error::StsBadArg);
-    EXPECT_NE(e.err.find("vkflow: "), std::string::npos) << e.err;
-    EXPECT_NE(e.err.find("at least 128x128"), std::string::npos) << e.err;
-  }
-  const cv::Mat floats(128, 128, CV_32FC3, cv::Scalar::all(0));
-  try {
-    of->calc(floats, floats, flow);
-    ADD_FAILURE() << "a CV_32FC3 input was accepted";
-  } catch (const cv::Exception& e) {
-    EXPECT_EQ(e.code, cv::Error::StsUnsupportedFormat);
-    EXPECT_NE(e.err.find("CV_32FC3"), std::string::npos) << e.err;
-  }
+  // calc on `input` twice must throw with `code` and every fragment in its message.
+  auto expect_error = [&](const cv::Mat& input, int code, std::vector<std::string> fragments) {
+    cv::Mat flow;
+    try {
+      of->calc(input, input, flow);
+      ADD_FAILURE() << "a " << input.cols << "x" << input.rows << " input of type " << input.type()
+                    << " was accepted";
+    } catch (const cv::Exception& e) {
+      EXPECT_EQ(e.code, code);
+      for (const auto& f : fragments) EXPECT_NE(e.err.find(f), std::string::npos) << e.err;
+    }
+  };
+  expect_error(cv::Mat(64, 64, CV_8UC3, cv::Scalar::all(0)), cv::Error::StsBadArg,
+               {"vkflow: ", "at least 128x128"});
+  expect_error(cv::Mat(128, 128, CV_32FC3, cv::Scalar::all(0)), cv::Error::StsUnsupportedFormat,
+               {"CV_32FC3"});
   EXPECT_THROW(create_raft("/nonexistent/weights.safetensors"), cv::Exception);
 }
 
