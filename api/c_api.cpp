@@ -8,6 +8,7 @@
 #include <mutex>
 #include <string>
 #include <unordered_map>
+#include <vector>
 
 #include "vkflow/vkflow.hpp"
 
@@ -122,6 +123,10 @@ vkflow_status report(const vkflow::Status& status) {
   return status.ok() ? VKFLOW_OK : report(status.error());
 }
 
+void require(const void* pointer, const char* what) {
+  if (!pointer) vkflow::fail(ErrorCode::kInvalidArgument, std::string(what) + " is NULL");
+}
+
 // Reads a caller's options struct of any version: the fields it has, defaults for the rest.
 template <class T>
 T read_struct(const T* given, T defaults) {
@@ -132,6 +137,46 @@ T read_struct(const T* given, T defaults) {
   std::memcpy(&defaults, given, std::min<size_t>(given->struct_size, sizeof(T)));
   defaults.struct_size = sizeof(T);
   return defaults;
+}
+
+// Fills a caller's result struct of any version: as many bytes as its struct_size says (an
+// older, shorter struct gets the fields it has), and struct_size then says how many were set.
+template <class T>
+void write_struct(T* out, const T& full, const char* name) {
+  require(out, name);
+  if (out->struct_size < sizeof(uint32_t))
+    vkflow::fail(ErrorCode::kInvalidArgument, std::string(name) + "->struct_size is not set");
+  const uint32_t size = std::min<uint32_t>(out->struct_size, sizeof(T));
+  std::memcpy(out, &full, size);
+  out->struct_size = size;
+}
+
+// Copies `text` into a fixed C array, truncated to fit and always NUL-terminated.
+template <size_t N>
+void copy_text(char (&destination)[N], const std::string& text) {
+  const size_t n = std::min(text.size(), N - 1);
+  std::memcpy(destination, text.data(), n);
+  destination[n] = '\0';
+}
+
+vkflow_device_info to_c(const vkflow::DeviceDescription& d) {
+  vkflow_device_info info{};
+  info.struct_size = sizeof info;
+  info.index = d.index;
+  copy_text(info.name, d.name);
+  copy_text(info.uuid, d.uuid);
+  info.type = static_cast<int32_t>(d.type);
+  info.is_cpu = d.is_cpu ? 1 : 0;
+  info.api_version = d.api_version;
+  info.driver_version = d.driver_version;
+  info.max_storage_buffer_bytes = d.max_storage_buffer_bytes;
+  info.max_texel_buffer_elements = d.max_texel_buffer_elements;
+  info.max_memory_allocation_bytes = d.max_memory_allocation_bytes;
+  info.device_memory_bytes = d.device_memory_bytes;
+  info.max_compute_shared_memory_bytes = d.max_compute_shared_memory_bytes;
+  info.subgroup_size = d.subgroup_size;
+  info.timestamps_supported = d.timestamps_supported ? 1 : 0;
+  return info;
 }
 
 vkflow_engine_options default_engine_options() {
@@ -239,10 +284,6 @@ vkflow::DeviceImage to_cpp(const vkflow_device_image& im) {
   return {im.buffer, im.offset, im.width, im.height, im.row_stride, to_format(im.format)};
 }
 
-void require(const void* pointer, const char* what) {
-  if (!pointer) vkflow::fail(ErrorCode::kInvalidArgument, std::string(what) + " is NULL");
-}
-
 // The object behind a live handle; kInvalidHandle for a destroyed or made-up one.
 template <class Object>
 std::shared_ptr<Object> live(HandleRegistry<Object>& registry, const void* handle, const char* kind,
@@ -302,17 +343,24 @@ vkflow_status create_engine(const WeightsSource& source, const vkflow_engine_opt
   });
 }
 
-template <class Image>
+vkflow::FlowView to_cpp(const vkflow_flow_buffer& out) {
+  return {out.data, out.width, out.height, out.row_stride_floats};
+}
+vkflow::DeviceFlowView to_cpp(const vkflow_device_flow_buffer& out) {
+  return {out.buffer, out.offset, out.size, out.width, out.height};
+}
+
+// Every estimate_* entry point: host or device images in, caller memory or a device buffer out.
+template <class Image, class Output>
 vkflow_status estimate(vkflow_session session, const Image* image1, const Image* image2,
-                       const vkflow_estimate_options* options, const vkflow_flow_buffer* out) {
+                       const vkflow_estimate_options* options, const Output* out) {
   return guarded([&] {
     const std::shared_ptr<vkflow::Session> live_session = live(session);
     require(image1, "image1");
     require(image2, "image2");
     require(out, "out");
     const vkflow::EstimateOptions o = to_cpp(read_struct(options, default_estimate_options()));
-    const vkflow::FlowView view{out->data, out->width, out->height, out->row_stride_floats};
-    vkflow::unwrap(live_session->estimate_into(to_cpp(*image1), to_cpp(*image2), o, view));
+    vkflow::unwrap(live_session->estimate_into(to_cpp(*image1), to_cpp(*image2), o, to_cpp(*out)));
   });
 }
 
@@ -400,6 +448,43 @@ const char* vkflow_engine_device_name(vkflow_engine engine) {
   return found ? found->device().name.c_str() : "";  // the engine's own storage
 }
 
+vkflow_status vkflow_device_count(uint32_t* count) {
+  return guarded([&] {
+    require(count, "count");
+    *count = static_cast<uint32_t>(vkflow::unwrap(vkflow::list_devices()).size());
+  });
+}
+
+vkflow_status vkflow_get_device_info(uint32_t index, vkflow_device_info* info) {
+  return guarded([&] {
+    require(info, "info");
+    const std::vector<vkflow::DeviceDescription> devices = vkflow::unwrap(vkflow::list_devices());
+    if (index >= devices.size())
+      vkflow::fail(ErrorCode::kInvalidArgument, "there is no device " + std::to_string(index) +
+                                                    " (the loader reports " +
+                                                    std::to_string(devices.size()) + ")");
+    write_struct(info, to_c(devices[index]), "info");
+  });
+}
+
+vkflow_status vkflow_engine_get_device_info(vkflow_engine engine, vkflow_device_info* info) {
+  return guarded([&] {
+    const std::shared_ptr<vkflow::Engine> live_engine = live(engine);
+    write_struct(info, to_c(live_engine->device()), "info");
+  });
+}
+
+vkflow_status vkflow_engine_get_vulkan_handles(vkflow_engine engine,
+                                               vkflow_vulkan_handles* handles) {
+  return guarded([&] {
+    const std::shared_ptr<vkflow::Engine> live_engine = live(engine);
+    const vkflow::VulkanHandles h = live_engine->vulkan_handles();
+    const vkflow_vulkan_handles full{sizeof(vkflow_vulkan_handles), h.instance, h.physical_device,
+                                     h.device, h.queue_family};
+    write_struct(handles, full, "handles");
+  });
+}
+
 vkflow_status vkflow_session_create(vkflow_engine engine, vkflow_session* session) {
   return guarded([&] {
     require(session, "session");
@@ -426,6 +511,21 @@ vkflow_status vkflow_session_estimate_device(vkflow_session session,
                                              const vkflow_device_image* image2,
                                              const vkflow_estimate_options* options,
                                              const vkflow_flow_buffer* out) {
+  return estimate(session, image1, image2, options, out);
+}
+
+vkflow_status vkflow_session_estimate_to_device(vkflow_session session, const vkflow_image* image1,
+                                                const vkflow_image* image2,
+                                                const vkflow_estimate_options* options,
+                                                const vkflow_device_flow_buffer* out) {
+  return estimate(session, image1, image2, options, out);
+}
+
+vkflow_status vkflow_session_estimate_device_to_device(vkflow_session session,
+                                                       const vkflow_device_image* image1,
+                                                       const vkflow_device_image* image2,
+                                                       const vkflow_estimate_options* options,
+                                                       const vkflow_device_flow_buffer* out) {
   return estimate(session, image1, image2, options, out);
 }
 
@@ -474,15 +574,26 @@ void vkflow_session_reset_warm_start(vkflow_session session) {
 vkflow_status vkflow_session_get_stats(vkflow_session session, vkflow_session_stats* stats) {
   return guarded([&] {
     const std::shared_ptr<vkflow::Session> live_session = live(session);
-    require(stats, "stats");
-    if (stats->struct_size < sizeof(uint32_t))
-      vkflow::fail(ErrorCode::kInvalidArgument, "stats->struct_size is not set");
     const vkflow::SessionStats s = live_session->stats();
-    vkflow_session_stats full{sizeof(vkflow_session_stats), s.frames, s.device_allocations,
-                              s.buffers_created, s.recordings};
-    const uint32_t size = std::min<uint32_t>(stats->struct_size, sizeof full);
-    std::memcpy(stats, &full, size);
-    stats->struct_size = size;
+    const vkflow_session_stats full{sizeof(vkflow_session_stats), s.frames, s.device_allocations,
+                                    s.buffers_created, s.recordings};
+    write_struct(stats, full, "stats");
+  });
+}
+
+vkflow_status vkflow_session_get_timings(vkflow_session session, vkflow_stage_time* stages,
+                                         uint32_t capacity, uint32_t* count) {
+  return guarded([&] {
+    const std::shared_ptr<vkflow::Session> live_session = live(session);
+    require(count, "count");
+    if (capacity > 0) require(stages, "stages");
+    const std::vector<vkflow::StageTime> timings = live_session->last_timings();
+    const size_t copied = std::min<size_t>(capacity, timings.size());
+    for (size_t i = 0; i < copied; ++i) {
+      copy_text(stages[i].label, timings[i].label);
+      stages[i].milliseconds = timings[i].milliseconds;
+    }
+    *count = static_cast<uint32_t>(timings.size());
   });
 }
 

@@ -38,6 +38,14 @@ DeviceDescription describe(const rt::DeviceInfo& info) {
   d.max_storage_buffer_bytes = info.max_storage_buffer_range;
   d.device_memory_bytes = info.device_local_heap_bytes;
   d.summary = info.describe();
+  d.type = info.type;
+  d.api_version = info.api_version;
+  d.driver_version = info.driver_version;
+  d.max_texel_buffer_elements = info.max_texel_buffer_elements;
+  d.max_memory_allocation_bytes = info.max_memory_allocation_size;
+  d.max_compute_shared_memory_bytes = info.max_compute_shared_memory;
+  d.subgroup_size = info.subgroup_size;
+  d.timestamps_supported = info.timestamps_supported;
   return d;
 }
 

@@ -170,6 +170,62 @@ typedef struct vkflow_session_stats {
   uint64_t recordings; /* command sequences recorded */
 } vkflow_session_stats;
 
+/* A flow that stays on the device: a caller-owned VkBuffer on the engine's device, created with
+ * VK_BUFFER_USAGE_TRANSFER_DST_BIT. The flow is written planar float32 from `offset`: the u
+ * plane, then the v plane, width * height floats each (the input size at full resolution, the
+ * padded size / 8 at low resolution). `size` is the bytes available from offset; a flow that
+ * does not fit is refused (VKFLOW_ERROR_INVALID_ARGUMENT). Mirrors vkflow::DeviceFlowView. */
+typedef struct vkflow_device_flow_buffer {
+  VkBuffer buffer;
+  VkDeviceSize offset;
+  VkDeviceSize size;
+  int32_t width, height;
+} vkflow_device_flow_buffer;
+
+/* The Vulkan objects an engine runs on (its own, or the caller's external device), e.g. to
+ * create the buffers of vkflow_device_image inputs and vkflow_device_flow_buffer outputs on the
+ * right device. vkflow owns them unless they came from an external device: never destroy them.
+ * Mirrors vkflow::VulkanHandles. */
+typedef struct vkflow_vulkan_handles {
+  uint32_t struct_size;
+  VkInstance instance;
+  VkPhysicalDevice physical_device;
+  VkDevice device;
+  uint32_t queue_family;
+} vkflow_vulkan_handles;
+
+/* One Vulkan device as the loader reports it (mirrors vkflow::DeviceDescription). Strings are
+ * NUL-terminated and stored in the struct. */
+typedef struct vkflow_device_info {
+  uint32_t struct_size;
+  uint32_t index; /* what vkflow_engine_options.device takes, as decimal text */
+  char name[VK_MAX_PHYSICAL_DEVICE_NAME_SIZE];
+  char uuid[2 * VK_UUID_SIZE + 1];    /* 32 hex digits; the other way to name the device */
+  int32_t type;                       /* VkPhysicalDeviceType */
+  int32_t is_cpu;                     /* non-zero for a CPU implementation (lavapipe) */
+  uint32_t api_version;               /* VK_MAKE_API_VERSION-encoded */
+  uint32_t driver_version;            /* vendor-encoded */
+  uint64_t max_storage_buffer_bytes;  /* maxStorageBufferRange */
+  uint64_t max_texel_buffer_elements; /* as vkflow uses it (VKFLOW_MAX_TEXEL_ELEMENTS may lower) */
+  uint64_t max_memory_allocation_bytes;
+  uint64_t device_memory_bytes; /* the largest device-local memory heap */
+  uint32_t max_compute_shared_memory_bytes;
+  uint32_t subgroup_size;
+  int32_t timestamps_supported; /* non-zero when per-stage timings can be measured */
+} vkflow_device_info;
+
+/* The size of vkflow_stage_time.label; every label vkflow makes is shorter. */
+#define VKFLOW_STAGE_LABEL_SIZE 64
+
+/* The GPU time of one stage of an estimate: "encoders", "correlation", "iteration 1" ... "iteration
+ * N", "upsampling" (full resolution only); a bidirectional estimate adds the backward pass's
+ * stages, prefixed "backward ", and "consistency". A fixed layout that never grows (so arrays
+ * of it need no struct_size). */
+typedef struct vkflow_stage_time {
+  char label[VKFLOW_STAGE_LABEL_SIZE]; /* NUL-terminated, truncated to fit */
+  double milliseconds;
+} vkflow_stage_time;
+
 /* The library's semantic version; any pointer may be NULL. */
 void vkflow_version(int* major, int* minor, int* patch);
 /* "MAJOR.MINOR.PATCH"; static storage. */
@@ -208,6 +264,18 @@ int32_t vkflow_engine_architecture(vkflow_engine engine);
 /* The device's name; valid while the engine lives. */
 const char* vkflow_engine_device_name(vkflow_engine engine);
 
+/* The number of Vulkan devices the loader reports; then vkflow_get_device_info for each index
+ * below it (mirrors vkflow::list_devices; each call asks the loader afresh). */
+vkflow_status vkflow_device_count(uint32_t* count);
+/* Fills *info for device `index` (set info->struct_size first, or use sizeof; a shorter,
+ * older struct gets the fields it has). VKFLOW_ERROR_INVALID_ARGUMENT past the last device. */
+vkflow_status vkflow_get_device_info(uint32_t index, vkflow_device_info* info);
+/* The same for the device an engine runs on. */
+vkflow_status vkflow_engine_get_device_info(vkflow_engine engine, vkflow_device_info* info);
+/* The engine's Vulkan handles (set handles->struct_size first, or use sizeof). */
+vkflow_status vkflow_engine_get_vulkan_handles(vkflow_engine engine,
+                                               vkflow_vulkan_handles* handles);
+
 /* One session per camera stream: its own buffers and warm-start state. */
 vkflow_status vkflow_session_create(vkflow_engine engine, vkflow_session* session);
 /* NULL is ignored. */
@@ -226,6 +294,18 @@ vkflow_status vkflow_session_estimate_device(vkflow_session session,
                                              const vkflow_device_image* image2,
                                              const vkflow_estimate_options* options,
                                              const vkflow_flow_buffer* out);
+/* The flow into a buffer on the device (no transfer through the host), from host images or,
+ * for a fully on-device path, from device images. The buffer must be on the engine's device
+ * (vkflow_engine_get_vulkan_handles); the call returns after the device has written it. */
+vkflow_status vkflow_session_estimate_to_device(vkflow_session session, const vkflow_image* image1,
+                                                const vkflow_image* image2,
+                                                const vkflow_estimate_options* options,
+                                                const vkflow_device_flow_buffer* out);
+vkflow_status vkflow_session_estimate_device_to_device(vkflow_session session,
+                                                       const vkflow_device_image* image1,
+                                                       const vkflow_device_image* image2,
+                                                       const vkflow_estimate_options* options,
+                                                       const vkflow_device_flow_buffer* out);
 /* Forward-backward consistency thresholds: p is consistent when
  * |f + b(p + f)|^2 < alpha (|f|^2 + |b(p + f)|^2) + beta (b sampled bilinearly). */
 typedef struct vkflow_consistency_options {
@@ -249,6 +329,13 @@ vkflow_status vkflow_session_estimate_bidirectional(
 void vkflow_session_reset_warm_start(vkflow_session session);
 /* Fills *stats (set its struct_size first, or use sizeof). */
 vkflow_status vkflow_session_get_stats(vkflow_session session, vkflow_session_stats* stats);
+/* The per-stage GPU timings of the session's most recent estimate, in stage order (mirrors
+ * vkflow::Session::last_timings): copies the first min(capacity, stages it has) into `stages`
+ * and sets *count to the number it has, so stages = NULL, capacity = 0 asks for the count.
+ * 0 stages before the first estimate, or where the device cannot time (see
+ * vkflow_device_info.timestamps_supported). */
+vkflow_status vkflow_session_get_timings(vkflow_session session, vkflow_stage_time* stages,
+                                         uint32_t capacity, uint32_t* count);
 
 #ifdef __cplusplus
 }

@@ -44,8 +44,18 @@ struct DeviceDescription {
   std::string uuid;  // 32 hex digits
   bool is_cpu = false;
   uint64_t max_storage_buffer_bytes = 0;
-  uint64_t device_memory_bytes = 0;
-  std::string summary;  // one line for logs
+  uint64_t device_memory_bytes = 0;  // the largest device-local memory heap
+  std::string summary;               // one line for logs
+  // What an integrator porting to a board asks about first (vkflow devices --json).
+  VkPhysicalDeviceType type = VK_PHYSICAL_DEVICE_TYPE_OTHER;
+  uint32_t api_version = 0;     // VK_MAKE_API_VERSION-encoded
+  uint32_t driver_version = 0;  // vendor-encoded (Mesa: VK_MAKE_VERSION of its release)
+  // As vkflow uses it: the device's limit, or less under VKFLOW_MAX_TEXEL_ELEMENTS.
+  uint64_t max_texel_buffer_elements = 0;
+  uint64_t max_memory_allocation_bytes = 0;
+  uint32_t max_compute_shared_memory_bytes = 0;
+  uint32_t subgroup_size = 0;
+  bool timestamps_supported = false;  // per-stage timings need them
 };
 
 // Lists the Vulkan devices the loader reports.

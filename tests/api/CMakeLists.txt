@@ -31,6 +31,19 @@ add_test(NAME api_c_test
 set_tests_properties(api_c_test PROPERTIES FIXTURES_REQUIRED vkflow_data SKIP_RETURN_CODE 77
                                            ENVIRONMENT "VKFLOW_VALIDATION=1")
 
+# The rest of the C API's parity with the C++ one (device listing, timings, device-buffer
+# output, input formats), also in C against the shared library; it calls Vulkan itself too
+# (the loader as the listing's oracle, and buffers on the engine's device).
+add_executable(vkflow_c_api_parity_test c_api_parity_test.c)
+set_target_properties(vkflow_c_api_parity_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
+target_compile_options(vkflow_c_api_parity_test PRIVATE -Wall -Wextra -Wpedantic)
+target_link_libraries(vkflow_c_api_parity_test PRIVATE vkflow::vkflow Vulkan::Vulkan m)
+add_test(NAME api_c_parity_test
+         COMMAND vkflow_c_api_parity_test ${PROJECT_BINARY_DIR}/golden/raft_small_weights.safetensors
+                 ${PROJECT_BINARY_DIR}/golden/raft_small_128x160.safetensors)
+set_tests_properties(api_c_parity_test PROPERTIES FIXTURES_REQUIRED vkflow_data SKIP_RETURN_CODE 77
+                                                  ENVIRONMENT "VKFLOW_VALIDATION=1")
+
 # cmake --install into a scratch prefix, then examples/ as an outside project against it.
 add_test(NAME api_install_test
          COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR}
