@@ -11,6 +11,7 @@
 #include "cli/cli_args.hpp"
 #include "cli/cli_commands.hpp"
 #include "cli/cli_common.hpp"
+#include "cli/cli_json.hpp"
 
 namespace vkflow::cli {
 
@@ -148,12 +149,7 @@ int run_bench(std::span<const std::string> arg_list) {
     nlohmann::json stages = nlohmann::json::object();
     for (const auto& label : stage_order) stages[label] = to_json(summarize(stage_ms[label]));
     const nlohmann::json report = {
-        {"device",
-         {{"name", device.name},
-          {"uuid", device.uuid},
-          {"is_cpu", device.is_cpu},
-          {"max_storage_buffer_bytes", device.max_storage_buffer_bytes},
-          {"device_memory_bytes", device.device_memory_bytes}}},
+        {"device", device_json(device)},
         {"model", to_string(engine->architecture())},
         {"precision", "fp32"},
         {"width", width},

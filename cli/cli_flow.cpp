@@ -8,6 +8,7 @@
 #include "cli/cli_args.hpp"
 #include "cli/cli_commands.hpp"
 #include "cli/cli_common.hpp"
+#include "cli/cli_json.hpp"
 #include "vkflow/io/flow_viz.hpp"
 #include "vkflow/io/metrics.hpp"
 #include "vkflow/io/resample.hpp"
@@ -267,9 +268,16 @@ int run_flow(std::span<const std::string> arg_list) {
 }
 
 int run_devices(std::span<const std::string> arg_list) {
-  const ParsedArgs args = parse_args(arg_list, {});
+  static const OptionSpec kDevicesOptions[] = {{"--json", OptionKind::kFlag, ""}};
+  const ParsedArgs args = parse_args(arg_list, kDevicesOptions);
   expect_positionals(args, {});
   const auto devices = unwrap_with(list_devices(), "cannot list Vulkan devices");
+  if (args.has("--json")) {
+    nlohmann::json listed = nlohmann::json::array();
+    for (const auto& device : devices) listed.push_back(device_json(device));
+    std::cout << nlohmann::json{{"devices", listed}}.dump(2) << "\n";
+    return kExitOk;
+  }
   if (devices.empty()) std::printf("no Vulkan devices\n");
   for (const auto& device : devices) {
     std::printf("%u: %s%s\n   uuid %s, storage buffers up to %llu MiB, %llu MiB memory\n",

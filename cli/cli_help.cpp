@@ -106,9 +106,18 @@ options:
                         largest valid vector of FLOW); longer vectors are dimmed
 )";
 
-constexpr const char* kDevices = R"(usage: vkflow devices
+constexpr const char* kDevices = R"(usage: vkflow devices [--json]
 
 Lists the Vulkan devices: index, name, UUID, type, largest storage buffer and memory.
+
+options:
+  --json                one JSON object {"devices": [...]} instead, each device with index,
+                        name, uuid, type (discrete-gpu, integrated-gpu, virtual-gpu, cpu,
+                        other), is_cpu, api_version, driver_version (vendor-encoded) and
+                        driver_version_text (read as VK_MAKE_VERSION), max_storage_buffer_bytes,
+                        max_texel_buffer_elements, max_memory_allocation_bytes,
+                        max_compute_shared_memory_bytes, subgroup_size, device_memory_bytes
+                        (the largest device-local heap) and timestamps_supported
 )";
 
 constexpr const char* kGolden =
@@ -247,8 +256,8 @@ options:
   --repeats N           timed frames, 1 to 100000 (default 5)
   --device N|UUID       Vulkan device by index or UUID
   --memory-budget MIB   refuse device allocations past MIB mebibytes in all
-  --json                one JSON object instead of the table: device (name, uuid, is_cpu,
-                        max_storage_buffer_bytes, device_memory_bytes), model, precision,
+  --json                one JSON object instead of the table: device (the object
+                        `vkflow devices --json` prints for it), model, precision,
                         width, height, iterations, correlation, warmup, repeats,
                         stages.<label>, gpu_total and wall,
                         each as {median_ms, p90_ms, max_ms, samples}

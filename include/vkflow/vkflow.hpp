@@ -49,7 +49,7 @@ struct DeviceDescription {
   // What an integrator porting to a board asks about first (vkflow devices --json).
   VkPhysicalDeviceType type = VK_PHYSICAL_DEVICE_TYPE_OTHER;
   uint32_t api_version = 0;     // VK_MAKE_API_VERSION-encoded
-  uint32_t driver_version = 0;  // vendor-encoded (Mesa: VK_MAKE_VERSION of its release)
+  uint32_t driver_version = 0;  // vendor-encoded (lavapipe reports 1)
   // As vkflow uses it: the device's limit, or less under VKFLOW_MAX_TEXEL_ELEMENTS.
   uint64_t max_texel_buffer_elements = 0;
   uint64_t max_memory_allocation_bytes = 0;

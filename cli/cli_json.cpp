@@ -1,0 +1,55 @@
+// The tool's JSON objects (cli_json.hpp).
+#include "cli/cli_json.hpp"
+
+#include <string>
+
+namespace vkflow::cli {
+
+namespace {
+
+const char* type_name(VkPhysicalDeviceType type) {
+  switch (type) {
+    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU:
+      return "discrete-gpu";
+    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU:
+      return "integrated-gpu";
+    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU:
+      return "virtual-gpu";
+    case VK_PHYSICAL_DEVICE_TYPE_CPU:
+      return "cpu";
+    default:
+      return "other";
+  }
+}
+
+// MAJOR.MINOR.PATCH of a VK_MAKE_API_VERSION / VK_MAKE_VERSION number.
+std::string version_text(uint32_t version) {
+  return std::to_string(VK_API_VERSION_MAJOR(version)) + "." +
+         std::to_string(VK_API_VERSION_MINOR(version)) + "." +
+         std::to_string(VK_API_VERSION_PATCH(version));
+}
+
+}  // namespace
+
+nlohmann::json device_json(const DeviceDescription& device) {
+  return {
+      {"index", device.index},
+      {"name", device.name},
+      {"uuid", device.uuid},
+      {"type", type_name(device.type)},
+      {"is_cpu", device.is_cpu},
+      {"api_version", version_text(device.api_version)},
+      // Vendor-encoded; driver_version_text reads it as VK_MAKE_VERSION, as most drivers mean it.
+      {"driver_version", device.driver_version},
+      {"driver_version_text", version_text(device.driver_version)},
+      {"max_storage_buffer_bytes", device.max_storage_buffer_bytes},
+      {"max_texel_buffer_elements", device.max_texel_buffer_elements},
+      {"max_memory_allocation_bytes", device.max_memory_allocation_bytes},
+      {"max_compute_shared_memory_bytes", device.max_compute_shared_memory_bytes},
+      {"subgroup_size", device.subgroup_size},
+      {"device_memory_bytes", device.device_memory_bytes},
+      {"timestamps_supported", device.timestamps_supported},
+  };
+}
+
+}  // namespace vkflow::cli
