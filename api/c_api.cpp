@@ -474,6 +474,16 @@ vkflow_status vkflow_engine_get_device_info(vkflow_engine engine, vkflow_device_
   });
 }
 
+vkflow_status vkflow_engine_get_memory_stats(vkflow_engine engine, vkflow_memory_stats* stats) {
+  return guarded([&] {
+    const std::shared_ptr<vkflow::Engine> live_engine = live(engine);
+    const vkflow::DeviceMemoryStats m = live_engine->memory_stats();
+    const vkflow_memory_stats full{sizeof(vkflow_memory_stats), m.reserved_bytes, m.live_bytes,
+                                   m.peak_live_bytes, m.allocations};
+    write_struct(stats, full, "stats");
+  });
+}
+
 vkflow_status vkflow_engine_get_vulkan_handles(vkflow_engine engine,
                                                vkflow_vulkan_handles* handles) {
   return guarded([&] {

@@ -15,6 +15,7 @@
 #include "raft/warm_start.hpp"
 #include "raft/weights.hpp"
 #include "runtime/context.hpp"
+#include "runtime/memory.hpp"
 #include "vkflow/version.h"
 #include "vkflow/vkflow.hpp"
 
@@ -321,6 +322,11 @@ CorrelationMode Engine::resolve_correlation(int width, int height) const {
 
 uint64_t Engine::validation_message_count() const {
   return impl_->context->validation_message_count();
+}
+
+DeviceMemoryStats Engine::memory_stats() const {
+  const rt::AllocatorStats s = impl_->context->allocator().stats();
+  return {s.reserved_bytes, s.live_bytes, s.peak_live_bytes, s.device_memory_allocations};
 }
 
 Result<std::unique_ptr<Session>> Engine::create_session() {

@@ -145,6 +145,8 @@ int run_bench(std::span<const std::string> arg_list) {
 
   const DeviceDescription& device = engine->device();
   const CorrelationMode used = engine->resolve_correlation(width, height);
+  // Taken while the session is alive: what a stream at this size costs, model included.
+  const DeviceMemoryStats memory = engine->memory_stats();
   if (args.has("--json")) {
     nlohmann::json stages = nlohmann::json::object();
     for (const auto& label : stage_order) stages[label] = to_json(summarize(stage_ms[label]));
@@ -160,6 +162,11 @@ int run_bench(std::span<const std::string> arg_list) {
         {"warmup", warmup},
         {"repeats", repeats},
         {"stages", stages},
+        {"device_memory",
+         {{"reserved_bytes", memory.reserved_bytes},
+          {"live_bytes", memory.live_bytes},
+          {"peak_live_bytes", memory.peak_live_bytes},
+          {"allocations", memory.allocations}}},
         {"gpu_total", to_json(summarize(gpu_total_ms))},
         {"wall", to_json(summarize(wall_ms))},
     };
@@ -175,6 +182,12 @@ int run_bench(std::span<const std::string> arg_list) {
   std::printf("storage buffers up to %llu MiB, %llu MiB device memory; %d warm-up, %d timed\n",
               static_cast<unsigned long long>(device.max_storage_buffer_bytes >> 20),
               static_cast<unsigned long long>(device.device_memory_bytes >> 20), warmup, repeats);
+  const auto mib = [](uint64_t bytes) { return double(bytes) / double(1 << 20); };
+  std::printf(
+      "device memory: %.1f MiB reserved, %.1f MiB live, %.1f MiB peak live (%llu "
+      "allocations)\n",
+      mib(memory.reserved_bytes), mib(memory.live_bytes), mib(memory.peak_live_bytes),
+      static_cast<unsigned long long>(memory.allocations));
   std::printf("\n  %-14s %10s %10s %10s %8s\n", "GPU ms", "median", "p90", "max", "samples");
   const auto row = [](const std::string& label, const Summary& s) {
     std::printf("  %-14s %10.3f %10.3f %10.3f %8zu\n", label.c_str(), s.median, s.p90, s.max,

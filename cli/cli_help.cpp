@@ -260,7 +260,9 @@ options:
                         `vkflow devices --json` prints for it), model, precision,
                         width, height, iterations, correlation, warmup, repeats,
                         stages.<label>, gpu_total and wall,
-                        each as {median_ms, p90_ms, max_ms, samples}
+                        each as {median_ms, p90_ms, max_ms, samples}, and device_memory
+                        {reserved_bytes, live_bytes, peak_live_bytes, allocations}: the
+                        allocator's blocks and the bytes buffers use, model and session
 )text";
 
 }  // namespace

@@ -226,6 +226,18 @@ typedef struct vkflow_stage_time {
   double milliseconds;
 } vkflow_stage_time;
 
+/* An engine's device memory, over its model and every session (mirrors
+ * vkflow::DeviceMemoryStats): the blocks reserved from the driver, staging included, and the
+ * bytes of them live buffers use. Blocks are kept until the engine and its sessions are gone,
+ * so reserved_bytes never shrinks (it is also the peak reserved). */
+typedef struct vkflow_memory_stats {
+  uint32_t struct_size;
+  uint64_t reserved_bytes;  /* memory blocks allocated from the device */
+  uint64_t live_bytes;      /* used by buffers that exist now */
+  uint64_t peak_live_bytes; /* the most live_bytes has been */
+  uint64_t allocations;     /* vkAllocateMemory calls so far */
+} vkflow_memory_stats;
+
 /* The library's semantic version; any pointer may be NULL. */
 void vkflow_version(int* major, int* minor, int* patch);
 /* "MAJOR.MINOR.PATCH"; static storage. */
@@ -272,6 +284,8 @@ vkflow_status vkflow_device_count(uint32_t* count);
 vkflow_status vkflow_get_device_info(uint32_t index, vkflow_device_info* info);
 /* The same for the device an engine runs on. */
 vkflow_status vkflow_engine_get_device_info(vkflow_engine engine, vkflow_device_info* info);
+/* The engine's device memory now (set stats->struct_size first, or use sizeof). */
+vkflow_status vkflow_engine_get_memory_stats(vkflow_engine engine, vkflow_memory_stats* stats);
 /* The engine's Vulkan handles (set handles->struct_size first, or use sizeof). */
 vkflow_status vkflow_engine_get_vulkan_handles(vkflow_engine engine,
                                                vkflow_vulkan_handles* handles);

@@ -182,6 +182,18 @@ struct SessionStats {
   uint64_t recordings = 0;  // command sequences recorded
 };
 
+// An engine's device memory as vkflow's allocator holds it, for the model and every session
+// together: the blocks it reserved from the driver (vkAllocateMemory, staging memory included)
+// and the bytes of them that live buffers use. Blocks are kept until the engine and all its
+// sessions are gone (freed buffers are reused, so steady-state frames allocate nothing), so
+// reserved_bytes never shrinks: it is also the peak reserved.
+struct DeviceMemoryStats {
+  uint64_t reserved_bytes = 0;   // memory blocks allocated from the device
+  uint64_t live_bytes = 0;       // used by buffers that exist now
+  uint64_t peak_live_bytes = 0;  // the most live_bytes has been
+  uint64_t allocations = 0;      // vkAllocateMemory calls so far
+};
+
 class Session;
 
 class Engine {
@@ -220,6 +232,9 @@ class Engine {
   CorrelationMode resolve_correlation(int width, int height) const;
   // Validation-layer messages seen so far (debug mode).
   uint64_t validation_message_count() const;
+  // Device memory reserved and in use now, and the peak in use, over the model and every
+  // session of this engine (a figure to size a device's budget with; bench prints it).
+  DeviceMemoryStats memory_stats() const;
 
   // A new stream: its own device buffers (made at its first frame) and warm-start state.
   Result<std::unique_ptr<Session>> create_session();

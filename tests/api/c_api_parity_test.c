@@ -1,6 +1,6 @@
 /* The parts of the C API that mirror the C++ API beyond one estimate, from C: device listing
- * (checked against the Vulkan loader itself), per-stage timings, the flow written to a device
- * buffer (against the same flow in host memory, bit for bit), and the input formats (each
+ * (checked against the Vulkan loader itself), device memory, per-stage timings, the flow written to
+ * a device buffer (against the same flow in host memory, bit for bit), and the input formats (each
  * against an 8-bit RGB picture that means the same, bit for bit).
  * Usage: c_api_parity_test WEIGHTS FIXTURE (build/golden files). Exit status 0 on success,
  * 1 on a failed check, 77 when the fixtures are missing. */
@@ -106,6 +106,19 @@ static void check_engine_device(vkflow_engine engine) {
   vkGetPhysicalDeviceProperties(handles.physical_device, &props);
   CHECK(strcmp(props.deviceName, info.name) == 0);
   CHECK(vkflow_engine_get_vulkan_handles(engine, NULL) == VKFLOW_ERROR_INVALID_ARGUMENT);
+}
+
+/* ---- device memory -------------------------------------------------------------------- */
+
+static vkflow_memory_stats memory_of(vkflow_engine engine) {
+  vkflow_memory_stats m;
+  memset(&m, 0, sizeof m);
+  m.struct_size = sizeof m;
+  CHECK(vkflow_engine_get_memory_stats(engine, &m) == VKFLOW_OK);
+  CHECK(m.struct_size == sizeof m);
+  /* Live buffers lie in reserved blocks, and never exceed their own peak. */
+  CHECK(m.live_bytes <= m.peak_live_bytes && m.peak_live_bytes <= m.reserved_bytes);
+  return m;
 }
 
 /* ---- timings --------------------------------------------------------------------------- */
@@ -387,6 +400,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   check_engine_device(engine);
+  /* The weights are on the device before any session. */
+  const vkflow_memory_stats at_start = memory_of(engine);
+  CHECK(at_start.live_bytes > 0 && at_start.allocations >= 1);
+  CHECK(vkflow_engine_get_memory_stats(engine, NULL) == VKFLOW_ERROR_INVALID_ARGUMENT);
   vkflow_session session = NULL;
   CHECK(vkflow_session_create(engine, &session) == VKFLOW_OK);
 
@@ -405,8 +422,19 @@ int main(int argc, char** argv) {
   if (host_flow) check_device_output(engine, session, &a, &b, &options, host_flow);
   check_input_formats(session, image1, image2, &options);
 
+  /* A session's buffers hold at least the two images as float RGB and the full-resolution
+   * flow (8 floats a pixel); destroyed, they go back to the blocks, which stay reserved. */
+  const vkflow_memory_stats with_session = memory_of(engine);
+  printf("device memory: %llu bytes live before the session, %llu with it, %llu reserved\n",
+         (unsigned long long)at_start.live_bytes, (unsigned long long)with_session.live_bytes,
+         (unsigned long long)with_session.reserved_bytes);
+  CHECK(with_session.live_bytes >= at_start.live_bytes + 8 * PLANE * sizeof(float));
   /* A destroyed session's timings are refused like every other call on it. */
   vkflow_session_destroy(session);
+  const vkflow_memory_stats after_session = memory_of(engine);
+  CHECK(after_session.live_bytes == at_start.live_bytes);
+  CHECK(after_session.reserved_bytes == with_session.reserved_bytes);
+  CHECK(after_session.peak_live_bytes == with_session.peak_live_bytes);
   CHECK(vkflow_session_get_timings(session, NULL, 0, &count) == VKFLOW_ERROR_INVALID_HANDLE);
   vkflow_engine_destroy(engine);
   CHECK(vkflow_engine_get_device_info(engine, &device) == VKFLOW_ERROR_INVALID_HANDLE);

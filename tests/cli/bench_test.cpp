@@ -1,5 +1,6 @@
-// `vkflow bench`: the --json report's schema for both models, its counts against what was
-// asked for, and the table's rows; bad sizes and precisions are refused before any work.
+// `vkflow bench`: the --json report's schema for both models (device memory included), its
+// counts against what was asked for, and the table's rows; bad sizes and precisions are refused
+// before any work.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -60,6 +61,18 @@ TEST_F(BenchTest, JsonReportsEveryStageForBothModels) {
       expect_summary(stages.at(stage), 2, stage);
     expect_summary(stages.at("iteration"), 3 * 2, "iteration");  // pooled over frames
     EXPECT_EQ(stages.size(), 4u) << stages.dump();
+    // Device memory: the model and the session's buffers, in blocks reserved around them.
+    const auto& memory = report.at("device_memory");
+    for (const char* key : {"reserved_bytes", "live_bytes", "peak_live_bytes", "allocations"})
+      EXPECT_GT(memory.at(key).get<uint64_t>(), 0u) << key;
+    EXPECT_LE(memory.at("live_bytes").get<uint64_t>(),
+              memory.at("peak_live_bytes").get<uint64_t>());
+    EXPECT_LE(memory.at("peak_live_bytes").get<uint64_t>(),
+              memory.at("reserved_bytes").get<uint64_t>());
+    // At least level 0 of the correlation volume at 128x128 ((16 * 16)^2 floats) when it is used.
+    if (report.at("correlation") == "volume") {
+      EXPECT_GE(memory.at("live_bytes").get<uint64_t>(), uint64_t(256 * 256) * sizeof(float));
+    }
     expect_summary(report.at("gpu_total"), 2, "gpu_total");
     expect_summary(report.at("wall"), 2, "wall");
     // The GPU total is the sum of the stages of one frame, so it is at least the slowest
@@ -72,9 +85,9 @@ TEST_F(BenchTest, JsonReportsEveryStageForBothModels) {
 TEST_F(BenchTest, TableNamesTheDeviceAndEveryRow) {
   const auto r = bench("small", "--corr=onthefly");
   ASSERT_EQ(r.status, 0) << r.err;
-  for (const char* piece :
-       {"RAFT-small fp32, 128x128, 3 iterations, onthefly correlation", "1 warm-up, 2 timed",
-        "encoders", "iteration", "upsampling", "total (GPU)", "frame (wall)"})
+  for (const char* piece : {"RAFT-small fp32, 128x128, 3 iterations, onthefly correlation",
+                            "1 warm-up, 2 timed", "MiB reserved", "MiB peak live", "encoders",
+                            "iteration", "upsampling", "total (GPU)", "frame (wall)"})
     EXPECT_NE(r.out.find(piece), std::string::npos) << piece << " not in:\n" << r.out;
 }
 
