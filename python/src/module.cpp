@@ -1,7 +1,8 @@
 // The extension module vkflow._vkflow: pybind11 bindings over the public C++ API
 // (include/vkflow/vkflow.hpp) and the io library (include/vkflow/io.hpp), nothing internal.
-// The Python layer (python/vkflow/*.py) turns numpy inputs of any supported kind into the
-// packed 8-bit images the engine takes; this file only accepts what the C++ API accepts.
+// The Python layer (python/vkflow/*.py) picks the PixelFormat from a numpy array's dtype and
+// shape (and quantises float input to 8 bits); this file hands the array's bytes to the C++ API
+// as they are, in that format, and accepts only what the C++ API accepts.
 //
 // Errors: every Result / Status that is not ok becomes vkflow.Error (python/vkflow/_error.py)
 // carrying the library's ErrorCode and ErrorHint.
@@ -15,6 +16,8 @@
 #include <string>
 
 #include "vkflow/io.hpp"
+#include "vkflow/io/file_bytes.hpp"
+#include "vkflow/io/golden.hpp"
 #include "vkflow/vkflow.hpp"
 
 namespace py = pybind11;
@@ -45,8 +48,6 @@ T take(vkflow::Result<T> result) {
 }
 
 using Bytes = py::array_t<uint8_t, py::array::c_style>;
-// Images may have padded rows (a crop of a larger array): only pixels and channels are packed.
-using ImageArray = py::array_t<uint8_t>;
 using Floats = py::array_t<float, py::array::c_style>;
 
 std::string shape_text(const py::array& array) {
@@ -64,20 +65,56 @@ int side(py::ssize_t extent, const char* what) {
   return static_cast<int>(extent);
 }
 
-// An H x W x 3 uint8 array with packed pixels as the engine's image view (no copy).
-vkflow::ImageView image_view(const ImageArray& image, vkflow::PixelFormat format,
-                             const char* name) {
-  if (image.ndim() != 3 || image.shape(2) != 3)
-    invalid(std::string(name) + " must be H x W x 3 uint8, got shape " + shape_text(image));
-  if (image.strides(2) != 1 || image.strides(1) != 3 || image.strides(0) < image.shape(1) * 3)
-    invalid(std::string(name) + " must have packed pixels and increasing rows");
+// The engine's view of an image array in `format`, without a copy: H x W x 3 (RGB, BGR) or
+// H x W (gray) of uint8 or uint16 elements with packed pixels (rows may be padded), or for NV12
+// a (H + H/2) x W uint8 array (the Y rows, then the interleaved U, V rows).
+vkflow::ImageView image_view(const py::array& image, vkflow::PixelFormat format, const char* name) {
+  using vkflow::PixelFormat;
+  const bool sixteen_bit = format == PixelFormat::kRgb16 || format == PixelFormat::kBgr16 ||
+                           format == PixelFormat::kGray16;
+  const bool three_channels = format == PixelFormat::kRgb8 || format == PixelFormat::kBgr8 ||
+                              format == PixelFormat::kRgb16 || format == PixelFormat::kBgr16;
+  const py::ssize_t element = sixteen_bit ? 2 : 1;
+  const bool right_dtype = sixteen_bit ? py::isinstance<py::array_t<uint16_t>>(image)
+                                       : py::isinstance<py::array_t<uint8_t>>(image);
+  const std::string what = std::string(name) + " (" + vkflow::to_string(format) + ")";
+  if (!right_dtype)
+    invalid(what + " must be " + (sixteen_bit ? "uint16" : "uint8") + ", got " +
+            std::string(py::str(image.dtype())));
+  if (three_channels ? image.ndim() != 3 || image.shape(2) != 3 : image.ndim() != 2)
+    invalid(what + " must be " + (three_channels ? "H x W x 3" : "two-dimensional") +
+            ", got shape " + shape_text(image));
+  const py::ssize_t pixel = three_channels ? 3 * element : element;
+  if (image.strides(1) != pixel || (three_channels && image.strides(2) != element) ||
+      image.strides(0) < image.shape(1) * pixel)
+    invalid(what + " must have packed pixels and increasing rows");
   vkflow::ImageView view;
-  view.data = image.data();
-  view.height = side(image.shape(0), name);
+  view.data = static_cast<const uint8_t*>(image.data());
   view.width = side(image.shape(1), name);
+  view.height = side(image.shape(0), name);
+  if (format == PixelFormat::kNv12) {
+    // The library checks that width and height are even; the rows must split into Y and UV.
+    if (image.shape(0) % 3 != 0)
+      invalid(what + " must have H + H/2 rows (the Y plane, then the U, V plane), got " +
+              std::to_string(image.shape(0)));
+    view.height = side(image.shape(0) / 3 * 2, name);
+  }
   view.row_stride = static_cast<size_t>(image.strides(0));
   view.format = format;
   return view;
+}
+
+// The size of the flow a call returns: the input's, or the padded size / 8.
+std::pair<int, int> output_size(const vkflow::ImageView& image,
+                                vkflow::OutputResolution resolution) {
+  if (resolution == vkflow::OutputResolution::kFull) return {image.width, image.height};
+  return {(image.width + 7) / 8, (image.height + 7) / 8};
+}
+
+Floats flow_copy(const vkflow::Flow& flow) {
+  Floats out({py::ssize_t{flow.height}, py::ssize_t{flow.width}, py::ssize_t{2}});
+  std::memcpy(out.mutable_data(), flow.uv.data(), flow.uv.size() * sizeof(float));
+  return out;
 }
 
 // H x W x 2 float32 (u, v) (+ an optional H x W validity mask) as an io::FlowField.
@@ -119,7 +156,7 @@ Bytes image_array(const vkflow::io::Image& image) {
 }
 
 vkflow::io::Image rgb_image(const Bytes& image) {
-  const vkflow::ImageView view = image_view(ImageArray(image), vkflow::PixelFormat::kRgb8, "image");
+  const vkflow::ImageView view = image_view(image, vkflow::PixelFormat::kRgb8, "image");
   vkflow::io::Image out = vkflow::io::make_image(view.width, view.height);
   std::memcpy(out.rgb.data(), image.data(), out.rgb.size());
   return out;
@@ -161,17 +198,13 @@ EngineHandle create_engine(const std::optional<std::filesystem::path>& weights,
 }
 
 // One estimate into a new H x W x 2 (or low-resolution) float32 array.
-Floats estimate(SessionHandle& handle, const ImageArray& image1, const ImageArray& image2,
+Floats estimate(SessionHandle& handle, const py::array& image1, const py::array& image2,
                 vkflow::PixelFormat format, const vkflow::EstimateOptions& options) {
   const vkflow::ImageView view1 = image_view(image1, format, "img1");
   const vkflow::ImageView view2 = image_view(image2, format, "img2");
   // Sizes are the library's to check (same size, at least kMinImageSide); the output is
   // allocated from image 1's size and the library refuses a mismatch.
-  int width = view1.width, height = view1.height;
-  if (options.resolution == vkflow::OutputResolution::kLow) {
-    width = (width + 7) / 8;
-    height = (height + 7) / 8;
-  }
+  const auto [width, height] = output_size(view1, options.resolution);
   Floats flow({py::ssize_t{height}, py::ssize_t{width}, py::ssize_t{2}});
   vkflow::FlowView out;
   out.data = flow.mutable_data();
@@ -184,6 +217,112 @@ Floats estimate(SessionHandle& handle, const ImageArray& image1, const ImageArra
   }
   check(status);
   return flow;
+}
+
+// Session::estimate_bidirectional: (forward, backward, consistent), the mask an H x W bool
+// array at full resolution and None at low resolution.
+py::tuple estimate_bidirectional(SessionHandle& handle, const py::array& image1,
+                                 const py::array& image2, vkflow::PixelFormat format,
+                                 const vkflow::EstimateOptions& options, float alpha, float beta) {
+  const vkflow::ImageView view1 = image_view(image1, format, "img1");
+  const vkflow::ImageView view2 = image_view(image2, format, "img2");
+  vkflow::Result<vkflow::BidirectionalFlow> both = vkflow::Error{vkflow::ErrorCode::kInternal, ""};
+  {
+    py::gil_scoped_release unlocked;
+    both = handle.session->estimate_bidirectional(view1, view2, options, {alpha, beta});
+  }
+  const vkflow::BidirectionalFlow result = take(std::move(both));
+  py::object mask = py::none();
+  if (!result.consistent.empty()) {
+    py::array_t<bool> consistent(
+        {py::ssize_t{result.forward.height}, py::ssize_t{result.forward.width}});
+    bool* out = consistent.mutable_data();
+    for (size_t i = 0; i < result.consistent.size(); ++i) out[i] = result.consistent[i] != 0;
+    mask = consistent;
+  }
+  return py::make_tuple(flow_copy(result.forward), flow_copy(result.backward), mask);
+}
+
+// vkflow.golden: the io library's recordings (vkflow/io/golden.hpp), driven as `vkflow golden`
+// drives them. Inputs cross as (name, H x W x 3 uint8 RGB, H x W x 3 uint8 RGB) tuples.
+py::list golden_record(const std::filesystem::path& dir, const std::filesystem::path& weights,
+                       const std::string& device, bool validation,
+                       const std::optional<std::vector<py::tuple>>& inputs,
+                       const vkflow::EstimateOptions& options) {
+  std::vector<vkflow::io::GoldenInput> cases;
+  if (!inputs) {
+    cases = vkflow::io::golden_synthetic_inputs();
+  } else {
+    for (const py::tuple& input : *inputs) {
+      if (input.size() != 3) invalid("each input is (name, img1, img2)");
+      cases.push_back({input[0].cast<std::string>(), rgb_image(input[1].cast<Bytes>()),
+                       rgb_image(input[2].cast<Bytes>())});
+    }
+  }
+  std::vector<vkflow::io::GoldenRecordedOutput> recorded;
+  {
+    py::gil_scoped_release unlocked;
+    const std::vector<uint8_t> bytes = take(vkflow::io::read_file_bytes(weights));
+    vkflow::EngineOptions engine_options;
+    engine_options.device = device;
+    engine_options.validation = validation;
+    const auto engine = take(vkflow::Engine::create(weights, engine_options));
+    const auto session = take(engine->create_session());
+    recorded = take(vkflow::io::record_golden(dir, *engine, *session, bytes, cases, options));
+  }
+  py::list out;
+  for (const auto& r : recorded) {
+    py::dict d;
+    d["case"] = r.case_name;
+    d["output"] = r.output;
+    d["width"] = r.width;
+    d["height"] = r.height;
+    out.append(d);
+  }
+  return out;
+}
+
+py::dict golden_check(const std::filesystem::path& dir, double tolerance, const std::string& device,
+                      bool validation) {
+  std::string recorded_on, checked_on;
+  std::vector<vkflow::io::GoldenOutputCheck> checks;
+  {
+    py::gil_scoped_release unlocked;
+    // Every case is read and checked before the device is opened, as `vkflow golden check`.
+    const vkflow::io::GoldenRecording recording = take(vkflow::io::read_golden(dir));
+    vkflow::EngineOptions engine_options;
+    engine_options.device = device;
+    engine_options.validation = validation;
+    engine_options.expected_architecture = recording.architecture;
+    const auto engine = take(vkflow::Engine::create(recording.weights_file, engine_options));
+    const auto session = take(engine->create_session());
+    checks = take(vkflow::io::check_golden(recording, *session, tolerance));
+    recorded_on = recording.recorded_on;
+    checked_on = engine->device().name;
+  }
+  py::list outputs;
+  bool passed = true;
+  for (const auto& c : checks) {
+    py::dict d;
+    d["case"] = c.case_name;
+    d["output"] = c.output;
+    d["width"] = c.width;
+    d["height"] = c.height;
+    d["recorded_width"] = c.recorded_width;
+    d["recorded_height"] = c.recorded_height;
+    d["max_difference"] = c.max_difference;
+    d["mean_difference"] = c.mean_difference;
+    d["ok"] = c.ok;
+    outputs.append(d);
+    passed = passed && c.ok;
+  }
+  py::dict report;
+  report["recorded_on"] = recorded_on;
+  report["device"] = checked_on;
+  report["tolerance"] = tolerance;
+  report["outputs"] = outputs;
+  report["passed"] = passed;
+  return report;
 }
 
 }  // namespace
@@ -250,7 +389,12 @@ PYBIND11_MODULE(_vkflow, m) {
       .value("kitti", vkflow::PaddingMode::kKittiBottom);
   py::enum_<vkflow::PixelFormat>(m, "PixelFormat")
       .value("rgb", vkflow::PixelFormat::kRgb8)
-      .value("bgr", vkflow::PixelFormat::kBgr8);
+      .value("bgr", vkflow::PixelFormat::kBgr8)
+      .value("gray", vkflow::PixelFormat::kGray8)
+      .value("rgb16", vkflow::PixelFormat::kRgb16)
+      .value("bgr16", vkflow::PixelFormat::kBgr16)
+      .value("gray16", vkflow::PixelFormat::kGray16)
+      .value("nv12", vkflow::PixelFormat::kNv12);
   py::enum_<vkflow::OutputResolution>(m, "OutputResolution")
       .value("full", vkflow::OutputResolution::kFull)
       .value("low", vkflow::OutputResolution::kLow);
@@ -278,12 +422,24 @@ PYBIND11_MODULE(_vkflow, m) {
            [](const EngineHandle& h, int width, int height) {
              return h.engine->resolve_correlation(width, height);
            })
+      .def("memory_stats",
+           [](const EngineHandle& h) {
+             const vkflow::DeviceMemoryStats memory = h.engine->memory_stats();
+             py::dict d;
+             d["reserved_bytes"] = memory.reserved_bytes;
+             d["live_bytes"] = memory.live_bytes;
+             d["peak_live_bytes"] = memory.peak_live_bytes;
+             d["allocations"] = memory.allocations;
+             return d;
+           })
       .def("create_session",
            [](EngineHandle& h) { return SessionHandle{take(h.engine->create_session())}; });
 
   py::class_<SessionHandle>(m, "Session")
       .def("estimate", &estimate, py::arg("image1"), py::arg("image2"), py::arg("format"),
            py::arg("options"))
+      .def("estimate_bidirectional", &estimate_bidirectional, py::arg("image1"), py::arg("image2"),
+           py::arg("format"), py::arg("options"), py::arg("alpha"), py::arg("beta"))
       .def("last_timings",
            [](const SessionHandle& h) {
              py::list stages;
@@ -301,6 +457,13 @@ PYBIND11_MODULE(_vkflow, m) {
         d["recordings"] = s.recordings;
         return d;
       });
+
+  py::module_ golden = m.def_submodule("golden", "golden recordings (vkflow/io/golden.hpp)");
+  golden.def("record", &golden_record, py::arg("dir"), py::arg("weights"), py::arg("device"),
+             py::arg("validation"), py::arg("inputs"), py::arg("options"));
+  golden.def("check", &golden_check, py::arg("dir"), py::arg("tolerance"), py::arg("device"),
+             py::arg("validation"));
+  golden.attr("default_tolerance") = vkflow::io::kGoldenDefaultTolerance;
 
   // The io library. Flow fields cross as (H x W x 2 float32, H x W bool valid).
   py::module_ io = m.def_submodule("io", "libvkflow_io: flow files, colour coding, metrics");

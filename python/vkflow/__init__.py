@@ -11,7 +11,7 @@ A thin layer over the C++ API (include/vkflow/vkflow.hpp): the engine computes e
 
 import numpy as np
 
-from . import _vkflow, io
+from . import _vkflow, golden, io
 from ._error import Error
 from ._vkflow import ErrorCode, ErrorHint
 
@@ -22,6 +22,7 @@ __all__ = [
     "ErrorHint",
     "Session",
     "default_weights_path",
+    "golden",
     "io",
     "list_devices",
 ]
@@ -30,7 +31,20 @@ __version__ = _vkflow.version()
 #: The smallest width and height the engine accepts (RAFT's pyramid needs it).
 MIN_IMAGE_SIDE = _vkflow.min_image_side
 
-_CHANNELS = {"rgb": _vkflow.PixelFormat.rgb, "bgr": _vkflow.PixelFormat.bgr}
+_PIXEL = _vkflow.PixelFormat
+# (dtype, three channels?, channels) -> the core's format: the bytes go to the device as they are.
+_FORMATS = {
+    (np.uint8, True, "rgb"): _PIXEL.rgb,
+    (np.uint8, True, "bgr"): _PIXEL.bgr,
+    (np.uint8, False, "rgb"): _PIXEL.gray,
+    (np.uint8, False, "bgr"): _PIXEL.gray,
+    (np.uint16, True, "rgb"): _PIXEL.rgb16,
+    (np.uint16, True, "bgr"): _PIXEL.bgr16,
+    (np.uint16, False, "rgb"): _PIXEL.gray16,
+    (np.uint16, False, "bgr"): _PIXEL.gray16,
+}
+_CHANNELS = ("rgb", "bgr")
+_LAYOUTS = (None, "nv12")
 _CORRELATION = {m: getattr(_vkflow.CorrelationMode, m) for m in ("auto", "volume", "onthefly")}
 _PADDING = {"centered": _vkflow.PaddingMode.centered, "kitti": _vkflow.PaddingMode.kitti}
 _RESOLUTION = {"full": _vkflow.OutputResolution.full, "low": _vkflow.OutputResolution.low}
@@ -50,22 +64,41 @@ def _choice(name, value, table):
     return table[value]
 
 
-def _as_image(array, name, float_scale):
-    """An H x W x 3 uint8 array with packed pixels (no copy when the caller's is one).
+def _packed(array):
+    """The array itself when its pixels are packed (rows may be padded, as in a crop of a larger
+    array, which is then passed without a copy); a packed copy otherwise."""
+    item = array.itemsize
+    pixel = item * (array.shape[2] if array.ndim == 3 else 1)
+    inner = (pixel, item) if array.ndim == 3 else (pixel,)
+    rows_ok = array.strides[0] >= pixel * array.shape[1]
+    return array if array.strides[1:] == inner and rows_ok else np.ascontiguousarray(array)
 
-    The core takes interleaved 8-bit RGB or BGR only; grayscale is replicated to three equal
-    channels and float input quantised to 8 bits (round to nearest) here, in Python.
+
+def _as_image(array, name, float_scale, channels, layout):
+    """(array, the core's PixelFormat) for one input image.
+
+    uint8 and uint16 arrays go to the engine as they are, in the matching format (H x W x 3 as
+    RGB or BGR, H x W or H x W x 1 as gray; 16-bit values map to 8 bits as v / 257 on the
+    device); layout "nv12" takes a (H + H/2) x W uint8 array. Float input is quantised to 8 bits
+    (round to nearest) here: the core takes integer pixels.
     """
     array = np.asarray(array)
+    if layout == "nv12":
+        if array.dtype != np.uint8 or array.ndim != 2:
+            raise _invalid(
+                f"{name} in nv12 layout must be a (H + H/2) x W uint8 array (the Y rows, then "
+                f"the interleaved U, V rows), got {array.dtype} of shape {array.shape}"
+            )
+        return _packed(array), _PIXEL.nv12
     if array.ndim == 3 and array.shape[2] == 1:
         array = array[:, :, 0]
     if array.ndim not in (2, 3) or (array.ndim == 3 and array.shape[2] != 3):
         raise _invalid(
             f"{name} must be H x W x 3 (colour) or H x W (grayscale), got shape {array.shape}"
         )
-    if array.dtype == np.uint8:
-        pixels = array
-    elif array.dtype in (np.float32, np.float64):
+    if array.dtype.kind == "u" and array.itemsize == 2 and not array.dtype.isnative:
+        array = array.astype(np.uint16)  # the core reads native-endian values
+    if array.dtype in (np.float32, np.float64):
         if float_scale not in (1.0, 255.0):
             raise _invalid(f"float_scale must be 1.0 or 255.0, got {float_scale!r}")
         if not np.isfinite(array).all():
@@ -76,14 +109,22 @@ def _as_image(array, name, float_scale):
                 f"{name} has values in [{low:g}, {high:g}], outside [0, {float_scale:g}]"
                 " (float_scale says which range float images use)"
             )
-        pixels = np.rint(array * (255.0 / float_scale)).astype(np.uint8)
-    else:
-        raise _invalid(f"{name} must be uint8, float32 or float64, got {array.dtype}")
-    if pixels.ndim == 2:
-        pixels = np.repeat(pixels[:, :, None], 3, axis=2)
-    packed_pixels = pixels.strides[1:] == (3, 1) and pixels.strides[0] >= 3 * pixels.shape[1]
-    # Rows may be padded (a crop of a larger image is passed without a copy).
-    return pixels if packed_pixels else np.ascontiguousarray(pixels)
+        array = np.rint(array * (255.0 / float_scale)).astype(np.uint8)
+    elif array.dtype not in (np.uint8, np.uint16):
+        raise _invalid(f"{name} must be uint8, uint16, float32 or float64, got {array.dtype}")
+    return _packed(array), _FORMATS[(array.dtype.type, array.ndim == 3, channels)]
+
+
+def _as_pair(img1, img2, float_scale, channels, layout):
+    """Both images in one format (the core takes any two, but a pair of two kinds is almost
+    always a mistake, so it is refused)."""
+    _choice("channels", channels, {c: c for c in _CHANNELS})
+    _choice("layout", layout, {v: v for v in _LAYOUTS})
+    a, format_a = _as_image(img1, "img1", float_scale, channels, layout)
+    b, format_b = _as_image(img2, "img2", float_scale, channels, layout)
+    if format_a != format_b:
+        raise _invalid(f"img1 is {format_a.name} but img2 is {format_b.name}: give one kind")
+    return a, b, format_a
 
 
 class Engine:
@@ -139,6 +180,12 @@ class Engine:
         """A metadata entry of the weights file (e.g. "source"); "" if absent."""
         return self._engine.weights_metadata(key)
 
+    def memory_stats(self):
+        """Device memory over the model and every session: {reserved_bytes (blocks allocated
+        from the driver; never shrinks), live_bytes (used by buffers now), peak_live_bytes,
+        allocations}."""
+        return self._engine.memory_stats()
+
     def resolve_correlation(self, width, height):
         """Which correlation mode "auto" picks for this input size on this device."""
         return self._engine.resolve_correlation(int(width), int(height)).name
@@ -155,6 +202,18 @@ class Session:
         self.engine = engine
         self._session = handle
 
+    def _options(self, iters, warm_start, correlation, padding, resolution):
+        options = _vkflow.EstimateOptions()
+        if isinstance(iters, bool) or not isinstance(iters, (int, np.integer)):
+            raise _invalid(f"iters must be an integer, got {iters!r}")
+        options.iterations = int(iters)
+        options.warm_start = bool(warm_start)
+        mode = self.engine.correlation if correlation is None else correlation
+        options.correlation = _choice("correlation", mode, _CORRELATION)
+        options.padding = _choice("padding", padding, _PADDING)
+        options.resolution = _choice("resolution", resolution, _RESOLUTION)
+        return options
+
     def flow(
         self,
         img1,
@@ -167,36 +226,66 @@ class Session:
         padding="centered",
         resolution="full",
         float_scale=1.0,
+        layout=None,
     ):
         """The optical flow from img1 to img2: H x W x 2 float32, u right, v down, in pixels.
 
-        img1, img2: numpy arrays of the same size, each side >= MIN_IMAGE_SIDE:
+        img1, img2: numpy arrays of the same size and kind, each side >= MIN_IMAGE_SIDE, passed
+            to the engine's input formats as they are:
             uint8 H x W x 3 (channel order given by ``channels``, "rgb" or "bgr"),
-            uint8 H x W grayscale (replicated to three channels here: the core has no gray
-            format), or float32 / float64 of either shape with values in [0, float_scale]
-            (float_scale 1.0 or 255.0; quantised to 8 bits, the core's input).
+            uint8 H x W (or H x W x 1) grayscale,
+            uint16 of either shape (16-bit; v maps to v / 257 of the 8-bit range, so n * 257
+            gives exactly the flow of the 8-bit n),
+            with layout="nv12": a (H + H/2) x W uint8 array, the Y rows then the interleaved
+            U, V rows (BT.601 limited range; even width and height),
+            or float32 / float64 of either shape with values in [0, float_scale]
+            (float_scale 1.0 or 255.0; quantised to 8 bits here, the core's input).
         iters: refinement iterations (1..1000). warm_start: start from the previous call's
             flow (RAFT's video warm start). correlation: None = the engine's default.
         padding: "centered" or "kitti" (all padding rows at the bottom).
         resolution: "full", or "low" for the 1/8-resolution flow of the padded input.
         timings: also return {stage label: GPU milliseconds} of this call, in stage order.
         """
-        format_ = _choice("channels", channels, _CHANNELS)
-        options = _vkflow.EstimateOptions()
-        if isinstance(iters, bool) or not isinstance(iters, (int, np.integer)):
-            raise _invalid(f"iters must be an integer, got {iters!r}")
-        options.iterations = int(iters)
-        options.warm_start = bool(warm_start)
-        mode = self.engine.correlation if correlation is None else correlation
-        options.correlation = _choice("correlation", mode, _CORRELATION)
-        options.padding = _choice("padding", padding, _PADDING)
-        options.resolution = _choice("resolution", resolution, _RESOLUTION)
-        a = _as_image(img1, "img1", float_scale)
-        b = _as_image(img2, "img2", float_scale)
+        options = self._options(iters, warm_start, correlation, padding, resolution)
+        a, b, format_ = _as_pair(img1, img2, float_scale, channels, layout)
         flow = self._session.estimate(a, b, format_, options)
         if timings:
             return flow, self.last_timings()
         return flow
+
+    def bidirectional(
+        self,
+        img1,
+        img2,
+        iters=12,
+        alpha=0.01,
+        beta=0.5,
+        timings=False,
+        channels="rgb",
+        correlation=None,
+        padding="centered",
+        resolution="full",
+        float_scale=1.0,
+        layout=None,
+    ):
+        """Forward and backward flow of one pair in one submission, and where they agree:
+        (forward, backward, consistent).
+
+        forward (img1 to img2) and backward (img2 to img1) are as flow() returns; the backward
+        flow is bitwise flow(img2, img1). consistent: H x W bool, True where
+        |f + b(p + f)|^2 < alpha (|f|^2 + |b(p + f)|^2) + beta (b sampled bilinearly at
+        p + f(p)), False where not (occluded or mismatched) and where p + f(p) leaves the
+        image; None at resolution="low". Both directions start cold (no warm start). Images
+        and other arguments as for flow(); timings: also return the stages of both directions.
+        """
+        options = self._options(iters, False, correlation, padding, resolution)
+        a, b, format_ = _as_pair(img1, img2, float_scale, channels, layout)
+        result = self._session.estimate_bidirectional(
+            a, b, format_, options, float(alpha), float(beta)
+        )
+        if timings:
+            return result + (self.last_timings(),)
+        return result
 
     def last_timings(self):
         """{stage label: GPU milliseconds} of the most recent call, in stage order."""
