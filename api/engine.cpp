@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdlib>
 #include <map>
 #include <system_error>
@@ -16,6 +17,7 @@
 #include "raft/weights.hpp"
 #include "runtime/context.hpp"
 #include "runtime/memory.hpp"
+#include "runtime/pipeline.hpp"
 #include "vkflow/version.h"
 #include "vkflow/vkflow.hpp"
 
@@ -56,6 +58,9 @@ rt::ContextOptions context_options(const EngineOptions& options) {
   o.validation = options.validation;
   o.device_memory_budget = options.device_memory_budget;
   o.fence_timeout_ms = options.fence_timeout_ms;
+  if (options.persist_pipelines)  // default_pipeline_cache_dir() also honours the opt-out
+    o.pipeline_cache_dir = options.pipeline_cache_dir.empty() ? rt::default_pipeline_cache_dir()
+                                                              : options.pipeline_cache_dir;
   o.fault_injection.time_out_fence_wait = options.fault_injection.time_out_fence_wait;
   o.fault_injection.lose_device_at_submit = options.fault_injection.lose_device_at_submit;
   o.fault_injection.fail_allocation_at = options.fault_injection.fail_allocation_at;
@@ -333,6 +338,38 @@ Result<std::unique_ptr<Session>> Engine::create_session() {
   return capture([&] {
     impl_->context->require_not_lost();
     return std::unique_ptr<Session>(new Session(std::make_unique<Session::Impl>(impl_->model)));
+  });
+}
+
+Result<WarmupReport> Engine::warmup(int width, int height, const EstimateOptions& options) {
+  return capture([&] {
+    if (width <= 0 || height <= 0)
+      fail(ErrorCode::kInvalidArgument, "warm-up size " + std::to_string(width) + "x" +
+                                            std::to_string(height) + " is not a picture size");
+    // A smooth pattern moved by a pixel: any content compiles the same pipelines.
+    const size_t row = static_cast<size_t>(width) * 3;
+    std::vector<uint8_t> first(row * static_cast<size_t>(height)), second(first.size());
+    for (int y = 0; y < height; ++y)
+      for (size_t x = 0; x < row; ++x) {
+        first[static_cast<size_t>(y) * row + x] = static_cast<uint8_t>((x / 3 * 7 + y * 5) & 0xff);
+        second[static_cast<size_t>(y) * row + x] =
+            static_cast<uint8_t>(((x / 3 + 1) * 7 + y * 5) & 0xff);
+      }
+    const ImageView image1{first.data(), width, height, row, PixelFormat::kRgb8};
+    const ImageView image2{second.data(), width, height, row, PixelFormat::kRgb8};
+    const auto start = std::chrono::steady_clock::now();
+    auto session = unwrap(create_session());
+    // A warm-started frame uses the same pipelines (the start is splatted on the host).
+    (void)unwrap(session->estimate(image1, image2, options));
+    session.reset();
+    WarmupReport report;
+    report.milliseconds =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    auto& pipelines = impl_->context->pipelines();
+    report.pipelines = pipelines.size();
+    report.pipeline_cache_file = pipelines.file();
+    report.pipeline_cache_bytes = unwrap(pipelines.save());
+    return report;
   });
 }
 

@@ -19,6 +19,7 @@ int run_flow_direction(std::span<const std::string> args);
 int run_epe(std::span<const std::string> args);
 int run_viz(std::span<const std::string> args);
 int run_bench(std::span<const std::string> args);
+int run_warmup(std::span<const std::string> args);
 
 // The help text of a command ("" = the overview); nullptr for an unknown command.
 const char* help_text(std::string_view command);

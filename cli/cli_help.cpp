@@ -15,6 +15,7 @@ usage: vkflow COMMAND [ARGS]
   video           flow for every consecutive pair of a video, folder or glob
   devices         list the Vulkan devices
   bench           per-stage and per-iteration GPU latency of a model on this device
+  warmup          compile every pipeline for an input size ahead of the first frame
   eval            evaluate weights on datasets (Table 2 layout, CSV, JSON)
   fisheye-convert a pinhole pair or data set as a fisheye camera sees it, with exact flow
   flow-direction  whether a flow file maps IMG1 to IMG2 or back, by warping error
@@ -265,6 +266,26 @@ options:
                         allocator's blocks and the bytes buffers use, model and session
 )text";
 
+constexpr const char* kWarmup = R"(usage: vkflow warmup [options]
+
+Runs one throw-away frame of a generated pair at the given size, so
+that every pipeline such a frame needs is created and compiled, then writes the pipeline
+cache file. Prints the number of pipelines, the time taken and the cache file. Run it at
+install time or on a device's first boot: drivers that compile when a pipeline is created
+(NVIDIA, AMD) then load the file in every later process instead of compiling; lavapipe, which
+compiles at a pipeline's first use, keeps its shader cache in MESA_SHADER_CACHE_DIR instead.
+The cache folder is $VKFLOW_PIPELINE_CACHE_DIR, else $XDG_CACHE_HOME/vkflow, else
+~/.cache/vkflow; VKFLOW_PIPELINE_CACHE=0 keeps nothing (every command honours both).
+
+options:
+  --size WxH            input size (default 1024x440)
+  --weights W           vkflow .safetensors weights (default: the default model, as for flow)
+  --model large|small   fail unless the weights are of this architecture
+  --iters N             refinement iterations, 1 to 1000 (default 12)
+  --corr MODE           auto (default), volume or onthefly: the pipelines differ
+  --device N|UUID       Vulkan device by index or UUID
+)";
+
 }  // namespace
 
 const char* help_text(std::string_view command) {
@@ -274,6 +295,7 @@ const char* help_text(std::string_view command) {
   if (command == "viz") return kViz;
   if (command == "devices") return kDevices;
   if (command == "bench") return kBench;
+  if (command == "warmup") return kWarmup;
   if (command == "golden") return kGolden;
   if (command == "video") return kVideo;
   if (command == "eval") return kEval;

@@ -34,6 +34,7 @@ constexpr Command kCommands[] = {
     {"eval", run_eval},
     {"devices", run_devices},
     {"bench", run_bench},
+    {"warmup", run_warmup},
     {"golden", run_golden},
     {"fisheye-convert", run_fisheye_convert},
     {"flow-direction", run_flow_direction},

@@ -113,6 +113,10 @@ DeviceInfo query_info(VkPhysicalDevice pd, uint32_t index) {
   info.index = index;
   info.name = p.deviceName;
   info.uuid = hex_uuid(id.deviceUUID);
+  info.vendor_id = p.vendorID;
+  info.device_id = p.deviceID;
+  std::copy(std::begin(p.pipelineCacheUUID), std::end(p.pipelineCacheUUID),
+            info.pipeline_cache_uuid.begin());
   info.type = p.deviceType;
   info.is_cpu = p.deviceType == VK_PHYSICAL_DEVICE_TYPE_CPU;
   info.api_version = p.apiVersion;

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <atomic>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -25,6 +26,10 @@ struct DeviceInfo {
   uint32_t index = 0;
   std::string name;
   std::string uuid;  // VkPhysicalDeviceIDProperties::deviceUUID as 32 hex digits
+  uint32_t vendor_id = 0;
+  uint32_t device_id = 0;
+  // Identifies the driver build whose pipeline cache data this device accepts.
+  std::array<uint8_t, VK_UUID_SIZE> pipeline_cache_uuid{};
   VkPhysicalDeviceType type = VK_PHYSICAL_DEVICE_TYPE_OTHER;
   bool is_cpu = false;
   uint32_t api_version = 0;
@@ -63,6 +68,10 @@ struct ContextOptions {
   // How long one submission may run before it fails with ErrorCode::kTimeout, in
   // milliseconds (0 = kDefaultFenceTimeoutMs). VKFLOW_FENCE_TIMEOUT_MS overrides.
   uint64_t fence_timeout_ms = 0;
+  // Where compiled pipelines persist between processes: one VkPipelineCache file per device
+  // and driver build in this folder (created if missing), loaded at creation and written back
+  // when the context goes. Empty (or VKFLOW_PIPELINE_CACHE=0) = nothing persists.
+  std::filesystem::path pipeline_cache_dir;
   // Tests only: each failure path of the driver, at a chosen point. Counts are 1-based and per
   // context; 0 = never.
   struct FaultInjection {

@@ -76,6 +76,14 @@ struct EngineOptions {
   // freed until it ends (destroying the session or engine waits for it), and calls on the
   // engine's sessions fail with kTimeout until it has ended.
   uint64_t fence_timeout_ms = 0;
+  // Where compiled pipelines persist between processes (the driver's VkPipelineCache data,
+  // one file per device and driver build): "" = $VKFLOW_PIPELINE_CACHE_DIR, else
+  // $XDG_CACHE_HOME/vkflow, else ~/.cache/vkflow. VKFLOW_PIPELINE_CACHE=0 or
+  // persist_pipelines = false keeps nothing. Drivers that compile at creation (NVIDIA, AMD)
+  // then skip compiling in later processes; lavapipe compiles at the first dispatch and keeps
+  // little here (Mesa's own shader cache, MESA_SHADER_CACHE_DIR, is what it reuses).
+  std::filesystem::path pipeline_cache_dir;
+  bool persist_pipelines = true;
   // For testing an application's error handling: make the driver fail at a chosen point, as
   // a real one would. Counts are 1-based, per engine; 0 = never.
   struct FaultInjection {
@@ -196,6 +204,14 @@ struct DeviceMemoryStats {
 
 class Session;
 
+// What Engine::warmup did.
+struct WarmupReport {
+  double milliseconds = 0;                    // wall time of the warm-up frames, compiling included
+  uint64_t pipelines = 0;                     // compute pipelines the engine holds afterwards
+  std::filesystem::path pipeline_cache_file;  // "" when nothing persists
+  uint64_t pipeline_cache_bytes = 0;          // written now (0: unchanged, or nothing persists)
+};
+
 class Engine {
  public:
   // The default model's file: $VKFLOW_WEIGHTS if set (which must then be a file), else the
@@ -238,6 +254,12 @@ class Engine {
 
   // A new stream: its own device buffers (made at its first frame) and warm-start state.
   Result<std::unique_ptr<Session>> create_session();
+  // Runs a throw-away frame of this size with these options, so that every pipeline such a frame
+  // uses is created and compiled, then writes the pipeline cache file. Drivers that compile at
+  // creation keep the result for later processes; on lavapipe, which compiles at the first
+  // dispatch, it spares this process's first real frame (and fills Mesa's shader cache for the
+  // next).
+  Result<WarmupReport> warmup(int width, int height, const EstimateOptions& options = {});
 
   struct Impl;
 
