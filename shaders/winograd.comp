@@ -114,18 +114,43 @@ layout(push_constant) uniform Push {
   uint c4;                // blocks of 4 channels over the concatenation (zero past the end)
 } pc;
 
-// One value of channel `c` of the concatenated input, zero outside the image.
-float sample_input(uint n, uint c, int y, int x) {
-  if (y < 0 || y >= int(pc.in_h) || x < 0 || x >= int(pc.in_w)) return 0.0;
-  uint pixel = uint(y) * pc.in_w + uint(x);
+// Where channel `c` of the concatenated input lives: which binding (0-2; 3 = past the end,
+// zero) and the first index of its plane there. The channel is the same in every lane of a
+// workgroup, so the choice is made once per channel, not once per value.
+uint channel_source(uint n, uint c, out uint base) {
   uint plane = pc.in_h * pc.in_w;
-  if (c < pc.c0) return READ_SCALAR(in0, (n * pc.tot0 + pc.off0 + c) * plane + pixel);
+  base = 0u;
+  if (c < pc.c0) {
+    base = (n * pc.tot0 + pc.off0 + c) * plane;
+    return 0u;
+  }
   c -= pc.c0;
-  if (c < pc.c1) return READ_SCALAR(in1, (n * pc.tot1 + pc.off1 + c) * plane + pixel);
+  if (c < pc.c1) {
+    base = (n * pc.tot1 + pc.off1 + c) * plane;
+    return 1u;
+  }
   c -= pc.c1;
-  if (c < pc.c2) return READ_SCALAR(in2, (n * pc.tot2 + pc.off2 + c) * plane + pixel);
-  return 0.0;
+  if (c < pc.c2) {
+    base = (n * pc.tot2 + pc.off2 + c) * plane;
+    return 2u;
+  }
+  return 3u;
 }
+
+#if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
+const int PATCH = ALPHA * ALPHA;
+#else
+const int PATCH = ALPHA;
+#endif
+
+// Lane K of the patch from one channel's plane in BUF, zero outside the image.
+#define GATHER_PATCH(BUF, K)                                                             \
+  for (int p = 0; p < PATCH; ++p) {                                                      \
+    int y = y0 + (PATCH == ALPHA ? (ALONG_Y ? p : 0) : p / ALPHA);                      \
+    int x = x0 + (PATCH == ALPHA ? (ALONG_Y ? 0 : p) : p % ALPHA);                      \
+    bool inside = y >= 0 && y < int(pc.in_h) && x >= 0 && x < int(pc.in_w);             \
+    values[p][K] = inside ? READ_SCALAR(BUF, base + uint(y) * pc.in_w + uint(x)) : 0.0;   \
+  }
 
 void main() {
   uint local = gl_GlobalInvocationID.x;
@@ -135,31 +160,42 @@ void main() {
   uint n = tile / pc.tiles_per_image;
   uint in_image = tile % pc.tiles_per_image;
   int ty = int(in_image / pc.tiles_x), tx = int(in_image % pc.tiles_x);
-  uint channel = c4 * 4u;
   uint stride = pc.c4 * pc.chunk;  // between patch positions in V
   uint first = c4 * pc.chunk + local;
+#if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
+  const bool ALONG_Y = false;  // unused: the patch is square
+  int y0 = ty * TILE - pc.pad_y, x0 = tx * TILE - pc.pad_x;
+#else
+  int y0 = (ALONG_Y ? ty * TILE : ty) - pc.pad_y, x0 = (ALONG_Y ? tx : tx * TILE) - pc.pad_x;
+#endif
+  vec4 values[PATCH];
+  for (int k = 0; k < 4; ++k) {
+    uint base;
+    uint source = channel_source(n, c4 * 4u + uint(k), base);
+    if (source == 0u) {
+      GATHER_PATCH(in0, k)
+    } else if (source == 1u) {
+      GATHER_PATCH(in1, k)
+    } else if (source == 2u) {
+      GATHER_PATCH(in2, k)
+    } else {
+      for (int p = 0; p < PATCH; ++p) values[p][k] = 0.0;
+    }
+  }
   vec4 line[ALPHA];
 #if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
-  int y0 = ty * TILE - pc.pad_y, x0 = tx * TILE - pc.pad_x;
-  vec4 d[ALPHA][ALPHA];
-  for (int i = 0; i < ALPHA; ++i)
-    for (int j = 0; j < ALPHA; ++j)
-      for (int k = 0; k < 4; ++k) d[i][j][k] = sample_input(n, channel + uint(k), y0 + i, x0 + j);
   for (int i = 0; i < ALPHA; ++i) {  // rows: d B
-    for (int j = 0; j < ALPHA; ++j) line[j] = d[i][j];
+    for (int j = 0; j < ALPHA; ++j) line[j] = values[i * ALPHA + j];
     input_line(line);
-    for (int j = 0; j < ALPHA; ++j) d[i][j] = line[j];
+    for (int j = 0; j < ALPHA; ++j) values[i * ALPHA + j] = line[j];
   }
   for (int j = 0; j < ALPHA; ++j) {  // columns: Bᵀ d, stored as they come
-    for (int i = 0; i < ALPHA; ++i) line[i] = d[i][j];
+    for (int i = 0; i < ALPHA; ++i) line[i] = values[i * ALPHA + j];
     input_line(line);
     for (int i = 0; i < ALPHA; ++i) transformed[uint(i * ALPHA + j) * stride + first] = line[i];
   }
 #else
-  int y0 = (ALONG_Y ? ty * TILE : ty) - pc.pad_y, x0 = (ALONG_Y ? tx : tx * TILE) - pc.pad_x;
-  for (int i = 0; i < ALPHA; ++i)
-    for (int k = 0; k < 4; ++k)
-      line[i][k] = sample_input(n, channel + uint(k), ALONG_Y ? y0 + i : y0, ALONG_Y ? x0 : x0 + i);
+  for (int i = 0; i < ALPHA; ++i) line[i] = values[i];
   input_line(line);
   for (int i = 0; i < ALPHA; ++i) transformed[uint(i) * stride + first] = line[i];
 #endif
