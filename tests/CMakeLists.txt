@@ -74,3 +74,10 @@ foreach(area cli api)
     add_subdirectory(${area})
   endif()
 endforeach()
+
+# The device check (benchmarks/device/run.sh) in its quick form, so the command prepared for
+# real GPUs is known to work: tests, both models, torchvision, one JSON.
+add_test(NAME device_check_quick
+         COMMAND bash ${PROJECT_SOURCE_DIR}/benchmarks/device/run.sh --build ${PROJECT_BINARY_DIR}
+                 --out ${PROJECT_BINARY_DIR}/device_check --quick --budget 600)
+set_tests_properties(device_check_quick PROPERTIES FIXTURES_REQUIRED vkflow_data TIMEOUT 700)
