@@ -3,6 +3,9 @@
 # C++ test suite there with leak detection on; any finding fails the run.
 #   bash scripts/sanitize.sh                   # every C++ test (slow on lavapipe: hours)
 #   bash scripts/sanitize.sh -R '^(Api|Cli)'   # arguments go to ctest (here: a subset)
+#   SANITIZE_TARGETS="vkflow_runtime_tests vkflow_api_tests" bash scripts/sanitize.sh
+#                                              # builds only those GoogleTest executables (and
+#                                              # what they link) and runs only their tests
 # Environment: BUILD_DIR (default build-asan), JOBS (default nproc). The golden fixtures are
 # made by the build's own fixture tests, as in the normal build. The Python tests are left out
 # (the interpreter is not instrumented). Leaks inside the Vulkan loader, Mesa's lavapipe and the
@@ -17,7 +20,22 @@ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_C_FLAGS="$flags" -DCMAKE_CXX_FLAGS="$flags" \
   -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
   -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined"
-cmake --build "$build" -j"$jobs"
+targets=${SANITIZE_TARGETS:-}
+if [ -z "$targets" ]; then
+  cmake --build "$build" -j"$jobs"
+  only=()
+else
+  # shellcheck disable=SC2086 # a space-separated list of targets
+  cmake --build "$build" -j"$jobs" --target $targets
+  # Only the tests of the built executables (the others would be "not built" failures): their
+  # names from the files gtest_discover_tests writes after each build, as one anchored regex.
+  names=$(for t in $targets; do
+    find "$build" -name "$t\[*\]_tests.cmake" \
+      -exec sed -n 's/^add_test(\[=\[\(.*\)\]=\].*/\1/p' {} +
+  done | sed 's/[][\\.^$*+?(){}|]/\\&/g' | paste -sd'|')
+  [ -n "$names" ] || { echo "sanitize: no tests found for: $targets" >&2; exit 1; }
+  only=(-R "^($names)\$")
+fi
 
 # The loader unloads the driver and the layer with the last instance, and LeakSanitizer then
 # cannot name the library of what they left (an "<unknown module>"): preloaded, they stay
@@ -32,4 +50,5 @@ export LD_PRELOAD="$preload"
 export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:verify_asan_link_order=0"
 export LSAN_OPTIONS="suppressions=$PWD/scripts/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
-ctest --test-dir "$build" --output-on-failure -j"$jobs" --timeout 3600 -E '^python_tests$' "$@"
+ctest --test-dir "$build" --output-on-failure -j"$jobs" --timeout 3600 -E '^python_tests$' \
+  "${only[@]}" "$@"
