@@ -34,6 +34,22 @@ class Builder {
                      fused_activation(spec), spec.name);
   }
 
+  // The conv with its input channels rearranged: input channel j of the result is channel
+  // order[j] of the layer's, or zero where order[j] < 0.
+  DeviceConv reordered(const ConvSpec& spec, const std::vector<int>& order) const {
+    const ConvLayer& l = layer(spec);
+    const size_t taps = size_t(l.kh) * l.kw;
+    const int in_c = static_cast<int>(order.size());
+    std::vector<float> w(size_t(l.out_c) * in_c * taps, 0.f);
+    for (int o = 0; o < l.out_c; ++o)
+      for (int j = 0; j < in_c; ++j)
+        if (order[j] >= 0)
+          std::copy_n(l.weight.begin() + (size_t(o) * l.in_c + order[j]) * taps, taps,
+                      w.begin() + (size_t(o) * in_c + j) * taps);
+    return make_conv(ctx_, w, l.bias, l.out_c, in_c, l.kh, l.kw, spec.stride, spec.pad_y,
+                     spec.pad_x, fused_activation(spec), spec.name + ".kept");
+  }
+
   // z and r read the same input: one conv with their output channels stacked.
   DeviceConv stacked(const ConvSpec& a, const ConvSpec& b) const {
     if (a.in_c != b.in_c || a.kh != b.kh || a.kw != b.kw || a.stride != b.stride ||
@@ -104,8 +120,18 @@ Result<std::shared_ptr<const Model>> Model::create(std::shared_ptr<rt::Context> 
     u.flow_conv1 = b.conv(a.motion_encoder.flow1);
     u.flow_conv2 = b.conv(a.motion_encoder.flow2);
     u.motion_conv = b.conv(a.motion_encoder.out);
-    for (const GruPassSpec& pass : a.gru)
-      u.gru.push_back({b.stacked(pass.z, pass.r), b.conv(pass.q)});
+    // q's input is [r·h, context, motion]; kept Winograd input order: [context, motion, zeros
+    // to a block of 4, r·h].
+    std::vector<int> kept_order;
+    for (int c = 0; c < a.context_dim + a.motion_dim; ++c) kept_order.push_back(a.hidden_dim + c);
+    while (kept_order.size() % 4 != 0) kept_order.push_back(-1);
+    for (int c = 0; c < a.hidden_dim; ++c) kept_order.push_back(c);
+    for (const GruPassSpec& pass : a.gru) {
+      UpdateBlock::GruPass p{b.stacked(pass.z, pass.r), b.conv(pass.q), {}};
+      if (p.q.tiling.algorithm == ConvAlgorithm::kWinograd)
+        p.q_kept = b.reordered(pass.q, kept_order);
+      u.gru.push_back(std::move(p));
+    }
     u.flow_head1 = b.conv(a.flow_head1);
     u.flow_head2 = b.conv(a.flow_head2);
     if (a.mask_predictor) {

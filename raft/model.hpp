@@ -51,6 +51,9 @@ struct UpdateBlock {
   // GRU: one pass per GruPassSpec (3×3, or 1×5 then 5×1). z and r share one conv.
   struct GruPass {
     DeviceConv zr, q;
+    // q with its input channels as the kept Winograd input holds them (update_block.cpp):
+    // [context, motion, zeros up to a block, r·h]. Empty unless q runs as Winograd.
+    DeviceConv q_kept;
   };
   std::vector<GruPass> gru;
   DeviceConv flow_head1, flow_head2;

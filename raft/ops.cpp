@@ -237,120 +237,209 @@ bool conv_texel_loads(const rt::Context& ctx, const DeviceConv& conv,
   return texel;
 }
 
-// Records a checked conv as Winograd (shaders/winograd.comp): per chunk of output tiles, the
-// input transform, the products at every patch position and the output transform.
-void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
-                   std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {
-  constexpr uint64_t kVec4 = 16;
+// How a Winograd conv covers its output: tiles of 4 along each axis whose kernel is longer
+// than 1 (shaders/winograd.comp) and the patch positions of one tile.
+struct WinogradGeometry {
+  uint32_t positions = 0, tiles_x = 0, tiles_per_image = 0;
+  uint64_t tiles = 0;
+};
+
+WinogradGeometry winograd_geometry(int kh, int kw, int n, int out_h, int out_w) {
+  const uint32_t tile_y = kh == 1 ? 1 : 4, tile_x = kw == 1 ? 1 : 4;
+  WinogradGeometry g;
+  g.positions = (tile_y + u32(kh) - 1) * (tile_x + u32(kw) - 1);
+  g.tiles_x = (u32(out_w) + tile_x - 1) / tile_x;
+  g.tiles_per_image = g.tiles_x * ((u32(out_h) + tile_y - 1) / tile_y);
+  g.tiles = uint64_t(g.tiles_per_image) * u32(n);
+  return g;
+}
+
+// The transforms are compiled per kernel shape (shaders/CMakeLists.txt): 3x3, 1x5, 5x1.
+int winograd_shape(int kh) {
+  return kh == 3 ? 0 : kh == 1 ? 1 : 2;
+}
+
+// Tiles [tile_offset, tile_offset + count) of the map, held in V as `count` tiles per block,
+// v_blocks blocks per patch position.
+struct WinogradSpan {
+  const rt::Buffer* v = nullptr;
+  uint32_t v_offset = 0, v_blocks = 0, tile_offset = 0, count = 0;
+};
+
+// Records the input transform of the concatenated `inputs` (c4 blocks) into V's blocks from
+// span.v_offset on.
+void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int pad_y, int pad_x,
+                          const WinogradGeometry& g, std::initializer_list<ChannelSlice> inputs,
+                          uint32_t c4, bool texel, const WinogradSpan& span) {
   const DeviceTensor& first = *inputs.begin()->tensor;
-  const DeviceTensor& out = *output.tensor;
-  const uint32_t oh = u32(out.h), ow = u32(out.w);
-  // Output tiles of 4 along each axis whose kernel is longer than 1 (shaders/winograd.comp).
-  const uint32_t tile_y = conv.kh == 1 ? 1 : 4, tile_x = conv.kw == 1 ? 1 : 4;
-  const uint64_t kPositions = (tile_y + u32(conv.kh) - 1) * (tile_x + u32(conv.kw) - 1);
-  const uint32_t tiles_x = (ow + tile_x - 1) / tile_x;
-  const uint32_t tiles_per_image = tiles_x * ((oh + tile_y - 1) / tile_y);
-  const uint64_t tiles = uint64_t(tiles_per_image) * u32(first.n);
-  const uint32_t c4 = u32(conv.input_blocks), o4 = u32(conv.weight_blocks);
-  const ConvTiling& t = conv.tiling;
-
-  const rt::DeviceInfo& info = ctx.info();
-  const bool texel = conv_texel_loads(ctx, conv, inputs);
-  uint64_t limit = std::min<uint64_t>(t.scratch_bytes, info.max_storage_buffer_range);
-  if (texel) limit = std::min(limit, info.max_texel_buffer_elements * kVec4);
-  const uint64_t tile_bytes = kPositions * std::max(c4, o4) * kVec4;
-  if (tile_bytes > limit)
-    fail(ErrorCode::kTooLarge, "conv2d: Winograd needs " + std::to_string(tile_bytes) +
-                                   " bytes per tile, more than a scratch buffer may hold");
-  const uint32_t chunk = u32(std::min<uint64_t>(tiles, limit / tile_bytes));
-  const rt::Buffer& transformed = seq.scratch(0, kPositions * c4 * chunk * kVec4);
-  const rt::Buffer& products = seq.scratch(1, kPositions * o4 * chunk * kVec4);
-
-  auto input_arg = [&](const rt::Buffer& b) { return texel ? rt::texels(b) : rt::in(b); };
-  auto vec4_arg = [&](const rt::Buffer& b) { return texel ? rt::texels4(b) : rt::in(b); };
-  auto stage = [&](const char* name, std::span<const uint32_t> plain,
-                   std::span<const uint32_t> texel_spirv, uint32_t bindings, uint32_t push_bytes,
-                   uint32_t workgroup, std::vector<uint32_t> constants, uint32_t texel_mask) {
-    return &variant(ctx, texel, name, plain, texel_spirv, bindings, push_bytes, workgroup,
-                    std::move(constants), texel_mask);
-  };
-
   struct {
     uint32_t in_h, in_w;
     int32_t pad_y, pad_x;
     uint32_t tiles_x, tiles_per_image, tile_offset, chunk;
     uint32_t c[3], off[3], tot[3];
-    uint32_t c4;
-  } in_push{};
-  in_push.in_h = u32(first.h);
-  in_push.in_w = u32(first.w);
-  in_push.pad_y = conv.pad_y;
-  in_push.pad_x = conv.pad_x;
-  in_push.tiles_x = tiles_x;
-  in_push.tiles_per_image = tiles_per_image;
-  in_push.c4 = c4;
-  std::array<rt::BufferArg, 4> in_args;
+    uint32_t c4, v_offset, v_blocks;
+  } push{};
+  push.in_h = u32(first.h);
+  push.in_w = u32(first.w);
+  push.pad_y = pad_y;
+  push.pad_x = pad_x;
+  push.tiles_x = g.tiles_x;
+  push.tiles_per_image = g.tiles_per_image;
+  push.tile_offset = span.tile_offset;
+  push.chunk = span.count;
+  push.c4 = c4;
+  push.v_offset = span.v_offset;
+  push.v_blocks = span.v_blocks;
+  auto input_arg = [&](const rt::Buffer& b) { return texel ? rt::texels(b) : rt::in(b); };
+  std::array<rt::BufferArg, 4> args;
   size_t i = 0;
   for (const auto& s : inputs) {
-    in_push.c[i] = u32(s.channels());
-    in_push.off[i] = u32(s.offset);
-    in_push.tot[i] = u32(s.tensor->c);
-    in_args[i++] = input_arg(s.tensor->buffer);
+    push.c[i] = u32(s.channels());
+    push.off[i] = u32(s.offset);
+    push.tot[i] = u32(s.tensor->c);
+    args[i++] = input_arg(s.tensor->buffer);
   }
-  for (; i < 3; ++i) in_args[i] = input_arg(first.buffer);  // unused bindings (count 0)
-  in_args[3] = rt::out(transformed);
-
-  struct {
-    uint32_t c4, o4, chunk;
-  } gemm_push{c4, o4, 0};
-  struct {
-    uint32_t out_h, out_w;
-    uint32_t tiles_x, tiles_per_image, tile_offset, chunk;
-    uint32_t out_c, out_c_offset, out_c_total;
-    uint32_t o4;
-  } out_push{oh,         ow, tiles_x, tiles_per_image, 0, 0, u32(conv.out_c), u32(output.offset),
-             u32(out.c), o4};
-
-  // The transforms are compiled per kernel shape (shaders/CMakeLists.txt).
-  const int shape = conv.kh == 3 ? 0 : conv.kh == 1 ? 1 : 2;  // 3x3, 1x5, 5x1
+  for (; i < 3; ++i) args[i] = input_arg(first.buffer);  // unused bindings (count 0)
+  args[3] = rt::out(*span.v);
   using Spirv = std::span<const uint32_t> (*)();
   static constexpr Spirv kInput[3][2] = {
       {shaders::spirv_winograd_input_3x3, shaders::spirv_winograd_input_3x3_texel},
       {shaders::spirv_winograd_input_1x5, shaders::spirv_winograd_input_1x5_texel},
       {shaders::spirv_winograd_input_5x1, shaders::spirv_winograd_input_5x1_texel}};
+  static constexpr const char* kInputName[3] = {"winograd_input_3x3", "winograd_input_1x5",
+                                                "winograd_input_5x1"};
+  const int shape = winograd_shape(kh);
+  const auto& stage = variant(ctx, texel, kInputName[shape], kInput[shape][0](), kInput[shape][1](),
+                              4, sizeof push, kWorkgroup, {}, 0b0111u);
+  seq.dispatch(stage, args, rt::Sequence::bytes_of(push),
+               {groups_for(span.count, kWorkgroup), c4, 1});
+}
+
+// Records the products with the conv's transformed weights (reading V's blocks from
+// span.v_offset on) and the output transform with bias and activation into `output`.
+void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
+                             const WinogradGeometry& g, bool texel, const WinogradSpan& span,
+                             const rt::Buffer& products, const ChannelSlice& output) {
+  const DeviceTensor& out = *output.tensor;
+  const uint32_t c4 = u32(conv.input_blocks), o4 = u32(conv.weight_blocks);
+  const ConvTiling& t = conv.tiling;
+  auto vec4_arg = [&](const rt::Buffer& b) { return texel ? rt::texels4(b) : rt::in(b); };
+  struct {
+    uint32_t c4, o4, chunk, v_offset, v_blocks;
+  } gemm_push{c4, o4, span.count, span.v_offset, span.v_blocks};
+  struct {
+    uint32_t out_h, out_w;
+    uint32_t tiles_x, tiles_per_image, tile_offset, chunk;
+    uint32_t out_c, out_c_offset, out_c_total;
+    uint32_t o4;
+  } out_push{u32(out.h), u32(out.w),      g.tiles_x,          g.tiles_per_image, span.tile_offset,
+             span.count, u32(conv.out_c), u32(output.offset), u32(out.c),        o4};
+  using Spirv = std::span<const uint32_t> (*)();
   static constexpr Spirv kOutput[3][2] = {
       {shaders::spirv_winograd_output_3x3, shaders::spirv_winograd_output_3x3_texel},
       {shaders::spirv_winograd_output_1x5, shaders::spirv_winograd_output_1x5_texel},
       {shaders::spirv_winograd_output_5x1, shaders::spirv_winograd_output_5x1_texel}};
-  static constexpr const char* kInputName[3] = {"winograd_input_3x3", "winograd_input_1x5",
-                                                "winograd_input_5x1"};
   static constexpr const char* kOutputName[3] = {"winograd_output_3x3", "winograd_output_1x5",
                                                  "winograd_output_5x1"};
-  const auto* input_stage = stage(kInputName[shape], kInput[shape][0](), kInput[shape][1](), 4,
-                                  sizeof in_push, kWorkgroup, {}, 0b0111u);
-  const auto* gemm_stage =
-      stage("winograd_gemm", shaders::spirv_winograd_gemm(), shaders::spirv_winograd_gemm_texel(),
-            3, sizeof gemm_push, t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
-  const auto* output_stage =
-      stage(kOutputName[shape], kOutput[shape][0](), kOutput[shape][1](), 3, sizeof out_push,
-            kWorkgroup, {static_cast<uint32_t>(conv.activation)}, 0b001u);
-  const uint32_t out_blocks = u32((conv.out_c + 3) / 4);
-  for (uint64_t offset = 0; offset < tiles; offset += chunk) {
-    const uint32_t count = u32(std::min<uint64_t>(chunk, tiles - offset));
-    in_push.tile_offset = out_push.tile_offset = u32(offset);
-    in_push.chunk = gemm_push.chunk = out_push.chunk = count;
-    seq.dispatch(*input_stage, in_args, rt::Sequence::bytes_of(in_push),
-                 {groups_for(count, kWorkgroup), c4, 1});
-    seq.dispatch(
-        *gemm_stage, {vec4_arg(transformed), vec4_arg(conv.weights), rt::out(products)},
-        rt::Sequence::bytes_of(gemm_push),
-        {groups_for(count, t.gemm_workgroup * t.gemm_tiles), o4 / t.gemm_oc_vecs, u32(kPositions)});
-    seq.dispatch(*output_stage, {vec4_arg(products), rt::in(conv.bias), rt::out(out.buffer)},
-                 rt::Sequence::bytes_of(out_push), {groups_for(count, kWorkgroup), out_blocks, 1});
+  const int shape = winograd_shape(conv.kh);
+  const auto& gemm = variant(ctx, texel, "winograd_gemm", shaders::spirv_winograd_gemm(),
+                             shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push,
+                             t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
+  const auto& output_stage =
+      variant(ctx, texel, kOutputName[shape], kOutput[shape][0](), kOutput[shape][1](), 3,
+              sizeof out_push, kWorkgroup, {static_cast<uint32_t>(conv.activation)}, 0b001u);
+  seq.dispatch(
+      gemm, {vec4_arg(*span.v), vec4_arg(conv.weights), rt::out(products)},
+      rt::Sequence::bytes_of(gemm_push),
+      {groups_for(span.count, t.gemm_workgroup * t.gemm_tiles), o4 / t.gemm_oc_vecs, g.positions});
+  seq.dispatch(output_stage, {vec4_arg(products), rt::in(conv.bias), rt::out(out.buffer)},
+               rt::Sequence::bytes_of(out_push),
+               {groups_for(span.count, kWorkgroup), u32((conv.out_c + 3) / 4), 1});
+}
+
+// Records a checked conv as Winograd (shaders/winograd.comp): per chunk of output tiles, the
+// input transform, the products at every patch position and the output transform.
+void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
+                   std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {
+  constexpr uint64_t kVec4 = 16;
+  const DeviceTensor& out = *output.tensor;
+  const WinogradGeometry g = winograd_geometry(conv.kh, conv.kw, out.n, out.h, out.w);
+  const uint32_t c4 = u32(conv.input_blocks), o4 = u32(conv.weight_blocks);
+
+  const rt::DeviceInfo& info = ctx.info();
+  const bool texel = conv_texel_loads(ctx, conv, inputs);
+  uint64_t limit = std::min<uint64_t>(conv.tiling.scratch_bytes, info.max_storage_buffer_range);
+  if (texel) limit = std::min(limit, info.max_texel_buffer_elements * kVec4);
+  const uint64_t tile_bytes = g.positions * std::max(c4, o4) * kVec4;
+  if (tile_bytes > limit)
+    fail(ErrorCode::kTooLarge, "conv2d: Winograd needs " + std::to_string(tile_bytes) +
+                                   " bytes per tile, more than a scratch buffer may hold");
+  const uint32_t chunk = u32(std::min<uint64_t>(g.tiles, limit / tile_bytes));
+  const rt::Buffer& transformed = seq.scratch(0, g.positions * c4 * chunk * kVec4);
+  const rt::Buffer& products = seq.scratch(1, g.positions * o4 * chunk * kVec4);
+  for (uint64_t offset = 0; offset < g.tiles; offset += chunk) {
+    const uint32_t count = u32(std::min<uint64_t>(chunk, g.tiles - offset));
+    const WinogradSpan span{&transformed, 0, c4, u32(offset), count};
+    winograd_input_stage(ctx, seq, conv.kh, conv.pad_y, conv.pad_x, g, inputs, c4, texel, span);
+    winograd_product_stages(ctx, seq, conv, g, texel, span, products, output);
   }
 }
 
 }  // namespace
+
+uint64_t winograd_input_bytes(const rt::Context& ctx, const DeviceConv& conv, int n, int h, int w,
+                              int blocks) {
+  constexpr uint64_t kVec4 = 16;
+  if (conv.tiling.algorithm != ConvAlgorithm::kWinograd) return 0;
+  const WinogradGeometry g = winograd_geometry(conv.kh, conv.kw, n, h, w);
+  const uint64_t v_bytes = g.positions * uint64_t(blocks) * g.tiles * kVec4;
+  const uint64_t products = g.positions * uint64_t(conv.weight_blocks) * g.tiles * kVec4;
+  const rt::DeviceInfo& info = ctx.info();
+  if (v_bytes > info.max_storage_buffer_range ||
+      products > std::min<uint64_t>(conv.tiling.scratch_bytes, info.max_storage_buffer_range))
+    return 0;
+  return v_bytes;
+}
+
+void winograd_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v,
+                        int block_offset, std::initializer_list<ChannelSlice> inputs) {
+  check(inputs.size() >= 1 && inputs.size() <= 3, "winograd_transform takes 1 to 3 input slices");
+  int channels = 0;
+  bool texel = v.texel_loads && fits_texels(ctx, v.v->size() / 16);
+  for (const auto& s : inputs) {
+    check(s.tensor->n == v.n && s.tensor->h == v.h && s.tensor->w == v.w,
+          "winograd_transform: an input is not on V's map");
+    channels += s.channels();
+    texel = texel && fits_texels(ctx, s.tensor->elements());
+  }
+  const uint32_t c4 = u32((channels + 3) / 4);
+  check(block_offset >= 0 && block_offset + int(c4) <= v.blocks,
+        "winograd_transform: blocks past V's");
+  const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
+  winograd_input_stage(ctx, seq, v.kh, v.pad_y, v.pad_x, g, inputs, c4, texel,
+                       {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)});
+}
+
+void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
+                        const WinogradInput& v, int block_offset, const ChannelSlice& output) {
+  check(conv.tiling.algorithm == ConvAlgorithm::kWinograd && conv.kh == v.kh && conv.kw == v.kw,
+        "winograd_conv_from: the conv is not a Winograd conv of V's kernel");
+  check(block_offset >= 0 && block_offset + conv.input_blocks <= v.blocks,
+        "winograd_conv_from: blocks past V's");
+  const DeviceTensor& out = *output.tensor;
+  check(out.n == v.n && out.h == v.h && out.w == v.w && output.offset >= 0 &&
+            output.offset + conv.out_c <= out.c,
+        "winograd_conv_from: the output is not on V's map");
+  const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
+  const uint64_t product_bytes = uint64_t(g.positions) * u32(conv.weight_blocks) * g.tiles * 16;
+  const bool texel = v.texel_loads && fits_texels(ctx, v.v->size() / 16) &&
+                     fits_texels(ctx, conv.weights.size() / 16) &&
+                     fits_texels(ctx, product_bytes / 16);
+  const rt::Buffer& products = seq.scratch(1, product_bytes);
+  winograd_product_stages(ctx, seq, conv, g, texel,
+                          {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)}, products,
+                          output);
+}
 
 void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
             std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {

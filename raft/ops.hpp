@@ -99,6 +99,30 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
 // Output size of a conv along one axis.
 int conv_out_size(int in, int k, int stride, int pad);
 
+// Winograd with the input transform kept (the GRU's convs share most of their inputs): V
+// holds, for every output tile of one map, the transformed blocks of 4 channels of several
+// inputs, each transformed once and read by every conv that takes it. Stride 1, "same"
+// padding: the output map is the input map.
+struct WinogradInput {
+  int kh = 0, kw = 0, pad_y = 0, pad_x = 0;
+  int n = 0, h = 0, w = 0;
+  int blocks = 0;  // channel blocks per patch position
+  bool texel_loads = false;
+  const rt::Buffer* v = nullptr;
+};
+// The bytes V needs for `blocks` blocks over the map, or 0 when it cannot be used: V past one
+// binding, or the products of `conv` (a Winograd conv of that kernel) past one scratch buffer.
+uint64_t winograd_input_bytes(const rt::Context& ctx, const DeviceConv& conv, int n, int h, int w,
+                              int blocks);
+// Records the transform of the concatenated inputs into V's blocks from block_offset on
+// (zeros past their channels, up to the next block).
+void winograd_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v,
+                        int block_offset, std::initializer_list<ChannelSlice> inputs);
+// Records out[slice] = act(conv(V's blocks [block_offset, block_offset + conv.input_blocks))
+// + bias): the conv's weights must follow V's channel order, zeros included.
+void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
+                        const WinogradInput& v, int block_offset, const ChannelSlice& output);
+
 void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool relu,
                    float eps = 1e-5f);
 

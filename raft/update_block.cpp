@@ -19,6 +19,37 @@ UpdateBlockRecorder::UpdateBlockRecorder(Recorder& rec, const UpdateBlock& block
   for (size_t i = 0; i < block.corr_convs.size(); ++i)
     corr_features_.push_back(&rec.tensor("motion.corr" + std::to_string(i), 1,
                                          block.corr_convs[i].out_c, rec.ws.h8, rec.ws.w8));
+  plan_kept_inputs(config);
+}
+
+void UpdateBlockRecorder::plan_kept_inputs(const ModelConfig& config) {
+  kept_.assign(block_.gru.size(), {});
+  // z,r's concatenation [h, context, motion] falls on V's blocks only if h and the context
+  // fill whole blocks.
+  if (config.hidden_dim % 4 != 0 || config.context_dim % 4 != 0) return;
+  hidden_blocks_ = config.hidden_dim / 4;
+  context_blocks_ = config.context_dim / 4;
+  motion_blocks_ = (motion_dim_ + 3) / 4;
+  const int blocks = 2 * hidden_blocks_ + context_blocks_ + motion_blocks_;
+  for (size_t i = 0; i < block_.gru.size(); ++i) {
+    const auto& pass = block_.gru[i];
+    if (pass.zr.tiling.algorithm != ConvAlgorithm::kWinograd || pass.q_kept.weights.size() == 0 ||
+        pass.zr.input_blocks != blocks - hidden_blocks_ ||
+        pass.q_kept.input_blocks != blocks - hidden_blocks_)
+      continue;
+    // V's size depends on the blocks only; either conv's products may not fit.
+    const uint64_t bytes =
+        winograd_input_bytes(rec_.ctx, pass.zr, 1, rec_.ws.h8, rec_.ws.w8, blocks);
+    if (bytes == 0 ||
+        winograd_input_bytes(rec_.ctx, pass.q_kept, 1, rec_.ws.h8, rec_.ws.w8, blocks) == 0)
+      continue;
+    const DeviceTensor& v = rec_.tensor("gru.winograd_input" + std::to_string(i), 1,
+                                        static_cast<int>(bytes / sizeof(float)), 1, 1);
+    kept_[i] = {pass.zr.kh,    pass.zr.kw, pass.zr.pad_y,
+                pass.zr.pad_x, 1,          rec_.ws.h8,
+                rec_.ws.w8,    blocks,     pass.zr.tiling.texel_loads,
+                &v.buffer};
+  }
 }
 
 ChannelSlice UpdateBlockRecorder::flow() const {
@@ -50,13 +81,28 @@ void UpdateBlockRecorder::motion_encoder(const DeviceTensor& corr) {
 // q = tanh(conv([r h, x])), h = (1 - z) h + z q.
 void UpdateBlockRecorder::gru(DeviceTensor& hidden, const DeviceTensor& context) {
   const size_t n = hidden_elements_;
-  for (const auto& pass : block_.gru) {
+  for (size_t i = 0; i < block_.gru.size(); ++i) {
+    const auto& pass = block_.gru[i];
+    if (const WinogradInput& v = kept_[i]; v.v) {
+      const int context_at = hidden_blocks_, motion_at = context_at + context_blocks_,
+                rh_at = motion_at + motion_blocks_;
+      if (!context_kept_) winograd_transform(rec_.ctx, rec_.seq, v, context_at, {all_of(context)});
+      winograd_transform(rec_.ctx, rec_.seq, v, 0, {all_of(hidden)});
+      winograd_transform(rec_.ctx, rec_.seq, v, motion_at, {all_of(motion_)});
+      winograd_conv_from(rec_.ctx, rec_.seq, pass.zr, v, 0, all_of(zr_));
+      multiply(rec_.ctx, rec_.seq, {&zr_, n}, {&hidden, 0}, {&rh_, 0}, n);
+      winograd_transform(rec_.ctx, rec_.seq, v, rh_at, {all_of(rh_)});
+      winograd_conv_from(rec_.ctx, rec_.seq, pass.q_kept, v, context_at, all_of(q_));
+      gru_update(rec_.ctx, rec_.seq, {&zr_, 0}, {&q_, 0}, {&hidden, 0}, n);
+      continue;
+    }
     conv2d(rec_.ctx, rec_.seq, pass.zr, {all_of(hidden), all_of(context), all_of(motion_)},
            all_of(zr_));
     multiply(rec_.ctx, rec_.seq, {&zr_, n}, {&hidden, 0}, {&rh_, 0}, n);
     conv2d(rec_.ctx, rec_.seq, pass.q, {all_of(rh_), all_of(context), all_of(motion_)}, all_of(q_));
     gru_update(rec_.ctx, rec_.seq, {&zr_, 0}, {&q_, 0}, {&hidden, 0}, n);
   }
+  context_kept_ = true;
 }
 
 void UpdateBlockRecorder::flow_head(const DeviceTensor& hidden) {

@@ -25,6 +25,8 @@ class UpdateBlockRecorder {
  private:
   void motion_encoder(const DeviceTensor& corr);
   void gru(DeviceTensor& hidden, const DeviceTensor& context);
+  // Whether pass i keeps its Winograd input (kept_[i].v set), and its blocks.
+  void plan_kept_inputs(const ModelConfig& config);
   void flow_head(const DeviceTensor& hidden);
 
   Recorder& rec_;
@@ -36,6 +38,12 @@ class UpdateBlockRecorder {
   DeviceTensor &flow_features1_, &flow_features2_;
   DeviceTensor &zr_, &rh_, &q_;  // GRU: z and r in one tensor, r * h, the candidate
   DeviceTensor &head_, &delta_;
+  // Per GRU pass, when its convs run as Winograd and V fits: V's blocks are
+  // [h | context | motion | r·h], so z,r read the first three and q (q_kept) the last three;
+  // the context is transformed once per recording, the rest once per iteration.
+  std::vector<WinogradInput> kept_;
+  int hidden_blocks_ = 0, context_blocks_ = 0, motion_blocks_ = 0;
+  bool context_kept_ = false;
 };
 
 }  // namespace vkflow::raft

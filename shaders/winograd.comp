@@ -112,6 +112,7 @@ layout(push_constant) uniform Push {
   uint off0, off1, off2;  // first channel taken from each input
   uint tot0, tot1, tot2;  // channel count of each input tensor
   uint c4;                // blocks of 4 channels over the concatenation (zero past the end)
+  uint v_offset, v_blocks;  // where they go among V's blocks (several convs may share V)
 } pc;
 
 // Where channel `c` of the concatenated input lives: which binding (0-2; 3 = past the end,
@@ -160,8 +161,8 @@ void main() {
   uint n = tile / pc.tiles_per_image;
   uint in_image = tile % pc.tiles_per_image;
   int ty = int(in_image / pc.tiles_x), tx = int(in_image % pc.tiles_x);
-  uint stride = pc.c4 * pc.chunk;  // between patch positions in V
-  uint first = c4 * pc.chunk + local;
+  uint stride = pc.v_blocks * pc.chunk;  // between patch positions in V
+  uint first = (pc.v_offset + c4) * pc.chunk + local;
 #if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
   const bool ALONG_Y = false;  // unused: the patch is square
   int y0 = ty * TILE - pc.pad_y, x0 = tx * TILE - pc.pad_x;
@@ -213,6 +214,7 @@ layout(std430, binding = 2) writeonly buffer Products { vec4 products[]; };
 
 layout(push_constant) uniform Push {
   uint c4, o4, chunk;
+  uint v_offset, v_blocks;  // the conv's first block among V's blocks, and their count
 } pc;
 
 vec4 acc[TILES * OC_VECS];
@@ -224,7 +226,7 @@ void main() {
   uint first = gl_WorkGroupID.x * lanes * uint(TILES) + gl_LocalInvocationID.x;
   for (int i = 0; i < TILES * OC_VECS; ++i) acc[i] = vec4(0.0);
 
-  uint v_base = a * pc.c4 * pc.chunk;
+  uint v_base = (a * pc.v_blocks + pc.v_offset) * pc.chunk;
   uint u_base = a * pc.c4 * 4u * pc.o4 + ob;
   for (uint c4 = 0u; c4 < pc.c4; ++c4) {
     vec4 v[TILES];

@@ -726,5 +726,64 @@ TEST_F(OpsTest, WinogradMatchesReference) {
   }
 }
 
+// A kept Winograd input shared by two convs, as the GRU uses it: V's blocks [a | b | c], with b
+// 6 channels (so its last block is half zeros); conv 1 reads [a, b] with its own weights, conv 2
+// reads [b, c] with weights rearranged to V's order (zeros at the gap). Each matches the
+// reference conv of the plain concatenation, for every kernel shape, texel and storage loads.
+TEST_F(OpsTest, KeptWinogradInputMatchesReference) {
+  const int h = 11, w = 21, out_c = 10;
+  const ref::Tensor a = random_tensor(1, 8, h, w, 401), b = random_tensor(1, 6, h, w, 402),
+                    c = random_tensor(1, 8, h, w, 403);
+  DeviceTensor da = upload(a, "a"), db = upload(b, "b"), dc = upload(c, "c");
+  struct Kernel {
+    int kh, kw;
+  };
+  for (const Kernel k : {Kernel{3, 3}, Kernel{1, 5}, Kernel{5, 1}})
+    for (bool texel : {true, false}) {
+      const std::string what =
+          std::to_string(k.kh) + "x" + std::to_string(k.kw) + (texel ? " texel" : " storage");
+      const int taps = k.kh * k.kw;
+      const float bound = std::sqrt(3.f / float(14 * taps));
+      auto w1 = random_floats(size_t(out_c) * 14 * taps, 404, -bound, bound);
+      auto w2 = random_floats(size_t(out_c) * 14 * taps, 405, -bound, bound);
+      auto bias1 = random_floats(out_c, 406), bias2 = random_floats(out_c, 407);
+      const ref::Conv2dParams params{1, k.kh / 2, k.kw / 2, ref::Activation::kNone};
+      const ref::Tensor want1 = ref::conv2d({&a, &b}, w1, bias1, out_c, k.kh, k.kw, params);
+      const ref::Tensor want2 = ref::conv2d({&b, &c}, w2, bias2, out_c, k.kh, k.kw, params);
+      // w2 in V's order: b's 6 channels, 2 zeros, c's 8.
+      std::vector<float> w2_kept(size_t(out_c) * 16 * taps, 0.f);
+      for (int o = 0; o < out_c; ++o)
+        for (int j = 0; j < 16; ++j) {
+          const int from = j < 6 ? j : j < 8 ? -1 : j - 2;
+          if (from >= 0)
+            std::copy_n(w2.begin() + (size_t(o) * 14 + from) * taps, taps,
+                        w2_kept.begin() + (size_t(o) * 16 + j) * taps);
+        }
+      ConvTiling t = default_conv_tiling(ctx().info(), k.kh, k.kw, 1, 16, out_c);
+      t.algorithm = ConvAlgorithm::kWinograd;
+      t.texel_loads = texel;
+      DeviceConv conv1 = make_conv(ctx(), w1, bias1, out_c, 14, k.kh, k.kw, 1, k.kh / 2, k.kw / 2,
+                                   Activation::kNone, "conv1", &t);
+      DeviceConv conv2 = make_conv(ctx(), w2_kept, bias2, out_c, 16, k.kh, k.kw, 1, k.kh / 2,
+                                   k.kw / 2, Activation::kNone, "conv2", &t);
+      const uint64_t bytes = winograd_input_bytes(ctx(), conv1, 1, h, w, 6);
+      ASSERT_GT(bytes, 0u) << what;
+      DeviceTensor v = make_tensor(ctx(), 1, int(bytes / 4), 1, 1, "v");
+      const WinogradInput kept{k.kh, k.kw, k.kh / 2, k.kw / 2, 1, h, w, 6, texel, &v.buffer};
+      DeviceTensor out1 = make_tensor(ctx(), 1, out_c, h, w, "out1");
+      DeviceTensor out2 = make_tensor(ctx(), 1, out_c, h, w, "out2");
+      run([&](rt::Sequence& seq) {
+        winograd_transform(ctx(), seq, kept, 0, {all_of(da)});
+        winograd_transform(ctx(), seq, kept, 2, {all_of(db)});
+        winograd_transform(ctx(), seq, kept, 4, {all_of(dc)});
+        winograd_conv_from(ctx(), seq, conv1, kept, 0, all_of(out1));
+        winograd_conv_from(ctx(), seq, conv2, kept, 2, all_of(out2));
+      });
+      // The bound of WinogradMatchesReference (the same transforms on sums of 126 terms).
+      expect_close(download(out1), want1.data, {1e-5, 1e-5}, what + " conv 1");
+      expect_close(download(out2), want2.data, {1e-5, 1e-5}, what + " conv 2");
+    }
+}
+
 }  // namespace
 }  // namespace vkflow::raft
