@@ -294,7 +294,8 @@ Tensor make_tensor(DType dtype, std::vector<int64_t> shape, std::span<const T> v
                                           std::to_string(tensor.element_count()) + " values, got " +
                                           std::to_string(values.size()));
   tensor.bytes.resize(values.size() * sizeof(T));
-  std::memcpy(tensor.bytes.data(), values.data(), tensor.bytes.size());
+  // An empty tensor's span may be null, and memcpy's pointers must never be (even for 0 bytes).
+  if (!values.empty()) std::memcpy(tensor.bytes.data(), values.data(), tensor.bytes.size());
   return tensor;
 }
 
