@@ -26,8 +26,6 @@ const OptionSpec kBenchOptions[] = {
     {"--precision", OptionKind::kValue, ""},
 };
 
-constexpr std::string_view kModels[] = {"large", "small"};
-constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
 constexpr std::string_view kPrecisions[] = {"fp32"};
 constexpr int kDefaultWidth = 1024, kDefaultHeight = 440;  // a KITTI-like driving frame
 

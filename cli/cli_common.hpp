@@ -24,6 +24,10 @@ inline constexpr int kExitError = 1;     // a file, the weights or the device fa
 inline constexpr int kExitUsage = 2;     // the command line is wrong
 inline constexpr int kExitMismatch = 3;  // golden check: an output is over the tolerance
 
+// The words --model and --corr accept, for ParsedArgs::choice.
+inline constexpr std::string_view kModels[] = {"large", "small"};
+inline constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
+
 // The weights to use: `explicit_path` if given, else the library's default model
 // (Engine::default_weights_path). Throws with instructions for converting the official
 // checkpoint when there is none.

@@ -43,8 +43,6 @@ const OptionSpec kFlowOptions[] = {
     {"--consistency-beta", OptionKind::kValue, ""},
 };
 
-constexpr std::string_view kModels[] = {"large", "small"};
-constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
 constexpr std::string_view kPairNames[] = {"IMG1", "IMG2"};
 
 // Per-stage GPU times as a table, then their sum.

@@ -16,7 +16,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
 constexpr std::string_view kDirName[] = {"DIR"};
 
 int golden_record(std::span<const std::string> arg_list) {

@@ -42,7 +42,6 @@ int parse_fourcc(const std::string& text) {
   return cv::VideoWriter::fourcc(text[0], text[1], text[2], text[3]);
 }
 
-constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
 constexpr std::string_view kInputName[] = {"INPUT"};
 
 bool is_image_name(const fs::path& path) {

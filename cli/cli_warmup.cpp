@@ -17,9 +17,6 @@ const OptionSpec kWarmupOptions[] = {
     {"--corr", OptionKind::kValue, ""},  {"--device", OptionKind::kValue, ""},
 };
 
-constexpr std::string_view kModels[] = {"large", "small"};
-constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
-
 }  // namespace
 
 int run_warmup(std::span<const std::string> arg_list) {
