@@ -176,6 +176,7 @@ vkflow_device_info to_c(const vkflow::DeviceDescription& d) {
   info.max_compute_shared_memory_bytes = d.max_compute_shared_memory_bytes;
   info.subgroup_size = d.subgroup_size;
   info.timestamps_supported = d.timestamps_supported ? 1 : 0;
+  info.storage_16bit = d.storage_16bit ? 1 : 0;
   return info;
 }
 
@@ -207,6 +208,10 @@ vkflow::EngineOptions to_cpp(const vkflow_engine_options& o) {
     out.expected_architecture = vkflow::Architecture::kSmall;
   else if (o.expected_architecture != VKFLOW_ARCHITECTURE_ANY)
     vkflow::fail(ErrorCode::kInvalidArgument, "unknown expected_architecture");
+  if (o.precision == VKFLOW_PRECISION_FP16)
+    out.precision = vkflow::Precision::kFp16;
+  else if (o.precision != VKFLOW_PRECISION_FP32)
+    vkflow::fail(ErrorCode::kInvalidArgument, "unknown precision");
   return out;
 }
 
@@ -217,6 +222,7 @@ vkflow::ExternalDevice to_cpp(const vkflow_external_device& d) {
   out.device = d.device;
   out.queue_family = d.queue_family;
   out.queue = d.queue;
+  out.storage_16bit_enabled = d.storage_16bit_enabled != 0;
   if (d.lock_queue) out.lock_queue = [fn = d.lock_queue, user = d.user_data] { fn(user); };
   if (d.unlock_queue) out.unlock_queue = [fn = d.unlock_queue, user = d.user_data] { fn(user); };
   return out;

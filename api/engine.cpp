@@ -49,6 +49,7 @@ DeviceDescription describe(const rt::DeviceInfo& info) {
   d.max_compute_shared_memory_bytes = info.max_compute_shared_memory;
   d.subgroup_size = info.subgroup_size;
   d.timestamps_supported = info.timestamps_supported;
+  d.storage_16bit = info.storage_16bit;
   return d;
 }
 
@@ -112,7 +113,7 @@ struct Engine::Impl {
       impl->context = unwrap(external ? rt::Context::create(*external, context_options(options))
                                       : rt::Context::create(context_options(options)));
       const uint64_t seen = impl->context->validation_message_count();
-      impl->model = unwrap(raft::Model::create(impl->context, weights));
+      impl->model = unwrap(raft::Model::create(impl->context, weights, options.precision));
       impl->context->check_validation(seen, "engine creation");
       impl->architecture = weights.arch;
       impl->device = describe(impl->context->info());
@@ -301,6 +302,9 @@ Result<std::shared_ptr<Engine>> Engine::create(std::span<const uint8_t> weights,
 
 Architecture Engine::architecture() const {
   return impl_->architecture;
+}
+Precision Engine::precision() const {
+  return impl_->model->precision();
 }
 const DeviceDescription& Engine::device() const {
   return impl_->device;

@@ -26,7 +26,6 @@ const OptionSpec kBenchOptions[] = {
     {"--precision", OptionKind::kValue, ""},
 };
 
-constexpr std::string_view kPrecisions[] = {"fp32"};
 constexpr int kDefaultWidth = 1024, kDefaultHeight = 440;  // a KITTI-like driving frame
 
 // A textured frame and the same texture moved by a few pixels: the cost of the network does
@@ -93,11 +92,9 @@ int run_bench(std::span<const std::string> arg_list) {
     estimate.correlation = *parse_correlation(*mode);
   const int warmup = args.integer("--warmup", 0, 1000).value_or(1);
   const int repeats = args.integer("--repeats", 1, 100000).value_or(5);
-  // Named so that a script asking for fp16 learns that this build cannot, rather than
-  // silently timing fp32.
-  args.choice("--precision", kPrecisions);
-
   EngineRequest request;
+  if (const auto precision = args.choice("--precision", kPrecisions))
+    request.precision = *parse_precision(*precision);
   if (const auto model = args.choice("--model", kModels))
     request.architecture = parse_architecture(*model);
   request.device = args.value("--device").value_or("");
@@ -151,7 +148,7 @@ int run_bench(std::span<const std::string> arg_list) {
     const nlohmann::json report = {
         {"device", device_json(device)},
         {"model", to_string(engine->architecture())},
-        {"precision", "fp32"},
+        {"precision", to_string(engine->precision())},
         {"width", width},
         {"height", height},
         {"iterations", estimate.iterations},
@@ -173,9 +170,9 @@ int run_bench(std::span<const std::string> arg_list) {
   }
 
   std::printf(
-      "%s%s, RAFT-%s fp32, %dx%d, %d iterations, %s correlation\n", device.name.c_str(),
-      device.is_cpu ? " (CPU)" : "", to_string(engine->architecture()), width, height,
-      estimate.iterations,
+      "%s%s, RAFT-%s %s, %dx%d, %d iterations, %s correlation\n", device.name.c_str(),
+      device.is_cpu ? " (CPU)" : "", to_string(engine->architecture()),
+      to_string(engine->precision()), width, height, estimate.iterations,
       to_string(estimate.correlation == CorrelationMode::kAuto ? used : estimate.correlation));
   std::printf("storage buffers up to %llu MiB, %llu MiB device memory; %d warm-up, %d timed\n",
               static_cast<unsigned long long>(device.max_storage_buffer_bytes >> 20),

@@ -43,6 +43,7 @@ std::shared_ptr<Engine> open_engine(const EngineRequest& request) {
   options.validation = request.validation;
   options.device_memory_budget = request.memory_budget_bytes;
   options.expected_architecture = request.architecture;
+  options.precision = request.precision;
   auto engine = Engine::create(request.weights, options);
   if (!engine.ok() && engine.error().hint == ErrorHint::kConvertCheckpoint)
     engine = Engine::create(converted_checkpoint(request.weights), options);

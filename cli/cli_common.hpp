@@ -24,9 +24,10 @@ inline constexpr int kExitError = 1;     // a file, the weights or the device fa
 inline constexpr int kExitUsage = 2;     // the command line is wrong
 inline constexpr int kExitMismatch = 3;  // golden check: an output is over the tolerance
 
-// The words --model and --corr accept, for ParsedArgs::choice.
+// The words --model, --corr and --precision accept, for ParsedArgs::choice.
 inline constexpr std::string_view kModels[] = {"large", "small"};
 inline constexpr std::string_view kCorrelationModes[] = {"auto", "volume", "onthefly"};
+inline constexpr std::string_view kPrecisions[] = {"fp32", "fp16"};
 
 // The weights to use: `explicit_path` if given, else the library's default model
 // (Engine::default_weights_path). Throws with instructions for converting the official
@@ -43,6 +44,7 @@ struct EngineRequest {
   std::string device;
   bool validation = false;
   uint64_t memory_budget_bytes = 0;  // 0 = the device's own limit
+  Precision precision = Precision::kFp32;
 };
 std::shared_ptr<Engine> open_engine(const EngineRequest& request);
 

@@ -25,7 +25,8 @@ const OptionSpec kEvalOptions[] = {
     {"--weights", OptionKind::kList, ""},    {"--iters", OptionKind::kValue, ""},
     {"--limit", OptionKind::kValue, ""},     {"--csv", OptionKind::kValue, ""},
     {"--json", OptionKind::kValue, ""},      {"--device", OptionKind::kValue, ""},
-    {"--validation", OptionKind::kFlag, ""}, {"--keep-going", OptionKind::kFlag, ""},
+    {"--precision", OptionKind::kValue, ""}, {"--validation", OptionKind::kFlag, ""},
+    {"--keep-going", OptionKind::kFlag, ""},
 };
 
 constexpr std::string_view kCsvExtension[] = {".csv"};
@@ -284,6 +285,8 @@ int run_eval(std::span<const std::string> arg_list) {
     EngineRequest request;
     request.weights = weights[w];
     request.device = args.value("--device").value_or("");
+    if (const auto precision = args.choice("--precision", kPrecisions))
+      request.precision = *parse_precision(*precision);
     request.validation = args.has("--validation");
     const auto engine = open_engine(request);
     for (const auto& dataset : datasets) {

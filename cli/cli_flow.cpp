@@ -28,6 +28,7 @@ const OptionSpec kFlowOptions[] = {
     {"--model", OptionKind::kValue, ""},
     {"--iters", OptionKind::kValue, ""},
     {"--corr", OptionKind::kValue, ""},
+    {"--precision", OptionKind::kValue, ""},
     {"--kitti", OptionKind::kFlag, ""},
     {"--device", OptionKind::kValue, ""},
     {"--timing", OptionKind::kFlag, ""},
@@ -137,6 +138,8 @@ int run_flow(std::span<const std::string> arg_list) {
   if (const auto model = args.choice("--model", kModels))
     request.architecture = parse_architecture(*model);
   request.device = args.value("--device").value_or("");
+  if (const auto precision = args.choice("--precision", kPrecisions))
+    request.precision = *parse_precision(*precision);
   request.validation = args.has("--validation");
   if (const auto mib = args.integer("--memory-budget", 1, 1 << 20))
     request.memory_budget_bytes = uint64_t(*mib) << 20;

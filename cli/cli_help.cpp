@@ -72,6 +72,9 @@ options:
   --corr MODE           correlation: auto (default; the full volume when it fits the
                         device), volume, onthefly (less memory, for large images)
   --kitti               pad at the bottom only (KITTI evaluation) instead of centred
+  --precision P         fp32 (default) or fp16: the correlation volume and its pyramid kept
+                        as 16-bit floats (half their memory; arithmetic stays fp32), on
+                        devices with 16-bit storage
   --device N|UUID       Vulkan device by index or UUID (see `vkflow devices`;
                         $VKFLOW_DEVICE overrides)
   --timing              print per-stage GPU milliseconds and the total
@@ -118,7 +121,8 @@ options:
                         driver_version_text (read as VK_MAKE_VERSION), max_storage_buffer_bytes,
                         max_texel_buffer_elements, max_memory_allocation_bytes,
                         max_compute_shared_memory_bytes, subgroup_size, device_memory_bytes
-                        (the largest device-local heap) and timestamps_supported
+                        (the largest device-local heap), timestamps_supported and
+                        storage_16bit (what --precision fp16 needs)
 )";
 
 constexpr const char* kGolden =
@@ -163,6 +167,7 @@ options:
   --iters N             refinement iterations per pair (default 12, as for `vkflow flow`)
   --weights W           weights, as for `vkflow flow`
   --corr MODE           auto, volume or onthefly
+  --precision P         fp32 (default) or fp16, as for `vkflow flow`
   --device N|UUID       Vulkan device
   --validation          enable the Vulkan validation layer (any message fails the run)
 
@@ -196,6 +201,7 @@ options:
   --keep-going          a pair whose files fail (unreadable, truncated, mismatched) is
                         reported, left out of the averages and listed at the end; the exit
                         status is then 1. Without it the first bad pair stops the run.
+  --precision P         fp32 (default) or fp16, as for `vkflow flow`
   --device N|UUID       Vulkan device
   --validation          enable the Vulkan validation layer (any message fails the run)
 )";
@@ -252,7 +258,7 @@ options:
   --model large|small   fail unless the weights are of this architecture
   --iters N             refinement iterations, 1 to 1000 (default 12)
   --corr MODE           auto (default), volume or onthefly
-  --precision fp32      the arithmetic (this build has fp32 only)
+  --precision P         fp32 (default) or fp16, as for `vkflow flow`
   --warmup N            untimed frames first, 0 to 1000 (default 1)
   --repeats N           timed frames, 1 to 100000 (default 5)
   --device N|UUID       Vulkan device by index or UUID
@@ -283,6 +289,7 @@ options:
   --model large|small   fail unless the weights are of this architecture
   --iters N             refinement iterations, 1 to 1000 (default 12)
   --corr MODE           auto (default), volume or onthefly: the pipelines differ
+  --precision P         fp32 (default) or fp16: the pipelines differ
   --device N|UUID       Vulkan device by index or UUID
 )";
 

@@ -7,21 +7,6 @@ namespace vkflow::cli {
 
 namespace {
 
-const char* type_name(VkPhysicalDeviceType type) {
-  switch (type) {
-    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU:
-      return "discrete-gpu";
-    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU:
-      return "integrated-gpu";
-    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU:
-      return "virtual-gpu";
-    case VK_PHYSICAL_DEVICE_TYPE_CPU:
-      return "cpu";
-    default:
-      return "other";
-  }
-}
-
 // MAJOR.MINOR.PATCH of a VK_MAKE_API_VERSION / VK_MAKE_VERSION number.
 std::string version_text(uint32_t version) {
   return std::to_string(VK_API_VERSION_MAJOR(version)) + "." +
@@ -36,7 +21,7 @@ nlohmann::json device_json(const DeviceDescription& device) {
       {"index", device.index},
       {"name", device.name},
       {"uuid", device.uuid},
-      {"type", type_name(device.type)},
+      {"type", device_type_name(device.type)},
       {"is_cpu", device.is_cpu},
       {"api_version", version_text(device.api_version)},
       // Vendor-encoded; driver_version_text reads it as VK_MAKE_VERSION, as most drivers mean it.
@@ -49,6 +34,7 @@ nlohmann::json device_json(const DeviceDescription& device) {
       {"subgroup_size", device.subgroup_size},
       {"device_memory_bytes", device.device_memory_bytes},
       {"timestamps_supported", device.timestamps_supported},
+      {"storage_16bit", device.storage_16bit},
   };
 }
 

@@ -22,13 +22,14 @@ namespace fs = std::filesystem;
 namespace {
 
 const OptionSpec kVideoOptions[] = {
-    {"--output", OptionKind::kValue, "-o"}, {"--step", OptionKind::kValue, ""},
-    {"--flo", OptionKind::kFlag, ""},       {"--png", OptionKind::kFlag, ""},
-    {"--mp4", OptionKind::kValue, ""},      {"--warm-start", OptionKind::kFlag, ""},
-    {"--iters", OptionKind::kValue, ""},    {"--weights", OptionKind::kValue, ""},
-    {"--max-flow", OptionKind::kValue, ""}, {"--corr", OptionKind::kValue, ""},
-    {"--device", OptionKind::kValue, ""},   {"--validation", OptionKind::kFlag, ""},
-    {"--fps", OptionKind::kValue, ""},      {"--codec", OptionKind::kValue, ""},
+    {"--output", OptionKind::kValue, "-o"},  {"--step", OptionKind::kValue, ""},
+    {"--flo", OptionKind::kFlag, ""},        {"--png", OptionKind::kFlag, ""},
+    {"--mp4", OptionKind::kValue, ""},       {"--warm-start", OptionKind::kFlag, ""},
+    {"--iters", OptionKind::kValue, ""},     {"--weights", OptionKind::kValue, ""},
+    {"--max-flow", OptionKind::kValue, ""},  {"--corr", OptionKind::kValue, ""},
+    {"--device", OptionKind::kValue, ""},    {"--validation", OptionKind::kFlag, ""},
+    {"--precision", OptionKind::kValue, ""}, {"--fps", OptionKind::kValue, ""},
+    {"--codec", OptionKind::kValue, ""},
 };
 
 // Frames per second of the --mp4 figure video when neither --fps nor the input says.
@@ -217,6 +218,8 @@ int run_video(std::span<const std::string> arg_list) {
   EngineRequest request;
   request.weights = resolve_weights(args.value("--weights"));
   request.device = args.value("--device").value_or("");
+  if (const auto precision = args.choice("--precision", kPrecisions))
+    request.precision = *parse_precision(*precision);
   request.validation = args.has("--validation");
   const auto engine = open_engine(request);
   auto session = unwrap_with(engine->create_session(), "cannot create a session");

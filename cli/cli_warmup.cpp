@@ -12,9 +12,10 @@ namespace vkflow::cli {
 namespace {
 
 const OptionSpec kWarmupOptions[] = {
-    {"--size", OptionKind::kValue, ""},  {"--weights", OptionKind::kValue, ""},
-    {"--model", OptionKind::kValue, ""}, {"--iters", OptionKind::kValue, ""},
-    {"--corr", OptionKind::kValue, ""},  {"--device", OptionKind::kValue, ""},
+    {"--size", OptionKind::kValue, ""},      {"--weights", OptionKind::kValue, ""},
+    {"--model", OptionKind::kValue, ""},     {"--iters", OptionKind::kValue, ""},
+    {"--corr", OptionKind::kValue, ""},      {"--device", OptionKind::kValue, ""},
+    {"--precision", OptionKind::kValue, ""},
 };
 
 }  // namespace
@@ -36,6 +37,8 @@ int run_warmup(std::span<const std::string> arg_list) {
   if (const auto model = args.choice("--model", kModels))
     request.architecture = parse_architecture(*model);
   request.device = args.value("--device").value_or("");
+  if (const auto precision = args.choice("--precision", kPrecisions))
+    request.precision = *parse_precision(*precision);
   request.weights = resolve_weights(args.value("--weights"));
   const auto engine = open_engine(request);
   const WarmupReport report =

@@ -4,9 +4,15 @@
 
 namespace vkflow::raft {
 
-uint64_t CorrBlock::volume_bytes(int h8, int w8) {
+uint64_t CorrBlock::volume_bytes(int h8, int w8, bool half) {
   const uint64_t pixels = uint64_t(h8) * w8;
-  return pixels * pixels * sizeof(float);
+  return pixels * pixels * (half ? 2 : 4);
+}
+
+bool CorrBlock::half_volume(const rt::DeviceInfo& info, int h8, int w8, int feature_dim,
+                            Precision precision) {
+  return precision == Precision::kFp16 && info.storage_16bit &&
+         texel_volume(info, h8, w8, feature_dim);
 }
 
 bool CorrBlock::texel_volume(const rt::DeviceInfo& info, int h8, int w8, int feature_dim) {
@@ -20,8 +26,8 @@ bool CorrBlock::volume_fits(const rt::DeviceInfo& info, int h8, int w8, int feat
          texel_volume(info, h8, w8, feature_dim);
 }
 
-CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fmap1,
-                     const DeviceTensor& fmap2, int levels, int radius)
+CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, Precision precision,
+                     const DeviceTensor& fmap1, const DeviceTensor& fmap2, int levels, int radius)
     : rec_(rec), mode_(mode), fmap1_(fmap1), radius_(radius) {
   if (levels < 1 || levels > int(pyramid_.size()))
     fail(ErrorCode::kInternal, "the correlation pyramid has 1 to 4 levels");
@@ -39,9 +45,10 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fm
     // device's texel limit allows: then at any size past the storage binding (written and
     // pooled in ranges of planes).
     texel_ = texel_volume(rec.ctx.info(), h8, w8, fmap1.c);
+    const bool half = half_volume(rec.ctx.info(), h8, w8, fmap1.c, precision);
     DeviceTensor* level =
         &rec.tensor("corr0", pairs, 1, h8, w8,
-                    texel_ ? rt::MemoryKind::kDeviceRanged : rt::MemoryKind::kDevice);
+                    texel_ ? rt::MemoryKind::kDeviceRanged : rt::MemoryKind::kDevice, half);
     if (texel_)
       correlation_volume(rec.ctx, rec.seq, *pack(fmap1, "corr.fmap1"), *pack(fmap2, "corr.fmap2_0"),
                          *level, true);
@@ -49,8 +56,8 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, const DeviceTensor& fm
       correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, *level);
     pyramid_[0] = level;
     for (int l = 1; l < levels; ++l) {
-      DeviceTensor& next =
-          rec.tensor("corr" + std::to_string(l), pairs, 1, level->h / 2, level->w / 2);
+      DeviceTensor& next = rec.tensor("corr" + std::to_string(l), pairs, 1, level->h / 2,
+                                      level->w / 2, rt::MemoryKind::kDevice, half);
       avg_pool2x2(rec.ctx, rec.seq, *level, next);
       pyramid_[l] = &next;
       level = &next;

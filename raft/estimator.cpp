@@ -46,11 +46,13 @@ CorrelationMode Estimator::resolve_corr_mode(int height, int width,
   if (requested != CorrelationMode::kAuto) return requested;
   const int h8 = (height + 7) / 8, w8 = (width + 7) / 8;
   const auto& info = model_->context().info();
-  const uint64_t bytes = CorrBlock::volume_bytes(h8, w8);
+  const int dim = model_->config().feature_dim;
+  const uint64_t bytes = CorrBlock::volume_bytes(
+      h8, w8, CorrBlock::half_volume(info, h8, w8, dim, model_->precision()));
   // The device must hold the volume (one storage binding, or texel buffers), and all four
   // levels (≈ 4/3 of level 0) should leave most of the device's memory to everything else.
   const bool fits =
-      CorrBlock::volume_fits(info, h8, w8, model_->config().feature_dim) &&
+      CorrBlock::volume_fits(info, h8, w8, dim) &&
       (info.device_local_heap_bytes == 0 || bytes * 4 / 3 <= info.device_local_heap_bytes / 4);
   return fits ? CorrelationMode::kVolume : CorrelationMode::kOnTheFly;
 }

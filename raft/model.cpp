@@ -104,13 +104,17 @@ ModelConfig ModelConfig::for_arch(Architecture arch) {
 }
 
 Result<std::shared_ptr<const Model>> Model::create(std::shared_ptr<rt::Context> context,
-                                                   const Weights& weights) {
+                                                   const Weights& weights, Precision precision) {
   return capture([&]() -> std::shared_ptr<const Model> {
     if (!context) fail(ErrorCode::kInvalidArgument, "Model::create: no context");
+    if (precision == Precision::kFp16 && !context->info().storage_16bit)
+      fail(ErrorCode::kUnsupported, "fp16 needs 16-bit storage (storageBuffer16BitAccess), which " +
+                                        context->info().name + " does not offer");
     const ArchitectureSpec& a = architecture(weights.arch);
     std::shared_ptr<Model> m(new Model());
     m->context_ = context;
     m->config_ = ModelConfig::for_arch(weights.arch);
+    m->precision_ = precision;
     Builder b(*context, weights);
     m->feature_ = b.encoder(a.feature_encoder);
     m->context_enc_ = b.encoder(a.context_encoder);

@@ -66,11 +66,14 @@ struct MaskHead {
 class Model {
  public:
   // Uploads every conv of `weights` to the context's device.
+  // kFp16 needs the device's 16-bit storage (DeviceInfo::storage_16bit).
   static Result<std::shared_ptr<const Model>> create(std::shared_ptr<rt::Context> context,
-                                                     const Weights& weights);
+                                                     const Weights& weights,
+                                                     Precision precision = Precision::kFp32);
 
   rt::Context& context() const { return *context_; }
   const ModelConfig& config() const { return config_; }
+  Precision precision() const { return precision_; }
   const Encoder& feature_encoder() const { return feature_; }
   const Encoder& context_encoder() const { return context_enc_; }
   const UpdateBlock& update_block() const { return update_; }
@@ -80,6 +83,7 @@ class Model {
   Model() = default;
   std::shared_ptr<rt::Context> context_;
   ModelConfig config_;
+  Precision precision_ = Precision::kFp32;
   Encoder feature_, context_enc_;
   UpdateBlock update_;
   MaskHead mask_;

@@ -61,14 +61,18 @@ void check(bool ok, const std::string& message) {
 }  // namespace
 
 DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name,
-                         rt::MemoryKind kind) {
+                         rt::MemoryKind kind, bool half) {
   check(n > 0 && c > 0 && h > 0 && w > 0, "tensor '" + name + "' has an empty shape");
+  if (half && !ctx.info().storage_16bit)
+    fail(ErrorCode::kUnsupported, "tensor '" + name + "' is fp16, but " + ctx.info().name +
+                                      " has no 16-bit storage (storageBuffer16BitAccess)");
   DeviceTensor t;
   t.n = n;
   t.c = c;
   t.h = h;
   t.w = w;
-  t.buffer = ctx.allocator().create(t.elements() * sizeof(float), kind, name);
+  t.half = half;
+  t.buffer = ctx.allocator().create(t.elements() * t.element_bytes(), kind, name);
   return t;
 }
 
@@ -653,6 +657,7 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
         "correlation: feature maps must both be 1xCxHxW");
   const size_t pixels = f1.plane();
   check(corr.elements() == pixels * pixels, "correlation: volume has the wrong size");
+  check(packed || !corr.half, "correlation: a half volume is built from channel blocks only");
   if (!packed) {
     struct {
       uint32_t channels, pixels;
@@ -669,14 +674,15 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
   check(f1.c % 4 == 0, "correlation: packed features need whole channel blocks");
   // Lanes over q, 8 rows p per workgroup (uniform f1 loads), 4 columns q per lane.
   constexpr uint32_t kTileP = 8, kTileQ = 4;
-  const auto& p = ctx.pipelines().get({"correlation_packed",
-                                       shaders::spirv_correlation_packed(),
-                                       3,
-                                       4 * sizeof(uint32_t),
-                                       {kWorkgroup, 1, 1},
-                                       {kTileP, kTileQ},
-                                       0b011u});
-  const uint64_t row_bytes = pixels * sizeof(float);
+  const auto& p = ctx.pipelines().get(
+      {corr.half ? "correlation_packed_half" : "correlation_packed",
+       corr.half ? shaders::spirv_correlation_packed_half() : shaders::spirv_correlation_packed(),
+       3,
+       4 * sizeof(uint32_t),
+       {kWorkgroup, 1, 1},
+       {kTileP, kTileQ},
+       0b011u});
+  const uint64_t row_bytes = pixels * corr.element_bytes();
   const uint64_t rows =
       planes_per_binding(ctx.info(), row_bytes, row_bytes, binding_limit(ctx, max_binding));
   for (uint64_t begin = 0; begin < pixels; begin += rows) {
@@ -697,14 +703,24 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
                  uint64_t max_binding) {
   check(out.n * out.c == in.n * in.c && out.h == in.h / 2 && out.w == in.w / 2,
         "avg_pool2x2: output shape must be floor(input / 2)");
+  check(in.half == out.half, "avg_pool2x2: input and output must have the same precision");
   // The input through a texel buffer where it fits one, else as one storage buffer; the
   // output in ranges of planes where it exceeds a binding.
   const bool texel = fits_texels(ctx, in.elements());
-  const auto& p =
-      variant(ctx, texel, "avg_pool", shaders::spirv_avg_pool(), shaders::spirv_avg_pool_texel(), 2,
-              6 * sizeof(uint32_t), kWorkgroup, {}, 0b1u);
+  check(texel || !in.half, "avg_pool2x2: a half input must fit one texel buffer");
+  const auto& p = in.half ? ctx.pipelines().get({"avg_pool_texel_half",
+                                                 shaders::spirv_avg_pool_texel_half(),
+                                                 2,
+                                                 6 * sizeof(uint32_t),
+                                                 {kWorkgroup, 1, 1},
+                                                 {},
+                                                 0b1u})
+                          : variant(ctx, texel, "avg_pool", shaders::spirv_avg_pool(),
+                                    shaders::spirv_avg_pool_texel(), 2, 6 * sizeof(uint32_t),
+                                    kWorkgroup, {}, 0b1u);
   const uint64_t planes = uint64_t(in.n) * in.c;
-  const uint64_t in_bytes = in.plane() * sizeof(float), out_bytes = out.plane() * sizeof(float);
+  const uint64_t in_bytes = in.plane() * in.element_bytes(),
+                 out_bytes = out.plane() * out.element_bytes();
   const uint64_t limit = binding_limit(ctx, max_binding);
   check(texel || planes * in_bytes <= limit, "avg_pool2x2: the input exceeds every binding");
   const uint64_t per_range = planes * out_bytes <= limit
@@ -716,7 +732,7 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
     struct {
       uint32_t planes, in_h, in_w, out_h, out_w, first_plane;
     } push{u32(count), u32(in.h), u32(in.w), u32(out.h), u32(out.w), u32(begin)};
-    const rt::BufferArg src = texel ? rt::texels(in.buffer) : rt::in(in.buffer);
+    const rt::BufferArg src = texel ? rt::texels(in.buffer, in.half) : rt::in(in.buffer);
     const rt::BufferArg dst = whole
                                   ? rt::out(out.buffer)
                                   : rt::out_range(out.buffer, begin * out_bytes, count * out_bytes);
@@ -769,7 +785,8 @@ void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
   push.out_c_offset = u32(out.offset);
   push.out_c_total = u32(out.tensor->c);
   auto level = [&](int l) {
-    return texel ? rt::texels(pyramid[l]->buffer) : rt::in(pyramid[l]->buffer);
+    check(texel || !pyramid[l]->half, "corr_lookup: half volume levels are read as texels only");
+    return texel ? rt::texels(pyramid[l]->buffer, pyramid[l]->half) : rt::in(pyramid[l]->buffer);
   };
   lookup(ctx, seq, false, texel,
          {level(0), level(1), level(2), level(3), level(3), rt::in(coords.buffer),

@@ -15,18 +15,21 @@
 
 namespace vkflow::raft {
 
-// A float32 NCHW tensor in one device buffer.
+// An NCHW tensor in one device buffer, of 32-bit floats or (`half`, Precision::kFp16) 16-bit
+// ones.
 struct DeviceTensor {
   rt::Buffer buffer;
   int n = 0, c = 0, h = 0, w = 0;
+  bool half = false;
   size_t elements() const { return size_t(n) * c * h * w; }
   size_t plane() const { return size_t(h) * w; }
+  size_t element_bytes() const { return half ? 2 : 4; }
 };
 
 // kDeviceRanged: a tensor that kernels bind in ranges or read as texels (may exceed the
-// storage binding limit).
+// storage binding limit). `half` needs the device's 16-bit storage.
 DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name,
-                         rt::MemoryKind kind = rt::MemoryKind::kDevice);
+                         rt::MemoryKind kind = rt::MemoryKind::kDevice, bool half = false);
 
 // A channel range of a tensor, used as one part of a concatenated conv input or output.
 struct ChannelSlice {
@@ -155,17 +158,20 @@ void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delt
 
 // corr: (H*W) × 1 × H × W planes. `packed`: f1 and f2 are channel blocks
 // (pack_channel_blocks), and the volume may exceed the device's storage binding: it is written
-// in ranges of planes of at most `max_binding` bytes (0: the device's maxStorageBufferRange).
+// in ranges of planes of at most `max_binding` bytes (0: the device's maxStorageBufferRange);
+// only then may `corr` be half.
 void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
                         const DeviceTensor& f2, DeviceTensor& corr, bool packed = false,
                         uint64_t max_binding = 0);
 // 2×2 floor average pool over the last two axes of every plane (n*c planes), the output in
-// ranges of planes of at most `max_binding` bytes (0: the device's limit).
+// ranges of planes of at most `max_binding` bytes (0: the device's limit). Half tensors (both
+// or neither) need an input that fits one texel buffer.
 void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, DeviceTensor& out,
                  uint64_t max_binding = 0);
 
 // Lookup from a 4-level volume pyramid (each level: (H*W) planes of Hl×Wl). `texel`: the
-// levels are read as texel buffers (each within maxTexelBufferElements, any binding size).
+// levels are read as texel buffers (each within maxTexelBufferElements, any binding size);
+// half levels are read that way only.
 void corr_lookup_volume(rt::Context& ctx, rt::Sequence& seq,
                         const std::array<const DeviceTensor*, 4>& pyramid,
                         const DeviceTensor& coords, int radius, const ChannelSlice& out,

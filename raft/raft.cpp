@@ -47,7 +47,8 @@ void refine(Recorder& rec, const Model& model, const ForwardSettings& settings,
   relu_of(rec.ctx, seq, {&cnet, cfg.hidden_dim * plane8}, {&context, 0}, cfg.context_dim * plane8);
 
   seq.begin_label(label_prefix + "correlation");
-  const CorrBlock corr_fn(rec, settings.corr, fmap1, fmap2, cfg.corr_levels, cfg.corr_radius);
+  const CorrBlock corr_fn(rec, settings.corr, model.precision(), fmap1, fmap2, cfg.corr_levels,
+                          cfg.corr_radius);
   seq.end_label();
 
   // coords1 = coords0 + flow_init, and the update block's flow input = flow_init.

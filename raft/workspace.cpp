@@ -51,14 +51,14 @@ std::unique_ptr<Workspace> Workspace::create(rt::Context& ctx, int height, int w
 }
 
 DeviceTensor& Workspace::tensor(rt::Context& ctx, const std::string& name, int n, int c, int h,
-                                int w, rt::MemoryKind kind) {
+                                int w, rt::MemoryKind kind, bool half) {
   auto it = tensors.find(name);
   if (it != tensors.end()) {
     const DeviceTensor& t = it->second;
-    if (t.n == n && t.c == c && t.h == h && t.w == w) return it->second;
+    if (t.n == n && t.c == c && t.h == h && t.w == w && t.half == half) return it->second;
     tensors.erase(it);
   }
-  return tensors.emplace(name, make_tensor(ctx, n, c, h, w, name, kind)).first->second;
+  return tensors.emplace(name, make_tensor(ctx, n, c, h, w, name, kind, half)).first->second;
 }
 
 Workspace::Backward& Workspace::backward_links(rt::Context& ctx) {

@@ -62,7 +62,7 @@ struct Workspace {
   // The tensor called `name`, made (or remade, if its shape changed) on first use, so a
   // re-recording with other options reuses every buffer it can.
   DeviceTensor& tensor(rt::Context& ctx, const std::string& name, int n, int c, int h, int w,
-                       rt::MemoryKind kind = rt::MemoryKind::kDevice);
+                       rt::MemoryKind kind = rt::MemoryKind::kDevice, bool half = false);
 };
 
 // What every module's recorder works with: the device, the sequence being recorded and the
@@ -72,8 +72,8 @@ struct Recorder {
   rt::Sequence& seq;
   Workspace& ws;
   DeviceTensor& tensor(const std::string& name, int n, int c, int h, int w,
-                       rt::MemoryKind kind = rt::MemoryKind::kDevice) {
-    return ws.tensor(ctx, name, n, c, h, w, kind);
+                       rt::MemoryKind kind = rt::MemoryKind::kDevice, bool half = false) {
+    return ws.tensor(ctx, name, n, c, h, w, kind, half);
   }
 };
 

@@ -132,6 +132,15 @@ DeviceInfo query_info(VkPhysicalDevice pd, uint32_t index) {
   info.subgroup_size = subgroup.subgroupSize;
   info.timestamp_period_ns = p.limits.timestampPeriod;
 
+  VkPhysicalDevice16BitStorageFeatures storage16{
+      VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_16BIT_STORAGE_FEATURES};
+  VkPhysicalDeviceFeatures2 features{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2};
+  features.pNext = &storage16;
+  if (p.apiVersion >= VK_API_VERSION_1_1) {  // the feature structure is core from 1.1
+    vkGetPhysicalDeviceFeatures2(pd, &features);
+    info.storage_16bit = storage16.storageBuffer16BitAccess == VK_TRUE;
+  }
+
   VkPhysicalDeviceMemoryProperties mem;
   vkGetPhysicalDeviceMemoryProperties(pd, &mem);
   for (uint32_t h = 0; h < mem.memoryHeapCount; ++h)
@@ -343,7 +352,11 @@ Result<std::shared_ptr<Context>> Context::create(const ContextOptions& options_i
     qci.queueFamilyIndex = ctx->queue_family_;
     qci.queueCount = 1;
     qci.pQueuePriorities = &priority;
+    VkPhysicalDevice16BitStorageFeatures storage16{
+        VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_16BIT_STORAGE_FEATURES};
+    storage16.storageBuffer16BitAccess = ctx->info_.storage_16bit ? VK_TRUE : VK_FALSE;
     VkDeviceCreateInfo dci{VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO};
+    dci.pNext = &storage16;
     dci.queueCreateInfoCount = 1;
     dci.pQueueCreateInfos = &qci;
     vk_check(vkCreateDevice(ctx->physical_device_, &dci, nullptr, &ctx->device_), "vkCreateDevice");
@@ -371,6 +384,7 @@ Result<std::shared_ptr<Context>> Context::create(const ExternalDevice& external,
     ctx->lock_queue_ = external.lock_queue;
     ctx->unlock_queue_ = external.unlock_queue;
     ctx->info_ = query_info(external.physical_device, 0);
+    ctx->info_.storage_16bit = ctx->info_.storage_16bit && external.storage_16bit_enabled;
 
     uint32_t count = 0;
     vkGetPhysicalDeviceQueueFamilyProperties(external.physical_device, &count, nullptr);

@@ -46,6 +46,9 @@ struct DeviceInfo {
   uint32_t subgroup_size = 0;
   float timestamp_period_ns = 0.f;
   bool timestamps_supported = false;
+  // 16-bit floats in storage buffers (storageBuffer16BitAccess): what Precision::kFp16 needs.
+  // Supported by the device; for an external device, also enabled by its creator.
+  bool storage_16bit = false;
 
   std::string describe() const;  // one line: name, type, key limits
 };

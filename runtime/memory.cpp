@@ -55,28 +55,35 @@ Buffer& Buffer::operator=(Buffer&& o) noexcept {
   size_ = o.size_;
   mapped_ = std::exchange(o.mapped_, nullptr);
   name_ = std::move(o.name_);
-  view_r32_ = std::move(o.view_r32_);
-  view_rgba32_ = std::move(o.view_rgba32_);
+  views_ = std::move(o.views_);
   return *this;
 }
 
 Buffer::~Buffer() {
-  view_r32_.reset();
-  view_rgba32_.reset();
+  for (auto& view : views_) view.reset();
   buffer_.reset();
   if (allocator_) allocator_->release(block_, offset_, reserved_);
   allocator_ = nullptr;
 }
 
 VkBufferView Buffer::texel_view(VkFormat format) const {
-  const bool vec4 = format == VK_FORMAT_R32G32B32A32_SFLOAT;
-  if (!vec4 && format != VK_FORMAT_R32_SFLOAT)
-    fail(ErrorCode::kInternal, "texel views are R32_SFLOAT or R32G32B32A32_SFLOAT");
-  OwnedBufferView& view = vec4 ? view_rgba32_ : view_r32_;
+  static constexpr std::array<std::pair<VkFormat, uint64_t>, 4> kFormats{{
+      {VK_FORMAT_R32_SFLOAT, 4},
+      {VK_FORMAT_R32G32B32A32_SFLOAT, 16},
+      {VK_FORMAT_R16_SFLOAT, 2},
+      {VK_FORMAT_R16G16B16A16_SFLOAT, 8},
+  }};
+  size_t slot = 0;
+  while (slot < kFormats.size() && kFormats[slot].first != format) ++slot;
+  if (slot == kFormats.size())
+    fail(ErrorCode::kInternal,
+         "texel views are R32_SFLOAT, R32G32B32A32_SFLOAT, R16_SFLOAT or "
+         "R16G16B16A16_SFLOAT");
+  OwnedBufferView& view = views_[slot];
   if (view) return view.get();
   if (!allocator_) fail(ErrorCode::kInternal, "texel view of an empty buffer");
   const Context& ctx = allocator_->context_;
-  const uint64_t texel = vec4 ? 16 : 4;
+  const uint64_t texel = kFormats[slot].second;
   const uint64_t range = size_ / texel * texel;
   if (range / texel > ctx.info().max_texel_buffer_elements)
     fail(ErrorCode::kTooLarge, "buffer '" + name_ + "' has " + std::to_string(range / texel) +

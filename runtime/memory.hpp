@@ -2,6 +2,8 @@
 // block's free list and are handed out again, so steady-state frames allocate nothing.
 #pragma once
 
+#include <array>
+
 #include <vulkan/vulkan.h>
 
 #include <cstdint>
@@ -38,8 +40,9 @@ class Buffer {
   bool valid() const { return static_cast<bool>(buffer_); }
   // Non-null when the host can read and write this buffer directly.
   void* mapped() const { return mapped_; }
-  // A view of the whole buffer as a uniform texel buffer of `format` (R32_SFLOAT or
-  // R32G32B32A32_SFLOAT), made on first use and kept with the buffer.
+  // A view of the whole buffer as a uniform texel buffer of `format` (R32_SFLOAT,
+  // R32G32B32A32_SFLOAT, or their 16-bit R16_SFLOAT, R16G16B16A16_SFLOAT), made on first use
+  // and kept with the buffer.
   VkBufferView texel_view(VkFormat format) const;
 
  private:
@@ -50,7 +53,7 @@ class Buffer {
   uint64_t offset_ = 0, reserved_ = 0, size_ = 0;
   void* mapped_ = nullptr;
   std::string name_;
-  mutable OwnedBufferView view_r32_, view_rgba32_;
+  mutable std::array<OwnedBufferView, 4> views_;  // by texel format, as texel_view orders them
 };
 
 struct AllocatorStats {

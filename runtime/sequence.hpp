@@ -45,12 +45,13 @@ inline BufferArg inout(const Buffer& b) {
 inline BufferArg out_range(const Buffer& b, uint64_t offset, uint64_t bytes) {
   return {&b, Access::kWrite, VK_FORMAT_UNDEFINED, offset, bytes};
 }
-// Read through the texture path: one float, or one vec4, per texel.
-inline BufferArg texels(const Buffer& b) {
-  return {&b, Access::kRead, VK_FORMAT_R32_SFLOAT};
+// Read through the texture path: one float, or one vec4, per texel, stored as 32-bit floats
+// or (`half`) 16-bit ones; the shader reads fp32 either way.
+inline BufferArg texels(const Buffer& b, bool half = false) {
+  return {&b, Access::kRead, half ? VK_FORMAT_R16_SFLOAT : VK_FORMAT_R32_SFLOAT};
 }
-inline BufferArg texels4(const Buffer& b) {
-  return {&b, Access::kRead, VK_FORMAT_R32G32B32A32_SFLOAT};
+inline BufferArg texels4(const Buffer& b, bool half = false) {
+  return {&b, Access::kRead, half ? VK_FORMAT_R16G16B16A16_SFLOAT : VK_FORMAT_R32G32B32A32_SFLOAT};
 }
 
 // One primary command buffer with its own pool and fence, re-recorded for every use: the

@@ -19,6 +19,7 @@ endforeach()
 # *_texel: the same kernel reading its large inputs through uniform texel buffers (faster
 # loads on lavapipe; corr_lookup_texel reads the volume levels, or the features as vec4
 # channel blocks); correlation_packed: the volume from vec4 channel blocks, by row ranges;
+# *_half: 16-bit outputs (Precision::kFp16, the volume pyramid);
 # conv2d_oc_lanes: lanes over output channels (uniform input loads).
 # Chosen per device and shape in raft/ops.cpp.
 vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
@@ -26,7 +27,9 @@ vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
                               "conv2d_oc_lanes|conv2d.comp|-DTEXEL_INPUT=1 -DOC_LANES=1"
                               "corr_lookup_texel|corr_lookup.comp|-DTEXEL_INPUT=1"
                               "correlation_packed|correlation.comp|-DPACKED_FEATURES=1"
+                              "correlation_packed_half|correlation.comp|-DPACKED_FEATURES=1 -DHALF_STORAGE=1"
                               "avg_pool_texel|avg_pool.comp|-DTEXEL_INPUT=1"
+                              "avg_pool_texel_half|avg_pool.comp|-DTEXEL_INPUT=1 -DHALF_STORAGE=1"
                               "pointwise_texel|pointwise.comp|-DTEXEL_INPUT=1"
                               "instance_norm_texel|instance_norm.comp|-DTEXEL_INPUT=1"
                               ${winograd_variants})

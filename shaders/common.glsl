@@ -1,5 +1,15 @@
 // Shared helpers for vkflow's kernels.
 
+// How a kernel's output values are kept: 32-bit floats, or with HALF_STORAGE 16-bit ones
+// (VK_KHR_16bit_storage; arithmetic stays fp32, values convert on store). Inputs of either kind
+// read as fp32 through texel views of the matching format.
+#ifdef HALF_STORAGE
+#extension GL_EXT_shader_16bit_storage : require
+#define STORED float16_t
+#else
+#define STORED float
+#endif
+
 // Activation codes used by specialisation constants.
 #define ACT_NONE 0
 #define ACT_RELU 1

@@ -6,7 +6,11 @@
 // PACKED_FEATURES: the maps are vec4 channel blocks ([C/4][HW], texel buffers), lanes run
 // over q and share their p (so the f1 loads are uniform), and one dispatch writes the rows
 // [p_begin, p_begin + p_count) into a binding that starts at row p_begin: a volume larger
-// than the device's storage binding is written a range of rows at a time.
+// than the device's storage binding is written a range of rows at a time; HALF_STORAGE: as
+// 16-bit floats.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const int TILE_P = 4;
 layout(constant_id = 4) const int TILE_Q = 8;
@@ -14,7 +18,7 @@ layout(constant_id = 4) const int TILE_Q = 8;
 #ifdef PACKED_FEATURES
 layout(binding = 0) uniform samplerBuffer f1;
 layout(binding = 1) uniform samplerBuffer f2;
-layout(std430, binding = 2) writeonly buffer Corr { float corr[]; };
+layout(std430, binding = 2) writeonly buffer Corr { STORED corr[]; };
 layout(push_constant) uniform Push { uint channels, pixels, p_begin, p_count; } pc;
 
 void main() {
@@ -41,7 +45,7 @@ void main() {
     if (r >= pc.p_count) break;
     for (int j = 0; j < TILE_Q; ++j) {
       uint q = q0 + uint(j);
-      if (q < pc.pixels) corr[r * pc.pixels + q] = sums[i * TILE_Q + j] / scale;
+      if (q < pc.pixels) corr[r * pc.pixels + q] = STORED(sums[i * TILE_Q + j] / scale);
     }
   }
 }

@@ -17,6 +17,9 @@ struct ExternalDevice {
   VkDevice device = VK_NULL_HANDLE;
   uint32_t queue_family = 0;
   VkQueue queue = VK_NULL_HANDLE;
+  // Whether `device` was created with storageBuffer16BitAccess enabled (Precision::kFp16
+  // needs it).
+  bool storage_16bit_enabled = false;
   // Called around every vkQueueSubmit vkflow makes, so the caller can serialise access to a
   // queue it also submits to. Without them, vkflow serialises its own submits only, and the
   // caller must not submit to `queue` while a vkflow call is running.

@@ -20,6 +20,10 @@ enum class CorrelationMode { kAuto, kVolume, kOnTheFly };
 // Padding to a multiple of 8 by edge replication: centred, or (KITTI evaluation) all rows at
 // the bottom.
 enum class PaddingMode { kCentered, kKittiBottom };
+// How values are stored on the device between kernels (arithmetic is fp32 either way): kFp16
+// keeps the correlation volume and its pyramid as 16-bit floats, half the memory, where the
+// device has 16-bit storage (storageBuffer16BitAccess) and the volume is read as texels.
+enum class Precision { kFp32, kFp16 };
 // How an input image's bytes are laid out. Every format is converted to RGB on the device
 // (shaders/prepare_input.comp) and then normalised as RAFT does, 2 * (x / 255) - 1:
 //   kRgb8, kBgr8  interleaved 8-bit, 3 bytes a pixel;
@@ -44,7 +48,7 @@ enum class PixelFormat : int {
 };
 
 // The names the weights' metadata and the command line use: "large" / "small" and
-// "auto" / "volume" / "onthefly".
+// "auto" / "volume" / "onthefly", "fp32" / "fp16".
 inline const char* to_string(Architecture architecture) {
   return architecture == Architecture::kLarge ? "large" : "small";
 }
@@ -68,6 +72,15 @@ inline std::optional<CorrelationMode> parse_correlation(std::string_view name) {
   for (CorrelationMode m :
        {CorrelationMode::kAuto, CorrelationMode::kVolume, CorrelationMode::kOnTheFly})
     if (name == to_string(m)) return m;
+  return std::nullopt;
+}
+
+inline const char* to_string(Precision precision) {
+  return precision == Precision::kFp16 ? "fp16" : "fp32";
+}
+inline std::optional<Precision> parse_precision(std::string_view name) {
+  for (Precision p : {Precision::kFp32, Precision::kFp16})
+    if (name == to_string(p)) return p;
   return std::nullopt;
 }
 

@@ -76,6 +76,11 @@ typedef enum vkflow_correlation {
   VKFLOW_CORRELATION_ON_THE_FLY = 2
 } vkflow_correlation;
 
+typedef enum vkflow_precision {
+  VKFLOW_PRECISION_FP32 = 0,
+  VKFLOW_PRECISION_FP16 = 1 /* the correlation volume as 16-bit floats; needs 16-bit storage */
+} vkflow_precision;
+
 typedef enum vkflow_padding {
   VKFLOW_PADDING_CENTERED = 0,
   VKFLOW_PADDING_KITTI_BOTTOM = 1
@@ -114,6 +119,7 @@ typedef struct vkflow_external_device {
   void (*lock_queue)(void* user_data);
   void (*unlock_queue)(void* user_data);
   void* user_data;
+  int32_t storage_16bit_enabled; /* non-zero: device was created with storageBuffer16BitAccess */
 } vkflow_external_device;
 
 typedef struct vkflow_engine_options {
@@ -124,6 +130,7 @@ typedef struct vkflow_engine_options {
   int32_t expected_architecture; /* vkflow_architecture; fail if the weights differ */
   const vkflow_external_device* external_device; /* NULL: vkflow creates its own device */
   uint64_t fence_timeout_ms; /* one submission's limit; 0: 600 s. VKFLOW_FENCE_TIMEOUT_MS wins */
+  int32_t precision;         /* vkflow_precision */
 } vkflow_engine_options;
 
 typedef struct vkflow_estimate_options {
@@ -212,6 +219,7 @@ typedef struct vkflow_device_info {
   uint32_t max_compute_shared_memory_bytes;
   uint32_t subgroup_size;
   int32_t timestamps_supported; /* non-zero when per-stage timings can be measured */
+  int32_t storage_16bit;        /* non-zero when VKFLOW_PRECISION_FP16 can run */
 } vkflow_device_info;
 
 /* The size of vkflow_stage_time.label; every label vkflow makes is shorter. */

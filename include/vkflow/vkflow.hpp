@@ -56,7 +56,24 @@ struct DeviceDescription {
   uint32_t max_compute_shared_memory_bytes = 0;
   uint32_t subgroup_size = 0;
   bool timestamps_supported = false;  // per-stage timings need them
+  bool storage_16bit = false;         // 16-bit storage: what Precision::kFp16 needs
 };
+
+// "discrete-gpu", "integrated-gpu", "virtual-gpu", "cpu" or "other".
+inline const char* device_type_name(VkPhysicalDeviceType type) {
+  switch (type) {
+    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU:
+      return "discrete-gpu";
+    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU:
+      return "integrated-gpu";
+    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU:
+      return "virtual-gpu";
+    case VK_PHYSICAL_DEVICE_TYPE_CPU:
+      return "cpu";
+    default:
+      return "other";
+  }
+}
 
 // Lists the Vulkan devices the loader reports.
 Result<std::vector<DeviceDescription>> list_devices();
@@ -70,6 +87,9 @@ struct EngineOptions {
   uint64_t device_memory_budget = 0;
   // Fail unless the weights are of this architecture.
   std::optional<Architecture> expected_architecture;
+  // How values are kept on the device between kernels (types.hpp). kFp16 fails at creation on
+  // a device without 16-bit storage.
+  Precision precision = Precision::kFp32;
   // How long one submission may run, in milliseconds, before the call fails with
   // ErrorCode::kTimeout (0 = 600 s, sized for a slow CPU driver). VKFLOW_FENCE_TIMEOUT_MS
   // overrides. After a timeout the device may still be running that work: nothing it uses is
@@ -238,6 +258,8 @@ class Engine {
 
   // The architecture of the loaded weights.
   Architecture architecture() const;
+  // EngineOptions::precision.
+  Precision precision() const;
   // The device the engine runs on.
   const DeviceDescription& device() const;
   // Its Vulkan handles.

@@ -171,6 +171,15 @@ py::dict device_dict(const vkflow::DeviceDescription& device) {
   d["max_storage_buffer_bytes"] = device.max_storage_buffer_bytes;
   d["device_memory_bytes"] = device.device_memory_bytes;
   d["summary"] = device.summary;
+  d["type"] = vkflow::device_type_name(device.type);
+  d["api_version"] = device.api_version;
+  d["driver_version"] = device.driver_version;
+  d["max_texel_buffer_elements"] = device.max_texel_buffer_elements;
+  d["max_memory_allocation_bytes"] = device.max_memory_allocation_bytes;
+  d["max_compute_shared_memory_bytes"] = device.max_compute_shared_memory_bytes;
+  d["subgroup_size"] = device.subgroup_size;
+  d["timestamps_supported"] = device.timestamps_supported;
+  d["storage_16bit"] = device.storage_16bit;
   return d;
 }
 
@@ -186,8 +195,10 @@ struct SessionHandle {
 EngineHandle create_engine(const std::optional<std::filesystem::path>& weights,
                            const std::string& device, bool validation,
                            uint64_t device_memory_budget,
-                           std::optional<vkflow::Architecture> expected_architecture) {
+                           std::optional<vkflow::Architecture> expected_architecture,
+                           vkflow::Precision precision) {
   vkflow::EngineOptions options;
+  options.precision = precision;
   options.device = device;
   options.validation = validation;
   options.device_memory_budget = device_memory_budget;
@@ -384,6 +395,9 @@ PYBIND11_MODULE(_vkflow, m) {
       .value("auto", vkflow::CorrelationMode::kAuto)
       .value("volume", vkflow::CorrelationMode::kVolume)
       .value("onthefly", vkflow::CorrelationMode::kOnTheFly);
+  py::enum_<vkflow::Precision>(m, "Precision")
+      .value("fp32", vkflow::Precision::kFp32)
+      .value("fp16", vkflow::Precision::kFp16);
   py::enum_<vkflow::PaddingMode>(m, "PaddingMode")
       .value("centered", vkflow::PaddingMode::kCentered)
       .value("kitti", vkflow::PaddingMode::kKittiBottom);
@@ -409,7 +423,9 @@ PYBIND11_MODULE(_vkflow, m) {
 
   py::class_<EngineHandle>(m, "Engine")
       .def(py::init(&create_engine), py::arg("weights"), py::arg("device"), py::arg("validation"),
-           py::arg("device_memory_budget"), py::arg("expected_architecture"))
+           py::arg("device_memory_budget"), py::arg("expected_architecture"), py::arg("precision"))
+      .def_property_readonly("precision",
+                             [](const EngineHandle& h) { return h.engine->precision(); })
       .def_property_readonly("architecture",
                              [](const EngineHandle& h) { return h.engine->architecture(); })
       .def_property_readonly("device",

@@ -49,9 +49,7 @@ _CORRELATION = {m: getattr(_vkflow.CorrelationMode, m) for m in ("auto", "volume
 _PADDING = {"centered": _vkflow.PaddingMode.centered, "kitti": _vkflow.PaddingMode.kitti}
 _RESOLUTION = {"full": _vkflow.OutputResolution.full, "low": _vkflow.OutputResolution.low}
 _ARCHITECTURE = {"small": _vkflow.Architecture.small, "large": _vkflow.Architecture.large}
-# The core computes in float32 only; the argument exists so that code asking for another
-# precision fails loudly instead of silently getting fp32.
-_PRECISIONS = ("fp32",)
+_PRECISIONS = {p: getattr(_vkflow.Precision, p) for p in ("fp32", "fp16")}
 
 
 def _invalid(message):
@@ -133,7 +131,8 @@ class Engine:
     weights: a vkflow .safetensors file (weights/convert.py writes them); None = the default
         model ($VKFLOW_WEIGHTS, else the copy installed with the library or in the source tree).
     device: None = automatic (discrete GPU first); a device index or a UUID string.
-    precision: "fp32", the only precision the engine computes in (others raise kUnsupported).
+    precision: "fp32" or "fp16" (the correlation volume kept as 16-bit floats, half its memory;
+        arithmetic stays fp32; kUnsupported on a device without 16-bit storage).
     correlation: "auto" | "volume" | "onthefly", the default of this engine's sessions.
     model: "small" | "large" to refuse weights of the other architecture; None accepts both.
     """
@@ -148,13 +147,7 @@ class Engine:
         validation=False,
         device_memory_budget=0,
     ):
-        if precision not in _PRECISIONS:
-            raise Error(
-                ErrorCode.kUnsupported,
-                f"precision {precision!r} is not implemented: the engine computes in "
-                f"{', '.join(_PRECISIONS)}",
-                ErrorHint.kNone,
-            )
+        chosen_precision = _choice("precision", precision, _PRECISIONS)
         _choice("correlation", correlation, _CORRELATION)
         self.correlation = correlation
         expected = None if model is None else _choice("model", model, _ARCHITECTURE)
@@ -164,12 +157,18 @@ class Engine:
             bool(validation),
             int(device_memory_budget),
             expected,
+            chosen_precision,
         )
 
     @property
     def architecture(self):
         """ "small" or "large"."""
         return self._engine.architecture.name
+
+    @property
+    def precision(self):
+        """ "fp32" or "fp16"."""
+        return self._engine.precision.name
 
     @property
     def device(self):

@@ -374,6 +374,41 @@ static void check_input_formats(vkflow_session session, const unsigned char* rgb
   }
 }
 
+/* VKFLOW_PRECISION_FP16 through the options struct: an engine whose flow stays within the
+ * C++ tests' fp16 bound of the fp32 flow (tests/api/engine_test.cpp: 0.015 px against
+ * torchvision, which the fp32 flow matches to 1e-4 px), and an unknown precision refused. */
+static void check_precision(const char* weights, const vkflow_image* a, const vkflow_image* b,
+                            const vkflow_estimate_options* options, const float* fp32_flow,
+                            int storage_16bit) {
+  vkflow_engine_options engine_options;
+  vkflow_engine_options_init(&engine_options);
+  CHECK(engine_options.precision == VKFLOW_PRECISION_FP32);
+  engine_options.precision = 7;
+  vkflow_engine engine = NULL;
+  CHECK(vkflow_engine_create_from_file(weights, &engine_options, &engine) ==
+        VKFLOW_ERROR_INVALID_ARGUMENT);
+  if (!storage_16bit) return;
+  engine_options.precision = VKFLOW_PRECISION_FP16;
+  CHECK(vkflow_engine_create_from_file(weights, &engine_options, &engine) == VKFLOW_OK);
+  if (!engine) return;
+  vkflow_session session = NULL;
+  CHECK(vkflow_session_create(engine, &session) == VKFLOW_OK);
+  float* half_flow = session ? estimate_of(session, a, b, options) : NULL;
+  CHECK(half_flow != NULL);
+  if (half_flow) {
+    float worst = 0.f;
+    for (size_t i = 0; i < 2 * PLANE; ++i) {
+      const float d = fabsf(half_flow[i] - fp32_flow[i]);
+      if (!(d <= worst)) worst = d;
+    }
+    printf("fp16 against fp32: max |diff| %g px\n", (double)worst);
+    CHECK(worst <= 0.015f);
+  }
+  free(half_flow);
+  vkflow_session_destroy(session);
+  vkflow_engine_destroy(engine);
+}
+
 int main(int argc, char** argv) {
   if (argc != 3) {
     fprintf(stderr, "usage: %s WEIGHTS FIXTURE\n", argv[0]);
@@ -421,6 +456,7 @@ int main(int argc, char** argv) {
   check_timings(session, device.timestamps_supported);
   if (host_flow) check_device_output(engine, session, &a, &b, &options, host_flow);
   check_input_formats(session, image1, image2, &options);
+  if (host_flow) check_precision(argv[1], &a, &b, &options, host_flow, device.storage_16bit);
 
   /* A session's buffers hold at least the two images as float RGB and the full-resolution
    * flow (8 floats a pixel); destroyed, they go back to the blocks, which stay reserved. */

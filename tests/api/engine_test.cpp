@@ -21,6 +21,11 @@ TEST(Version, ComesFromTheProject) {
 
 class ApiGolden : public ::testing::TestWithParam<std::string> {};
 
+// Measured on lavapipe (which rounds to nearest): max 6.1e-3 px, mean 8.6e-4 px (RAFT-small,
+// 197x130), RAFT-large a tenth of that. A device rounding towards zero has twice the error per
+// stored value, hence 2.5x.
+constexpr double kFp16MaxDiff = 0.015, kFp16MeanDiff = 0.002;
+
 TEST_P(ApiGolden, MatchesTorchvision) {
   VKFLOW_REQUIRE_GOLDEN();
   auto engine = make_engine(GetParam());
@@ -49,6 +54,36 @@ TEST_P(ApiGolden, MatchesTorchvision) {
   EXPECT_EQ(low->height, 16);
   EXPECT_LE(max_abs_diff(low->uv, c.flow_low, GetParam() + " low"), 1e-4);
   EXPECT_EQ(engine->validation_message_count(), 0u);
+}
+
+// Precision::kFp16 against the same torchvision flows, on both fixture sizes: the volume and
+// its pyramid are 16-bit, so every lookup carries a relative error of about 2^-11 of its taps,
+// which the 12 iterations carry into the flow.
+TEST_P(ApiGolden, Fp16MatchesTorchvision) {
+  VKFLOW_REQUIRE_GOLDEN();
+  EngineOptions engine_options;
+  engine_options.precision = Precision::kFp16;
+  auto engine = Engine::create(weights_path(GetParam()), engine_options);
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  if (!(*engine)->device().storage_16bit) GTEST_SKIP() << "no 16-bit storage on this device";
+  EXPECT_EQ((*engine)->precision(), Precision::kFp16);
+  auto session = (*engine)->create_session();
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  for (const auto& [h, w] : {std::pair{128, 160}, std::pair{130, 197}}) {
+    const GoldenCase c = load_case(GetParam(), h, w);
+    EstimateOptions options;
+    options.correlation = CorrelationMode::kVolume;
+    auto full = (*session)->estimate(c.view1(), c.view2(), options);
+    ASSERT_TRUE(full.ok()) << full.error().message;
+    double sum = 0;
+    for (size_t i = 0; i < full->uv.size(); ++i) sum += std::abs(full->uv[i] - c.flow_up[i]);
+    const double max = max_abs_diff(full->uv, c.flow_up, GetParam() + " fp16");
+    std::printf("%s %dx%d fp16 against torchvision: max |diff| %.3g px, mean %.3g px\n",
+                GetParam().c_str(), w, h, max, sum / double(full->uv.size()));
+    EXPECT_LE(max, kFp16MaxDiff);
+    EXPECT_LE(sum / double(full->uv.size()), kFp16MeanDiff);
+  }
+  EXPECT_EQ((*engine)->validation_message_count(), 0u);
 }
 
 INSTANTIATE_TEST_SUITE_P(Models, ApiGolden, ::testing::Values("raft_small", "raft_large"),

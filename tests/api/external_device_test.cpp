@@ -304,6 +304,32 @@ TEST(ApiExternalDevice, CApiEstimatesFromTheCallersBuffers) {
   EXPECT_EQ(vkDeviceWaitIdle(host.device), VK_SUCCESS);  // still the caller's
 }
 
+// The caller's device was created without 16-bit storage (OwnDevice enables no feature), and
+// says so: fp16 is refused at creation, naming what is missing; fp32 works on it.
+TEST(ApiExternalDevice, Fp16NeedsTheCallersSixteenBitStorage) {
+  VKFLOW_REQUIRE_GOLDEN();
+  OwnDevice host;
+  std::string why;
+  ASSERT_TRUE(host.create(why)) << why;
+  ExternalDevice external;
+  external.instance = host.instance;
+  external.physical_device = host.physical;
+  external.device = host.device;
+  external.queue_family = host.family;
+  external.queue = host.queue;
+  EngineOptions options;
+  options.precision = Precision::kFp16;
+  auto refused = Engine::create(weights_path("raft_small"), external, options);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.error().code, ErrorCode::kUnsupported);
+  EXPECT_NE(refused.error().message.find("16-bit storage"), std::string::npos)
+      << refused.error().message;
+  options.precision = Precision::kFp32;
+  auto engine = Engine::create(weights_path("raft_small"), external, options);
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  EXPECT_EQ((*engine)->precision(), Precision::kFp32);
+}
+
 TEST(ApiExternalDevice, RejectsIncompleteHandles) {
   ExternalDevice external;  // all null
   auto engine = Engine::create(weights_path("raft_small"), external);

@@ -91,11 +91,28 @@ TEST_F(BenchTest, TableNamesTheDeviceAndEveryRow) {
     EXPECT_NE(r.out.find(piece), std::string::npos) << piece << " not in:\n" << r.out;
 }
 
+// fp16 keeps the volume pyramid in 16-bit floats: at 256x256 (a 32x32 grid) level 0 alone is
+// 1024^2 values, so the peak must drop by at least its 2 bytes a value saved.
+TEST_F(BenchTest, Fp16HalvesTheVolumesMemory) {
+  uint64_t peak[2] = {0, 0};
+  for (int half = 0; half < 2; ++half) {
+    const auto r = run({"bench", "--weights", weights("small"), "--size", "256x256", "--iters", "2",
+                        "--warmup", "0", "--repeats", "1", "--corr", "volume", "--precision",
+                        half ? "fp16" : "fp32", "--json"});
+    ASSERT_EQ(r.status, 0) << r.err;
+    const auto report = nlohmann::json::parse(r.out);
+    if (half && !report.at("device").at("storage_16bit").get<bool>()) GTEST_SKIP();
+    EXPECT_EQ(report.at("precision"), half ? "fp16" : "fp32");
+    peak[half] = report.at("device_memory").at("peak_live_bytes").get<uint64_t>();
+  }
+  EXPECT_GE(peak[0], peak[1] + (uint64_t(1024) * 1024 * 2)) << peak[0] << " vs " << peak[1];
+}
+
 TEST_F(BenchTest, RefusesBadSizesAndPrecisions) {
   expect_failure(run({"bench", "--size", "64x64"}), 2, {"--size 64x64", "128"});
   expect_failure(run({"bench", "--size", "12x"}), 2, {"--size expects WIDTHxHEIGHT"});
   expect_failure(run({"bench", "--size", "0x300"}), 2, {"--size sides must be positive"});
-  expect_failure(run({"bench", "--precision", "fp16"}), 2, {"--precision", "fp32"});
+  expect_failure(run({"bench", "--precision", "bf16"}), 2, {"--precision", "fp32", "fp16"});
   expect_failure(run({"bench", "--repeats", "0"}), 2, {"--repeats"});
 }
 

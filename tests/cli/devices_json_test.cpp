@@ -21,6 +21,7 @@ struct LoaderDevice {
   std::string uuid;
   uint64_t max_memory_allocation = 0;
   uint64_t largest_device_local_heap = 0;
+  bool storage_16bit = false;
 };
 
 std::vector<LoaderDevice> loader_devices() {
@@ -51,6 +52,14 @@ std::vector<LoaderDevice> loader_devices() {
       d.uuid += hex;
     }
     d.max_memory_allocation = maintenance.maxMemoryAllocationSize;
+    VkPhysicalDevice16BitStorageFeatures storage16{
+        VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_16BIT_STORAGE_FEATURES};
+    VkPhysicalDeviceFeatures2 features{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2};
+    features.pNext = &storage16;
+    if (d.properties.apiVersion >= VK_API_VERSION_1_1) {
+      vkGetPhysicalDeviceFeatures2(handle, &features);
+      d.storage_16bit = storage16.storageBuffer16BitAccess == VK_TRUE;
+    }
     VkPhysicalDeviceMemoryProperties memory;
     vkGetPhysicalDeviceMemoryProperties(handle, &memory);
     for (uint32_t h = 0; h < memory.memoryHeapCount; ++h)
@@ -91,7 +100,7 @@ TEST_F(DevicesJson, ListsEveryDeviceWithTheLoadersValues) {
                                  "max_compute_shared_memory_bytes",
                                  "subgroup_size",
                                  "device_memory_bytes"};
-  const char* const flags[] = {"is_cpu", "timestamps_supported"};
+  const char* const flags[] = {"is_cpu", "timestamps_supported", "storage_16bit"};
   for (size_t i = 0; i < devices.size(); ++i) {
     SCOPED_TRACE("device " + std::to_string(i));
     const auto& d = devices[i];
@@ -126,6 +135,7 @@ TEST_F(DevicesJson, ListsEveryDeviceWithTheLoadersValues) {
               p.limits.maxComputeSharedMemorySize);
     EXPECT_EQ(d.at("device_memory_bytes").get<uint64_t>(), want.largest_device_local_heap);
     EXPECT_GT(d.at("device_memory_bytes").get<uint64_t>(), 0u);
+    EXPECT_EQ(d.at("storage_16bit").get<bool>(), want.storage_16bit);
   }
 }
 

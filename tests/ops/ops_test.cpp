@@ -56,7 +56,20 @@ class OpsTest : public testing::VulkanTest {
     return d;
   }
   std::vector<float> download(const DeviceTensor& d) {
-    return rt::download_floats(ctx(), d.buffer, d.elements());
+    if (!d.half) return rt::download_floats(ctx(), d.buffer, d.elements());
+    std::vector<uint16_t> bits(d.elements());
+    rt::download(ctx(), d.buffer, bits.data(), bits.size() * sizeof(uint16_t));
+    std::vector<float> values(bits.size());
+    for (size_t i = 0; i < bits.size(); ++i) values[i] = half_to_float(bits[i]);
+    return values;
+  }
+  // IEEE binary16 to float, written out here so the test does not trust the device's reading.
+  static float half_to_float(uint16_t h) {
+    const int sign = h >> 15, exponent = (h >> 10) & 0x1f, mantissa = h & 0x3ff;
+    const float magnitude = exponent == 0    ? std::ldexp(float(mantissa), -24)
+                            : exponent == 31 ? (mantissa ? NAN : INFINITY)
+                                             : std::ldexp(float(mantissa | 0x400), exponent - 25);
+    return sign ? -magnitude : magnitude;
   }
   template <class Record>
   void run(Record&& record) {
@@ -349,6 +362,96 @@ TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
   for (int l = 0; l < 4; ++l)
     expect_close(download(levels[l]), want[l].data, {1e-5, 1e-5}, "level " + std::to_string(l));
   expect_close(download(out), want_lookup.data, {1e-5, 1e-5}, "texel volume lookup");
+}
+
+// Precision::kFp16: the same pyramid stored as 16-bit floats, written in ranges and pooled
+// from texel views of the 16-bit levels. Every stored value carries a relative error of at
+// most 2^-10 (one fp16 ulp: Vulkan rounds to nearest or towards zero), so level l may be off
+// by 2^-10 * M_l with M_0 = |v_0| and M_l = pool(M_(l-1)) + |v_l|, and a lookup, a convex
+// combination of taps, by 2^-10 times the same lookup of M; plus the fp32 test's 1e-5.
+TEST_F(OpsTest, HalfVolumeInRangesMatchesReference) {
+  const int c = 32, h = 13, w = 17, radius = 3, side = 2 * radius + 1;
+  if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
+  if (ctx().info().max_texel_buffer_elements < uint64_t(h * w) * (h * w))
+    GTEST_SKIP() << "this device's texel buffers do not hold the volume (a device property)";
+  ref::Tensor f1 = random_tensor(1, c, h, w, 56), f2 = random_tensor(1, c, h, w, 57);
+  std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2)}, bound{want[0]};
+  for (float& v : bound[0].data) v = std::abs(v);
+  for (int l = 1; l < 4; ++l) {
+    want.push_back(ref::avg_pool2x2(want.back()));
+    bound.push_back(ref::avg_pool2x2(bound.back()));
+    for (size_t i = 0; i < bound[l].data.size(); ++i) bound[l].data[i] += std::abs(want[l].data[i]);
+  }
+  ref::Tensor coords(1, 2, h, w);
+  std::mt19937 rng(58);
+  std::uniform_real_distribution<float> flow(-5.f, 5.f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      coords.at(0, 0, y, x) = float(x) + flow(rng);
+      coords.at(0, 1, y, x) = float(y) + flow(rng);
+    }
+  const ref::Tensor want_lookup = ref::corr_lookup(want, coords, radius);
+  const ref::Tensor bound_lookup = ref::corr_lookup(bound, coords, radius);
+
+  DeviceTensor d1 = upload(f1, "f1"), d2 = upload(f2, "f2"), dcoords = upload(coords, "coords");
+  DeviceTensor b1 = make_tensor(ctx(), 1, c, h, w, "b1"), b2 = make_tensor(ctx(), 1, c, h, w, "b2");
+  std::vector<DeviceTensor> levels;
+  levels.push_back(make_tensor(ctx(), h * w, 1, h, w, "corr0", rt::MemoryKind::kDevice, true));
+  for (int l = 1; l < 4; ++l)
+    levels.push_back(make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2, "corr",
+                                 rt::MemoryKind::kDevice, true));
+  DeviceTensor out = make_tensor(ctx(), 1, 4 * side * side, h, w, "lookup");
+  constexpr uint64_t kBinding = 16 << 10;
+  run([&](rt::Sequence& seq) {
+    pack_channel_blocks(ctx(), seq, d1, b1);
+    pack_channel_blocks(ctx(), seq, d2, b2);
+    correlation_volume(ctx(), seq, b1, b2, levels[0], true, kBinding);
+    for (int l = 1; l < 4; ++l) avg_pool2x2(ctx(), seq, levels[l - 1], levels[l], kBinding);
+    corr_lookup_volume(ctx(), seq, {&levels[0], &levels[1], &levels[2], &levels[3]}, dcoords,
+                       radius, all_of(out), true);
+  });
+  const double ulp = std::ldexp(1.0, -10);
+  auto expect_within = [&](const std::vector<float>& got, const ref::Tensor& ref,
+                           const ref::Tensor& magnitude, const std::string& what, bool stored) {
+    ASSERT_EQ(got.size(), ref.data.size()) << what;
+    size_t bad = 0, rounded = 0;
+    for (size_t i = 0; i < got.size(); ++i) {
+      const double err = std::abs(double(got[i]) - double(ref.data[i]));
+      if (!(err <= 1e-5 + ulp * magnitude.data[i])) ++bad;
+      if (err > 1e-5) ++rounded;
+    }
+    EXPECT_EQ(bad, 0u) << what << ": " << bad << " of " << got.size() << " values out of bound";
+    // A stored level is really 16-bit: most of its values differ from the fp32 reference by
+    // more than fp32 noise.
+    if (stored) {
+      EXPECT_GT(rounded, got.size() / 2) << what;
+    }
+  };
+  for (int l = 0; l < 4; ++l)
+    expect_within(download(levels[l]), want[l], bound[l], "half level " + std::to_string(l), true);
+  expect_within(download(out), want_lookup, bound_lookup, "half volume lookup", false);
+}
+
+TEST_F(OpsTest, HalfVolumeNeedsTexelReads) {
+  if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
+  DeviceTensor f = make_tensor(ctx(), 1, 4, 4, 4, "f");
+  DeviceTensor half = make_tensor(ctx(), 16, 1, 4, 4, "corr0", rt::MemoryKind::kDevice, true);
+  DeviceTensor full = make_tensor(ctx(), 16, 1, 2, 2, "corr1");
+  rt::Sequence seq(ctx());
+  seq.begin();
+  const auto message = [](const auto& record) {
+    try {
+      record();
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(
+      message([&] { correlation_volume(ctx(), seq, f, f, half, false); }).find("channel blocks"),
+      std::string::npos);
+  EXPECT_NE(message([&] { avg_pool2x2(ctx(), seq, half, full); }).find("same precision"),
+            std::string::npos);
 }
 
 class LookupTest : public OpsTest, public ::testing::WithParamInterface<int> {};

@@ -127,6 +127,43 @@ def test_official_flow_equals_the_cli_bitwise(official_flow, sintel_pair, tmp_pa
     assert np.array_equal(cli.view(np.uint32), official_flow.view(np.uint32))
 
 
+def test_fp16_equals_the_cli_bitwise_and_stays_near_fp32(vkflow, golden_small, tmp_path):
+    binary = os.environ.get("VKFLOW_BIN", "")
+    require(binary or "<VKFLOW_BIN unset>", "the vkflow tool (VKFLOW_BIN)")
+    case = golden_case("raft_small", "130x197")
+    engine = vkflow.Engine(golden_small, precision="fp16")
+    if not engine.device["storage_16bit"]:
+        pytest.skip("no 16-bit storage on this device")
+    assert engine.precision == "fp16"
+    flow = engine.session().flow(case["image1"], case["image2"], iters=12)
+    images = []
+    for i in (1, 2):
+        images.append(tmp_path / f"image{i}.png")
+        vkflow.io.write_png(str(images[-1]), case[f"image{i}"])
+    out = tmp_path / "cli.flo"
+    command = [binary, "flow", *map(str, images), "--weights", str(golden_small)]
+    command += ["--precision", "fp16", "-o", str(out)]
+    subprocess.run(command, check=True, capture_output=True)
+    assert np.array_equal(flow_io.read_flo(str(out)).view(np.uint32), flow.view(np.uint32))
+    # The C++ test's fp16 bound against torchvision (tests/api/engine_test.cpp).
+    assert np.abs(flow - hwc(case["flow_up"])).max() <= 0.015
+
+
+def test_device_dict_describes_the_device(small_engine):
+    device = small_engine.device
+    for key in (
+        "type",
+        "api_version",
+        "max_texel_buffer_elements",
+        "subgroup_size",
+        "timestamps_supported",
+        "storage_16bit",
+    ):
+        assert key in device, key
+    assert device["type"] in ("discrete-gpu", "integrated-gpu", "virtual-gpu", "cpu", "other")
+    assert device["is_cpu"] == (device["type"] == "cpu")
+
+
 def test_official_flow_matches_torchvision(vkflow, official_flow, sintel_pair):
     reference = flow_io.read_flo(
         str(require(OFFICIAL / "torchvision_sintel_clean_alley_1_2-3.flo", "torchvision flow"))
@@ -244,7 +281,7 @@ def test_errors_carry_the_library_code(vkflow, small_engine):
     bright = np.full((128, 160, 3), 2.0, np.float32)
     expect_error(vkflow, "kInvalidArgument", lambda: session.flow(bright, bright))
     expect_error(vkflow, "kInvalidArgument", lambda: session.flow(image, image, channels="rgba"))
-    expect_error(vkflow, "kUnsupported", lambda: vkflow.Engine(precision="fp16"))
+    expect_error(vkflow, "kInvalidArgument", lambda: vkflow.Engine(precision="bf16"))
     expect_error(vkflow, "kIo", lambda: vkflow.io.read_flo("/nonexistent.flo"))
 
 

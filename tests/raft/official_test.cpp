@@ -61,14 +61,22 @@ class OfficialTest : public testing::VulkanTest {
     auto model = Model::create(context_, *weights);
     ASSERT_TRUE(model.ok()) << model.error().message;
     estimator_ = std::make_unique<Estimator>(*model);
+    if (context_->info().storage_16bit) {
+      auto half = Model::create(context_, *weights, Precision::kFp16);
+      ASSERT_TRUE(half.ok()) << half.error().message;
+      half_estimator_ = std::make_unique<Estimator>(*half);
+    }
   }
   static void TearDownTestSuite() {
     estimator_.reset();
+    half_estimator_.reset();
     VulkanTest::TearDownTestSuite();
   }
 
-  // Runs the pair and returns the flow as a field, or an empty field after a failure.
-  io::FlowField run(const Pair& p) {
+  // Runs the pair (on `estimator`, by default the fp32 one) and returns the flow as a field, or
+  // an empty field after a failure.
+  io::FlowField run(const Pair& p, Estimator* estimator = nullptr) {
+    if (!estimator) estimator = estimator_.get();
     auto a = io::read_image(testing::shared_dir() / "data" / p.image1);
     auto b = io::read_image(testing::shared_dir() / "data" / p.image2);
     EXPECT_TRUE(a.ok() && b.ok());
@@ -76,9 +84,8 @@ class OfficialTest : public testing::VulkanTest {
     EstimateOptions opts;
     opts.iterations = p.iterations;
     opts.pad = p.kitti ? PaddingMode::kKittiBottom : PaddingMode::kCentered;
-    auto r =
-        estimator_->estimate({a->rgb.data(), a->width, a->height, 0, PixelFormat::kRgb8},
-                             {b->rgb.data(), b->width, b->height, 0, PixelFormat::kRgb8}, opts);
+    auto r = estimator->estimate({a->rgb.data(), a->width, a->height, 0, PixelFormat::kRgb8},
+                                 {b->rgb.data(), b->width, b->height, 0, PixelFormat::kRgb8}, opts);
     EXPECT_TRUE(r.ok()) << r.error().message;
     if (!r.ok()) return {};
     double total = 0, iterations = 0;
@@ -93,7 +100,7 @@ class OfficialTest : public testing::VulkanTest {
     return f;
   }
 
-  static inline std::unique_ptr<Estimator> estimator_;
+  static inline std::unique_ptr<Estimator> estimator_, half_estimator_;
 };
 
 #define VKFLOW_REQUIRE_OFFICIAL()                  \
@@ -115,6 +122,24 @@ TEST_P(ReferenceTable, EpeMatchesTorchvision) {
   std::printf("%-36s EPE %.4f (reference %.3f)  Fl-all %.2f %%\n", p.name.c_str(), m->epe,
               p.reference_epe, 100 * m->fl_all);
   // The table is given to 3 decimals; the bound is 0.01.
+  EXPECT_NEAR(m->epe, p.reference_epe, 0.01) << p.name;
+}
+
+// Precision::kFp16 (the volume pyramid in 16-bit floats) on the same pairs and the same bound:
+// the fp32 engine matches torchvision to ~1e-4 px, so the table's fp32 EPE is its own.
+TEST_P(ReferenceTable, Fp16EpeMatchesTorchvision) {
+  VKFLOW_REQUIRE_OFFICIAL();
+  if (!half_estimator_) GTEST_SKIP() << "no 16-bit storage on this device";
+  const Pair& p = GetParam();
+  VKFLOW_REQUIRE_SHARED("data/" + p.gt);
+  io::FlowField flow = run(p, half_estimator_.get());
+  ASSERT_GT(flow.width, 0);
+  auto gt = io::read_flow(testing::shared_dir() / "data" / p.gt);
+  ASSERT_TRUE(gt.ok()) << gt.error().message;
+  auto m = io::evaluate_flow(flow, *gt);
+  ASSERT_TRUE(m.ok()) << m.error().message;
+  std::printf("%-36s fp16 EPE %.4f (reference %.3f, difference %+.4f)\n", p.name.c_str(), m->epe,
+              p.reference_epe, m->epe - p.reference_epe);
   EXPECT_NEAR(m->epe, p.reference_epe, 0.01) << p.name;
 }
 
