@@ -1,48 +1,76 @@
 #include "raft/encoder.hpp"
 
+#include <map>
+#include <set>
+#include <string>
+
 namespace vkflow::raft {
 namespace {
 
-// conv, then (instance norm + optional ReLU) when the encoder normalises that way.
-DeviceTensor& conv_norm(Recorder& rec, const Encoder& e, const DeviceConv& conv,
-                        const DeviceTensor& x, const std::string& name, bool relu) {
+// Temporaries live in buffers named by slot and shape, not by block: a slot is taken for a
+// tensor's lifetime and then free for the next tensor of that shape (the sequence orders the
+// reuse with barriers). A residual stage then needs three buffers (the block input, the first
+// conv's output, the second's; the sum goes where the first conv's output was), and every run
+// with the same prefix shares them.
+class Slots {
+ public:
+  Slots(Recorder& rec, std::string prefix) : rec_(rec), prefix_(std::move(prefix)) {}
+  std::string take(int c, int h, int w) {
+    // Appended piece by piece: gcc 12 warns falsely (-Wrestrict) on "literal" + std::string.
+    std::string shape(1, '@');
+    shape.append(std::to_string(c)).append(1, 'x').append(std::to_string(h));
+    shape.append(1, 'x').append(std::to_string(w));
+    for (int k = 0;; ++k) {
+      std::string name = prefix_;
+      name.append(".t").append(std::to_string(k)).append(shape);
+      if (live_.insert(name).second) return name;
+    }
+  }
+  DeviceTensor& tensor(const std::string& name, int n, int c, int h, int w) {
+    DeviceTensor& t = rec_.tensor(name, n, c, h, w);
+    names_[&t] = name;
+    return t;
+  }
+  void release(const DeviceTensor* t) { live_.erase(names_.at(t)); }
+
+ private:
+  Recorder& rec_;
+  std::string prefix_;
+  std::set<std::string> live_;
+  std::map<const DeviceTensor*, std::string> names_;
+};
+
+// conv (+ norm) of x into a slot of the output's shape.
+DeviceTensor& conv_norm(Recorder& rec, Slots& slots, const Encoder& e, const DeviceConv& conv,
+                        const DeviceTensor& x, bool relu) {
   const int oh = conv_out_size(x.h, conv.kh, conv.stride, conv.pad_y);
   const int ow = conv_out_size(x.w, conv.kw, conv.stride, conv.pad_x);
-  DeviceTensor& y = rec.tensor(name, x.n, conv.out_c, oh, ow);
+  DeviceTensor& y = slots.tensor(slots.take(conv.out_c, oh, ow), x.n, conv.out_c, oh, ow);
   conv2d(rec.ctx, rec.seq, conv, {all_of(x)}, all_of(y));
   if (e.norm == EncoderNorm::kInstance) instance_norm(rec.ctx, rec.seq, y, relu);
   return y;
-}
-
-// Temporaries are named by role and shape, not by block, so the blocks of a stage share them
-// (the sequence orders the reuse with barriers); block outputs alternate between two buffers
-// because each block reads the previous one's.
-std::string role(const std::string& prefix, const std::string& what, int c, int h, int w) {
-  return prefix + "." + what + "@" + std::to_string(c) + "x" + std::to_string(h) + "x" +
-         std::to_string(w);
 }
 
 }  // namespace
 
 DeviceTensor& record_encoder(Recorder& rec, const Encoder& e, const DeviceTensor& image,
                              const std::string& prefix, const std::string& output) {
-  const DeviceTensor* x = &conv_norm(rec, e, e.stem, image, prefix + ".stem", true);
-  for (size_t b = 0; b < e.blocks.size(); ++b) {
-    const ResidualBlock& block = e.blocks[b];
+  Slots slots(rec, prefix);
+  const DeviceTensor* x = &conv_norm(rec, slots, e, e.stem, image, true);
+  for (const ResidualBlock& block : e.blocks) {
     const DeviceTensor* y = x;
-    for (size_t c = 0; c < block.convs.size(); ++c) {
-      const DeviceConv& conv = block.convs[c];
-      const int oh = conv_out_size(y->h, conv.kh, conv.stride, conv.pad_y);
-      const int ow = conv_out_size(y->w, conv.kw, conv.stride, conv.pad_x);
-      y = &conv_norm(rec, e, conv, *y, role(prefix, "conv" + std::to_string(c), conv.out_c, oh, ow),
-                     true);
+    for (const DeviceConv& conv : block.convs) {
+      const DeviceTensor* next = &conv_norm(rec, slots, e, conv, *y, true);
+      if (y != x) slots.release(y);
+      y = next;
     }
-    const DeviceTensor* skip = x;
-    if (block.has_skip)
-      skip = &conv_norm(rec, e, block.skip, *x, role(prefix, "skip", y->c, y->h, y->w), false);
-    DeviceTensor& out = rec.tensor(role(prefix, "out" + std::to_string(b % 2), y->c, y->h, y->w),
-                                   y->n, y->c, y->h, y->w);
+    const DeviceTensor* skip =
+        block.has_skip ? &conv_norm(rec, slots, e, block.skip, *x, false) : x;
+    DeviceTensor& out = slots.tensor(slots.take(y->c, y->h, y->w), y->n, y->c, y->h, y->w);
     add_relu(rec.ctx, rec.seq, *skip, *y, out);
+    slots.release(x);
+    slots.release(y);
+    if (skip != x) slots.release(skip);
     x = &out;
   }
   DeviceTensor& out = rec.tensor(output, x->n, e.output.out_c, x->h, x->w);

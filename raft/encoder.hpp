@@ -10,7 +10,8 @@
 namespace vkflow::raft {
 
 // Records `encoder` on `image` into the tensor named `output`. Temporaries are named after
-// `prefix`, so two runs of one encoder (one image each) share them.
+// `prefix` and their shape, so runs with the same prefix share them: of one encoder (one image
+// each) or of both (the feature and context encoders have the same stages).
 DeviceTensor& record_encoder(Recorder& rec, const Encoder& encoder, const DeviceTensor& image,
                              const std::string& prefix, const std::string& output);
 

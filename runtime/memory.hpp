@@ -2,10 +2,9 @@
 // block's free list and are handed out again, so steady-state frames allocate nothing.
 #pragma once
 
-#include <array>
-
 #include <vulkan/vulkan.h>
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <mutex>
