@@ -14,7 +14,8 @@ namespace {
 // with the same prefix shares them.
 class Slots {
  public:
-  Slots(Recorder& rec, std::string prefix) : rec_(rec), prefix_(std::move(prefix)) {}
+  Slots(Recorder& rec, std::string prefix, bool half)
+      : rec_(rec), prefix_(std::move(prefix)), half_(half) {}
   std::string take(int c, int h, int w) {
     // Appended piece by piece: gcc 12 warns falsely (-Wrestrict) on "literal" + std::string.
     std::string shape(1, '@');
@@ -27,7 +28,8 @@ class Slots {
     }
   }
   DeviceTensor& tensor(const std::string& name, int n, int c, int h, int w) {
-    DeviceTensor& t = rec_.tensor(name, n, c, h, w);
+    const bool half = half_ && uint64_t(n) * c * h * w <= rec_.ctx.info().max_texel_buffer_elements;
+    DeviceTensor& t = rec_.tensor(name, n, c, h, w, rt::MemoryKind::kDevice, half);
     names_[&t] = name;
     return t;
   }
@@ -36,6 +38,7 @@ class Slots {
  private:
   Recorder& rec_;
   std::string prefix_;
+  bool half_;
   std::set<std::string> live_;
   std::map<const DeviceTensor*, std::string> names_;
 };
@@ -54,8 +57,8 @@ DeviceTensor& conv_norm(Recorder& rec, Slots& slots, const Encoder& e, const Dev
 }  // namespace
 
 DeviceTensor& record_encoder(Recorder& rec, const Encoder& e, const DeviceTensor& image,
-                             const std::string& prefix, const std::string& output) {
-  Slots slots(rec, prefix);
+                             const std::string& prefix, const std::string& output, bool half) {
+  Slots slots(rec, prefix, half);
   const DeviceTensor* x = &conv_norm(rec, slots, e, e.stem, image, true);
   for (const ResidualBlock& block : e.blocks) {
     const DeviceTensor* y = x;

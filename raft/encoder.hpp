@@ -11,8 +11,10 @@ namespace vkflow::raft {
 
 // Records `encoder` on `image` into the tensor named `output`. Temporaries are named after
 // `prefix` and their shape, so runs with the same prefix share them: of one encoder (one image
-// each) or of both (the feature and context encoders have the same stages).
+// each) or of both (the feature and context encoders have the same stages). `half`: the
+// temporaries are 16-bit floats where the device reads them as texels (Precision::kFp16); the
+// output stays fp32.
 DeviceTensor& record_encoder(Recorder& rec, const Encoder& encoder, const DeviceTensor& image,
-                             const std::string& prefix, const std::string& output);
+                             const std::string& prefix, const std::string& output, bool half);
 
 }  // namespace vkflow::raft

@@ -58,6 +58,18 @@ void check(bool ok, const std::string& message) {
   if (!ok) fail(ErrorCode::kInvalidArgument, message);
 }
 
+// A tensor as a kernel input: through a texel view of its precision, or, fp32 only, as a
+// storage buffer (the kernels declare their storage inputs as fp32).
+rt::BufferArg read_arg(const DeviceTensor& t, bool texel) {
+  check(texel || !t.half, "a 16-bit tensor is read through texel views only");
+  return texel ? rt::texels(t.buffer, t.half) : rt::in(t.buffer);
+}
+
+// The `_half` twin of a kernel that writes 16-bit outputs.
+std::string with_output(std::string name, bool half) {
+  return half ? name + "_half" : name;
+}
+
 }  // namespace
 
 DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name,
@@ -294,16 +306,15 @@ void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int pad_y
   push.c4 = c4;
   push.v_offset = span.v_offset;
   push.v_blocks = span.v_blocks;
-  auto input_arg = [&](const rt::Buffer& b) { return texel ? rt::texels(b) : rt::in(b); };
   std::array<rt::BufferArg, 4> args;
   size_t i = 0;
   for (const auto& s : inputs) {
     push.c[i] = u32(s.channels());
     push.off[i] = u32(s.offset);
     push.tot[i] = u32(s.tensor->c);
-    args[i++] = input_arg(s.tensor->buffer);
+    args[i++] = read_arg(*s.tensor, texel);
   }
-  for (; i < 3; ++i) args[i] = input_arg(first.buffer);  // unused bindings (count 0)
+  for (; i < 3; ++i) args[i] = read_arg(first, texel);  // unused bindings (count 0)
   args[3] = rt::out(*span.v);
   using Spirv = std::span<const uint32_t> (*)();
   static constexpr Spirv kInput[3][2] = {
@@ -339,10 +350,14 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
   } out_push{u32(out.h), u32(out.w),      g.tiles_x,          g.tiles_per_image, span.tile_offset,
              span.count, u32(conv.out_c), u32(output.offset), u32(out.c),        o4};
   using Spirv = std::span<const uint32_t> (*)();
-  static constexpr Spirv kOutput[3][2] = {
-      {shaders::spirv_winograd_output_3x3, shaders::spirv_winograd_output_3x3_texel},
-      {shaders::spirv_winograd_output_1x5, shaders::spirv_winograd_output_1x5_texel},
-      {shaders::spirv_winograd_output_5x1, shaders::spirv_winograd_output_5x1_texel}};
+  // [shape][half output][texel loads]
+  static constexpr Spirv kOutput[3][2][2] = {
+      {{shaders::spirv_winograd_output_3x3, shaders::spirv_winograd_output_3x3_texel},
+       {shaders::spirv_winograd_output_3x3_half, shaders::spirv_winograd_output_3x3_texel_half}},
+      {{shaders::spirv_winograd_output_1x5, shaders::spirv_winograd_output_1x5_texel},
+       {shaders::spirv_winograd_output_1x5_half, shaders::spirv_winograd_output_1x5_texel_half}},
+      {{shaders::spirv_winograd_output_5x1, shaders::spirv_winograd_output_5x1_texel},
+       {shaders::spirv_winograd_output_5x1_half, shaders::spirv_winograd_output_5x1_texel_half}}};
   static constexpr const char* kOutputName[3] = {"winograd_output_3x3", "winograd_output_1x5",
                                                  "winograd_output_5x1"};
   const int shape = winograd_shape(conv.kh);
@@ -350,8 +365,9 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
                              shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push,
                              t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
   const auto& output_stage =
-      variant(ctx, texel, kOutputName[shape], kOutput[shape][0](), kOutput[shape][1](), 3,
-              sizeof out_push, kWorkgroup, {static_cast<uint32_t>(conv.activation)}, 0b001u);
+      variant(ctx, texel, with_output(kOutputName[shape], out.half), kOutput[shape][out.half][0](),
+              kOutput[shape][out.half][1](), 3, sizeof out_push, kWorkgroup,
+              {static_cast<uint32_t>(conv.activation)}, 0b001u);
   seq.dispatch(
       gemm, {vec4_arg(*span.v), vec4_arg(conv.weights), rt::out(products)},
       rt::Sequence::bytes_of(gemm_push),
@@ -490,16 +506,15 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   push.out_c_total = u32(out.c);
   const bool texel = conv_texel_loads(ctx, conv, inputs);
   std::array<rt::BufferArg, 6> args;
-  auto input_arg = [&](const rt::Buffer& b) { return texel ? rt::texels(b) : rt::in(b); };
   size_t i = 0;
   for (const auto& s : inputs) {
     push.c[i] = u32(s.channels());
     push.off[i] = u32(s.offset);
     push.tot[i] = u32(s.tensor->c);
-    args[i] = input_arg(s.tensor->buffer);
+    args[i] = read_arg(*s.tensor, texel);
     ++i;
   }
-  for (; i < 3; ++i) args[i] = input_arg(first.buffer);  // unused bindings (count 0)
+  for (; i < 3; ++i) args[i] = read_arg(first, texel);  // unused bindings (count 0)
   push.oc_groups = u32(conv.weight_blocks);
   args[3] = texel ? rt::texels4(conv.weights) : rt::in(conv.weights);
   args[4] = rt::in(conv.bias);
@@ -510,13 +525,15 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
     fail(ErrorCode::kTooLarge,
          "conv2d: a tensor exceeds the device's texel buffer limit; "
          "build the conv with oc_lanes off");
+  const bool half = out.half;
   rt::PipelineDesc desc{
-      oc_lanes ? "conv2d_oc_lanes"
-      : texel  ? "conv2d_texel"
-               : "conv2d",
-      oc_lanes ? shaders::spirv_conv2d_oc_lanes()
-      : texel  ? shaders::spirv_conv2d_texel()
-               : shaders::spirv_conv2d(),
+      with_output(oc_lanes ? "conv2d_oc_lanes"
+                  : texel  ? "conv2d_texel"
+                           : "conv2d",
+                  half),
+      oc_lanes ? (half ? shaders::spirv_conv2d_oc_lanes_half() : shaders::spirv_conv2d_oc_lanes())
+      : texel  ? (half ? shaders::spirv_conv2d_texel_half() : shaders::spirv_conv2d_texel())
+               : (half ? shaders::spirv_conv2d_half() : shaders::spirv_conv2d()),
       6,
       sizeof push,
       {conv.tiling.workgroup, 1, 1},
@@ -541,11 +558,16 @@ void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool re
   } push{u32(x.plane()), eps};
   constexpr uint32_t kThreads = 256;  // power of two: the tree reduction relies on it
   // Reads through a texel view (binding 1) where the tensor fits the device's texel limit.
+  // A 16-bit tensor is read through binding 0 as well where it does not fit a texel view.
   const bool texel = fits_texels(ctx, x.elements());
-  const auto& p = variant(ctx, texel, "instance_norm", shaders::spirv_instance_norm(),
-                          shaders::spirv_instance_norm_texel(), 2, sizeof push, kThreads,
-                          {relu ? 1u : 0u}, 0b10u);
-  seq.dispatch(p, {rt::inout(x.buffer), texel ? rt::texels(x.buffer) : rt::in(x.buffer)},
+  const auto& p =
+      x.half ? variant(ctx, texel, "instance_norm_half", shaders::spirv_instance_norm_half(),
+                       shaders::spirv_instance_norm_texel_half(), 2, sizeof push, kThreads,
+                       {relu ? 1u : 0u}, 0b10u)
+             : variant(ctx, texel, "instance_norm", shaders::spirv_instance_norm(),
+                       shaders::spirv_instance_norm_texel(), 2, sizeof push, kThreads,
+                       {relu ? 1u : 0u}, 0b10u);
+  seq.dispatch(p, {rt::inout(x.buffer), texel ? rt::texels(x.buffer, x.half) : rt::in(x.buffer)},
                rt::Sequence::bytes_of(push), {u32(x.n * x.c), 1, 1});
 }
 
@@ -555,17 +577,25 @@ struct PointwisePush {
   uint32_t count, a_offset, b_offset, out_offset, aux_offset, width, plane_size;
 };
 
-void pointwise(rt::Context& ctx, rt::Sequence& seq, Pointwise op, std::array<rt::BufferArg, 4> args,
+// a, b: the inputs; out and aux (bindings 2 and 3), the outputs, both of `out`'s precision.
+void pointwise(rt::Context& ctx, rt::Sequence& seq, Pointwise op, const DeviceTensor& a,
+               const DeviceTensor& b, rt::BufferArg out, rt::BufferArg aux, bool half_out,
                const PointwisePush& push) {
   // The two inputs through texel buffers where they fit the device's texel limit.
-  const bool texel = fits_texels(ctx, args[0].buffer->size() / sizeof(float)) &&
-                     fits_texels(ctx, args[1].buffer->size() / sizeof(float));
-  if (texel)
-    for (int i = 0; i < 2; ++i) args[i] = rt::texels(*args[i].buffer);
-  const auto& p =
-      variant(ctx, texel, "pointwise", shaders::spirv_pointwise(), shaders::spirv_pointwise_texel(),
-              4, sizeof push, kWorkgroup, {static_cast<uint32_t>(op)}, 0b11u);
-  seq.dispatch(p, args, rt::Sequence::bytes_of(push), flat_groups(push.count, kWorkgroup));
+  const bool texel = fits_texels(ctx, a.elements()) && fits_texels(ctx, b.elements());
+  check(texel || !half_out, "pointwise: 16-bit outputs are written by the texel-input kernel only");
+  const auto& p = half_out ? ctx.pipelines().get({"pointwise_texel_half",
+                                                  shaders::spirv_pointwise_texel_half(),
+                                                  4,
+                                                  sizeof push,
+                                                  {kWorkgroup, 1, 1},
+                                                  {static_cast<uint32_t>(op)},
+                                                  0b11u})
+                           : variant(ctx, texel, "pointwise", shaders::spirv_pointwise(),
+                                     shaders::spirv_pointwise_texel(), 4, sizeof push, kWorkgroup,
+                                     {static_cast<uint32_t>(op)}, 0b11u);
+  seq.dispatch(p, {read_arg(a, texel), read_arg(b, texel), out, aux}, rt::Sequence::bytes_of(push),
+               flat_groups(push.count, kWorkgroup));
 }
 
 void check_span(Span1d s, size_t count, const char* what) {
@@ -583,10 +613,8 @@ void binary(rt::Context& ctx, rt::Sequence& seq, Pointwise op, Span1d a, Span1d 
   // input it would be a write the barrier tracking never sees (one op reading what the last
   // one "wrote" unsynchronised, as the synchronization validation layer reports), so it is
   // the output again: written as far as the tracking and the layer know, never in fact.
-  pointwise(ctx, seq, op,
-            {rt::in(a.tensor->buffer), rt::in(b.tensor->buffer),
-             out_read ? rt::inout(ob) : rt::out(ob), rt::out(ob)},
-            push);
+  pointwise(ctx, seq, op, *a.tensor, *b.tensor, out_read ? rt::inout(ob) : rt::out(ob), rt::out(ob),
+            out.tensor->half, push);
 }
 
 }  // namespace
@@ -623,10 +651,9 @@ void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delt
   PointwisePush push{
       u32(coords1.elements()), 0, 0, 0, u32(size_t(flow_out.offset) * f.plane()), u32(coords1.w),
       u32(coords1.plane())};
-  pointwise(
-      ctx, seq, Pointwise::kUpdateCoords,
-      {rt::in(delta.buffer), rt::in(delta.buffer), rt::inout(coords1.buffer), rt::out(f.buffer)},
-      push);
+  check(!coords1.half && !f.half, "update_coords: coords and flow are fp32");
+  pointwise(ctx, seq, Pointwise::kUpdateCoords, delta, delta, rt::inout(coords1.buffer),
+            rt::out(f.buffer), false, push);
 }
 
 namespace {

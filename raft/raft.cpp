@@ -90,15 +90,16 @@ void record_forward(Recorder& rec, const Model& model, const ForwardSettings& se
   // two encoders have the same stages): a third of the encoders' memory, which dominates at
   // large sizes, and every buffer under the binding limit at full HD fisheye sizes
   // (RAFT-large's stem output at 1280×966 is 151 MiB for two images, past lavapipe's 128 MiB).
+  const bool half = model.precision() == Precision::kFp16;
   seq.begin_label("encoders");
   const DeviceTensor& image1 = normalized_image(rec, 0, settings.format[0]);
   const DeviceTensor& image2 = normalized_image(rec, 1, settings.format[1]);
   const DeviceTensor& fmap1 =
-      record_encoder(rec, model.feature_encoder(), image1, "encoder", "fmap1");
+      record_encoder(rec, model.feature_encoder(), image1, "encoder", "fmap1", half);
   const DeviceTensor& fmap2 =
-      record_encoder(rec, model.feature_encoder(), image2, "encoder", "fmap2");
+      record_encoder(rec, model.feature_encoder(), image2, "encoder", "fmap2", half);
   const DeviceTensor& cnet =
-      record_encoder(rec, model.context_encoder(), image1, "encoder", "cnet.out");
+      record_encoder(rec, model.context_encoder(), image1, "encoder", "cnet.out", half);
   seq.end_label();
 
   const RefineTargets forward{&ws.flow_low.device, &ws.flow_up.device};
@@ -112,7 +113,7 @@ void record_forward(Recorder& rec, const Model& model, const ForwardSettings& se
   Workspace::Backward& back = ws.backward_links(rec.ctx);
   seq.begin_label("backward encoders");
   const DeviceTensor& cnet2 =
-      record_encoder(rec, model.context_encoder(), image2, "encoder", "cnet.out");
+      record_encoder(rec, model.context_encoder(), image2, "encoder", "cnet.out", half);
   seq.end_label();
   refine(rec, model, settings, fmap2, fmap1, cnet2, {&back.flow_low.device, &back.flow_up.device},
          "backward ");

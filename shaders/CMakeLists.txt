@@ -14,22 +14,33 @@ foreach(stage input output)
     set(defs "-DSTAGE_${upper}=1 -DWINOGRAD_KY=${ky} -DWINOGRAD_KX=${kx}")
     list(APPEND winograd_variants "winograd_${stage}_${kernel}|winograd.comp|${defs}"
          "winograd_${stage}_${kernel}_texel|winograd.comp|${defs} -DTEXEL_INPUT=1")
+    if(stage STREQUAL "output")
+      list(APPEND winograd_variants
+           "winograd_${stage}_${kernel}_half|winograd.comp|${defs} -DHALF_STORAGE=1"
+           "winograd_${stage}_${kernel}_texel_half|winograd.comp|${defs} -DTEXEL_INPUT=1 -DHALF_STORAGE=1")
+    endif()
   endforeach()
 endforeach()
 # *_texel: the same kernel reading its large inputs through uniform texel buffers (faster
 # loads on lavapipe; corr_lookup_texel reads the volume levels, or the features as vec4
 # channel blocks); correlation_packed: the volume from vec4 channel blocks, by row ranges;
-# *_half: 16-bit outputs (Precision::kFp16, the volume pyramid);
+# *_half: 16-bit outputs (Precision::kFp16: the volume pyramid, the encoders' temporaries);
 # conv2d_oc_lanes: lanes over output channels (uniform input loads).
 # Chosen per device and shape in raft/ops.cpp.
 vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
                      VARIANTS "conv2d_texel|conv2d.comp|-DTEXEL_INPUT=1"
                               "conv2d_oc_lanes|conv2d.comp|-DTEXEL_INPUT=1 -DOC_LANES=1"
+                              "conv2d_half|conv2d.comp|-DHALF_STORAGE=1"
+                              "conv2d_texel_half|conv2d.comp|-DTEXEL_INPUT=1 -DHALF_STORAGE=1"
+                              "conv2d_oc_lanes_half|conv2d.comp|-DTEXEL_INPUT=1 -DOC_LANES=1 -DHALF_STORAGE=1"
                               "corr_lookup_texel|corr_lookup.comp|-DTEXEL_INPUT=1"
                               "correlation_packed|correlation.comp|-DPACKED_FEATURES=1"
                               "correlation_packed_half|correlation.comp|-DPACKED_FEATURES=1 -DHALF_STORAGE=1"
                               "avg_pool_texel|avg_pool.comp|-DTEXEL_INPUT=1"
                               "avg_pool_texel_half|avg_pool.comp|-DTEXEL_INPUT=1 -DHALF_STORAGE=1"
                               "pointwise_texel|pointwise.comp|-DTEXEL_INPUT=1"
+                              "pointwise_texel_half|pointwise.comp|-DTEXEL_INPUT=1 -DHALF_STORAGE=1"
                               "instance_norm_texel|instance_norm.comp|-DTEXEL_INPUT=1"
+                              "instance_norm_half|instance_norm.comp|-DHALF_STORAGE=1"
+                              "instance_norm_texel_half|instance_norm.comp|-DTEXEL_INPUT=1 -DHALF_STORAGE=1"
                               ${winograd_variants})

@@ -1,7 +1,8 @@
 #version 450
 // 2-D convolution, NCHW, zero padding, over the channel concatenation of up to three input
 // buffers (each a channel range of a larger tensor), writing into a channel range of the
-// output. Fused bias and activation.
+// output. Fused bias and activation. HALF_STORAGE: the output as 16-bit floats (16-bit inputs
+// are read through texel views, TEXEL_INPUT).
 //
 // One invocation computes PIXELS consecutive output pixels of one row for 4*OC_VECS output
 // channels; weights are repacked on the host as vec4 over four output channels, zero past
@@ -42,7 +43,7 @@ layout(std430, binding = 3) readonly buffer Weights { vec4 weights[]; };
 #define LOAD_WEIGHT(INDEX) weights[INDEX]
 #endif
 layout(std430, binding = 4) readonly buffer Bias { vec4 bias[]; };
-layout(std430, binding = 5) writeonly buffer Out { float out_data[]; };
+layout(std430, binding = 5) writeonly buffer Out { STORED out_data[]; };
 
 layout(push_constant) uniform Push {
   uint in_h, in_w, out_h, out_w;
@@ -123,7 +124,7 @@ void main() {
         uint oc = (ocb0 + uint(v)) * 4u + uint(k);
         if (oc >= pc.out_c) continue;
         uint index = (n * pc.out_c_total + pc.out_c_offset + oc) * plane_size + oy * pc.out_w + ox;
-        out_data[index] = r[k];
+        out_data[index] = STORED(r[k]);
       }
     }
   }

@@ -1,7 +1,8 @@
 #version 450
 // Instance norm in place: one workgroup per (image, channel) plane; biased variance over H×W,
 // eps from push constants, no affine, optional ReLU. Two passes (mean, then squared
-// deviations) keep the variance accurate where a sum of squares would cancel.
+// deviations) keep the variance accurate where a sum of squares would cancel. HALF_STORAGE: the
+// tensor is 16-bit floats, the sums fp32.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -12,12 +13,12 @@ const uint THREADS = gl_WorkGroupSize.x;
 // TEXEL_INPUT: the reads through a uniform texel view of the same buffer (binding 1), the
 // writes through binding 0 (faster loads on CPU drivers); each value is read before the
 // invocation that reads it last writes it.
-layout(std430, binding = 0) buffer Data { float data[]; };
+layout(std430, binding = 0) buffer Data { STORED data[]; };
 #ifdef TEXEL_INPUT
 layout(binding = 1) uniform samplerBuffer data_texels;
 #define LOAD(INDEX) texelFetch(data_texels, int(INDEX)).x
 #else
-#define LOAD(INDEX) data[INDEX]
+#define LOAD(INDEX) float(data[INDEX])
 #endif
 layout(push_constant) uniform Push { uint plane_size; float eps; } pc;
 
@@ -54,6 +55,6 @@ void main() {
 
   for (uint i = t; i < pc.plane_size; i += THREADS) {
     float v = (LOAD(base + i) - mean) * inv_std;
-    data[base + i] = RELU ? max(v, 0.0) : v;
+    data[base + i] = STORED(RELU ? max(v, 0.0) : v);
   }
 }

@@ -9,7 +9,7 @@
 //  - GEMM:   M[a][o4][t] = Σ_c U[a][c][o4] · V[a][c/4][t].c%4, for every position a;
 //            U = G g Gᵀ is transformed on the host in double precision.
 //  - OUTPUT: y = Aᵀ M A + bias, activated, written as a tile of 4 output channels into a
-//            channel range of an NCHW tensor.
+//            channel range of an NCHW tensor (HALF_STORAGE: of 16-bit floats).
 // Tiles are numbered over (image, tile row, tile column); a dispatch covers tiles
 // [tile_offset, tile_offset + chunk), and V and M hold one chunk.
 #extension GL_GOOGLE_include_directive : require
@@ -256,7 +256,7 @@ layout(constant_id = 3) const int ACTIVATION = ACT_NONE;
 
 VEC4_INPUT(0, products);
 layout(std430, binding = 1) readonly buffer Bias { vec4 bias[]; };
-layout(std430, binding = 2) writeonly buffer Out { float out_data[]; };
+layout(std430, binding = 2) writeonly buffer Out { STORED out_data[]; };
 
 layout(push_constant) uniform Push {
   uint out_h, out_w;
@@ -274,7 +274,8 @@ void store(uint n, uint ob, vec4 b, uint y, uint x, vec4 value) {
   for (int k = 0; k < 4; ++k) {
     uint oc = ob * 4u + uint(k);
     if (oc < pc.out_c)
-      out_data[(n * pc.out_c_total + pc.out_c_offset + oc) * plane + y * pc.out_w + x] = r[k];
+      out_data[(n * pc.out_c_total + pc.out_c_offset + oc) * plane + y * pc.out_w + x] =
+          STORED(r[k]);
   }
 }
 

@@ -375,7 +375,7 @@ static void check_input_formats(vkflow_session session, const unsigned char* rgb
 }
 
 /* VKFLOW_PRECISION_FP16 through the options struct: an engine whose flow stays within the
- * C++ tests' fp16 bound of the fp32 flow (tests/api/engine_test.cpp: 0.015 px against
+ * C++ tests' fp16 bound of the fp32 flow (tests/api/engine_test.cpp: 0.15 px against
  * torchvision, which the fp32 flow matches to 1e-4 px), and an unknown precision refused. */
 static void check_precision(const char* weights, const vkflow_image* a, const vkflow_image* b,
                             const vkflow_estimate_options* options, const float* fp32_flow,
@@ -402,7 +402,7 @@ static void check_precision(const char* weights, const vkflow_image* a, const vk
       if (!(d <= worst)) worst = d;
     }
     printf("fp16 against fp32: max |diff| %g px\n", (double)worst);
-    CHECK(worst <= 0.015f);
+    CHECK(worst <= 0.15f);
   }
   free(half_flow);
   vkflow_session_destroy(session);

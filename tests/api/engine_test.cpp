@@ -21,10 +21,12 @@ TEST(Version, ComesFromTheProject) {
 
 class ApiGolden : public ::testing::TestWithParam<std::string> {};
 
-// Measured on lavapipe (which rounds to nearest): max 6.1e-3 px, mean 8.6e-4 px (RAFT-small,
-// 197x130), RAFT-large a tenth of that. A device rounding towards zero has twice the error per
-// stored value, hence 2.5x.
-constexpr double kFp16MaxDiff = 0.015, kFp16MeanDiff = 0.002;
+// fp16 stores the volume pyramid and the encoders' temporaries as 16-bit floats. Measured on
+// lavapipe (which rounds to nearest): max 0.055 px, mean 0.0066 px (RAFT-small, 197x130; these
+// random-weight models amplify perturbations more than trained ones: the official RAFT-small
+// on Sintel moves by 5e-4 px on average), RAFT-large max 0.007 px. A device rounding towards
+// zero has twice the error per stored value, hence 2.5x.
+constexpr double kFp16MaxDiff = 0.15, kFp16MeanDiff = 0.02;
 
 TEST_P(ApiGolden, MatchesTorchvision) {
   VKFLOW_REQUIRE_GOLDEN();
@@ -56,9 +58,9 @@ TEST_P(ApiGolden, MatchesTorchvision) {
   EXPECT_EQ(engine->validation_message_count(), 0u);
 }
 
-// Precision::kFp16 against the same torchvision flows, on both fixture sizes: the volume and
-// its pyramid are 16-bit, so every lookup carries a relative error of about 2^-11 of its taps,
-// which the 12 iterations carry into the flow.
+// Precision::kFp16 against the same torchvision flows, on both fixture sizes: every value the
+// encoders and the volume store carries a relative error of up to 2^-11, which the 12
+// iterations carry into the flow.
 TEST_P(ApiGolden, Fp16MatchesTorchvision) {
   VKFLOW_REQUIRE_GOLDEN();
   EngineOptions engine_options;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "raft/ops.hpp"
@@ -62,6 +63,38 @@ class OpsTest : public testing::VulkanTest {
     std::vector<float> values(bits.size());
     for (size_t i = 0; i < bits.size(); ++i) values[i] = half_to_float(bits[i]);
     return values;
+  }
+  // A 16-bit tensor holding t's values rounded to binary16 (t is rounded in place, so a
+  // reference computed from it sees exactly what the device reads).
+  DeviceTensor upload_half(ref::Tensor& t, const std::string& name) {
+    DeviceTensor d = make_tensor(ctx(), t.n, t.c, t.h, t.w, name, rt::MemoryKind::kDevice, true);
+    std::vector<uint16_t> bits(t.size());
+    for (size_t i = 0; i < bits.size(); ++i) {
+      bits[i] = float_to_half(t.data[i]);
+      t.data[i] = half_to_float(bits[i]);
+    }
+    rt::upload(ctx(), d.buffer, bits.data(), bits.size() * sizeof(uint16_t));
+    return d;
+  }
+  // Round to nearest even, normal and subnormal range (the tests stay far below overflow).
+  static uint16_t float_to_half(float f) {
+    uint32_t x = 0;
+    std::memcpy(&x, &f, sizeof x);
+    const uint32_t sign = (x >> 16) & 0x8000u;
+    const int exponent = int((x >> 23) & 0xffu) - 127 + 15;
+    uint32_t mantissa = x & 0x7fffffu;
+    int shift = 13;
+    uint32_t base = uint32_t(exponent) << 10;
+    if (exponent <= 0) {  // subnormal: the implicit bit joins the mantissa
+      if (exponent < -10) return uint16_t(sign);
+      mantissa |= 0x800000u;
+      shift = 14 - exponent;
+      base = 0;
+    }
+    uint32_t h = base | (mantissa >> shift);
+    const uint32_t rest = mantissa & ((1u << shift) - 1u), half_way = 1u << (shift - 1);
+    if (rest > half_way || (rest == half_way && (h & 1u))) ++h;  // a carry moves the exponent
+    return uint16_t(sign | h);
   }
   // IEEE binary16 to float, written out here so the test does not trust the device's reading.
   static float half_to_float(uint16_t h) {
@@ -224,6 +257,58 @@ TEST_F(OpsTest, InstanceNormMatchesReference) {
       expect_close(download(d), want.data, {2e-5, 2e-5}, relu ? "norm+relu" : "norm");
     }
   }
+}
+
+// Precision::kFp16's encoder kernels: 16-bit inputs (read as texels) and outputs, each op
+// against the reference on the same rounded inputs. The output's own rounding adds at most
+// 2^-10 |ref| (one ulp: round to nearest or towards zero) to the op's fp32 tolerance.
+TEST_F(OpsTest, HalfTensorsMatchReference) {
+  if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
+  const double ulp = std::ldexp(1.0, -10);
+  auto expect_half = [&](const DeviceTensor& got, const ref::Tensor& want, Tolerance fp32,
+                         const std::string& what) {
+    ASSERT_TRUE(got.half) << what;
+    expect_close(download(got), want.data, {fp32.atol, fp32.rtol + ulp}, what);
+  };
+  struct Case {
+    const char* name;
+    int in_c, out_c, kh, stride, pad;
+    bool half_out;
+  };
+  // The encoders' convs: the 7x7 stem (fp32 image in), 3x3 through Winograd, 3x3 stride 2,
+  // the 1x1 skip (channel lanes) and the 1x1 output conv back to fp32.
+  for (const Case& c : {Case{"stem", 3, 32, 7, 2, 3, true}, Case{"winograd", 32, 32, 3, 1, 1, true},
+                        Case{"k3_s2", 32, 48, 3, 2, 1, true}, Case{"skip", 32, 48, 1, 2, 0, true},
+                        Case{"output", 48, 64, 1, 1, 0, false}}) {
+    const bool half_in = c.in_c != 3;
+    ref::Tensor x = random_tensor(1, c.in_c, 21, 26, 71);
+    DeviceTensor dx = half_in ? upload_half(x, "x") : upload(x, "x");
+    const float bound = std::sqrt(3.f / float(c.in_c * c.kh * c.kh));
+    const auto weight = random_floats(size_t(c.out_c) * c.in_c * c.kh * c.kh, 72, -bound, bound);
+    const auto bias = random_floats(c.out_c, 73, -0.5f, 0.5f);
+    DeviceConv conv = make_conv(ctx(), weight, bias, c.out_c, c.in_c, c.kh, c.kh, c.stride, c.pad,
+                                c.pad, Activation::kRelu, c.name);
+    ref::Tensor want = ref::conv2d({&x}, weight, bias, c.out_c, c.kh, c.kh,
+                                   {c.stride, c.pad, c.pad, ref::Activation::kRelu});
+    DeviceTensor out =
+        make_tensor(ctx(), 1, c.out_c, want.h, want.w, "out", rt::MemoryKind::kDevice, c.half_out);
+    run([&](rt::Sequence& seq) { conv2d(ctx(), seq, conv, {all_of(dx)}, all_of(out)); });
+    // The conv test's fp32 tolerance.
+    if (c.half_out)
+      expect_half(out, want, {1e-4, 1e-4}, c.name);
+    else
+      expect_close(download(out), want.data, {1e-4, 1e-4}, c.name);
+  }
+  ref::Tensor x = random_tensor(1, 32, 21, 26, 74, -3.f, 5.f);
+  DeviceTensor dx = upload_half(x, "x");
+  run([&](rt::Sequence& seq) { instance_norm(ctx(), seq, dx, true); });
+  expect_half(dx, ref::instance_norm(x, true), {2e-5, 2e-5}, "instance norm");
+
+  ref::Tensor a = random_tensor(1, 32, 21, 26, 75), b = random_tensor(1, 32, 21, 26, 76);
+  DeviceTensor da = upload_half(a, "a"), db = upload_half(b, "b");
+  DeviceTensor sum = make_tensor(ctx(), 1, 32, 21, 26, "sum", rt::MemoryKind::kDevice, true);
+  run([&](rt::Sequence& seq) { add_relu(ctx(), seq, da, db, sum); });
+  expect_half(sum, ref::add_relu(a, b), {1e-6, 1e-6}, "add_relu");
 }
 
 TEST_F(OpsTest, PointwiseOpsMatchReference) {
