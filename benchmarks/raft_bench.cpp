@@ -34,6 +34,7 @@ struct Args {
   std::string weights;
   int height = 440, width = 1024, iterations = 12, repeats = 2;
   CorrelationMode corr = CorrelationMode::kAuto;
+  Precision precision = Precision::kFp32;
   std::string save_pair;  // directory for image1.png / image2.png, or empty
   bool profile = false;   // time every dispatch: GPU ms per shader in each stage
 };
@@ -41,7 +42,7 @@ struct Args {
 const char* kUsage =
     "usage: vkflow_raft_bench --weights W.safetensors [--height H] [--width W] [--iters N]\n"
     "                         [--repeats N] [--corr auto|volume|onthefly] [--save-pair DIR]\n"
-    "                         [--profile]\n";
+    "                         [--precision fp32|fp16] [--profile]\n";
 
 Result<Args> parse_args(int argc, char** argv) {
   Args a;
@@ -73,15 +74,14 @@ Result<Args> parse_args(int argc, char** argv) {
     } else if (flag == "--save-pair") {
       a.save_pair = value;
     } else if (flag == "--corr") {
-      if (value == "auto") {
-        a.corr = CorrelationMode::kAuto;
-      } else if (value == "volume") {
-        a.corr = CorrelationMode::kVolume;
-      } else if (value == "onthefly") {
-        a.corr = CorrelationMode::kOnTheFly;
-      } else {
+      const auto mode = parse_correlation(value);
+      if (!mode)
         return Error{ErrorCode::kInvalidArgument, "--corr must be auto, volume or onthefly"};
-      }
+      a.corr = *mode;
+    } else if (flag == "--precision") {
+      const auto precision = parse_precision(value);
+      if (!precision) return Error{ErrorCode::kInvalidArgument, "--precision must be fp32 or fp16"};
+      a.precision = *precision;
     } else {
       return Error{ErrorCode::kInvalidArgument, "unknown option " + flag};
     }
@@ -153,7 +153,7 @@ Status run(const Args& a) {
   rt::Context& ctx = **context;
   auto weights = raft::load_weights(a.weights);
   if (!weights.ok()) return weights.error();
-  auto model = raft::Model::create(*context, *weights);
+  auto model = raft::Model::create(*context, *weights, a.precision);
   if (!model.ok()) return model.error();
   const rt::AllocatorStats after_model = ctx.allocator().stats();
 
@@ -275,6 +275,7 @@ Status run(const Args& a) {
   j["iterations"] = a.iterations;
   j["repeats"] = a.repeats;
   j["corr"] = to_string(used);
+  j["precision"] = to_string(a.precision);
   j["stages_ms"] = stages_json;
   j["iteration_mean_ms"] = iteration_mean;
   j["gpu_ms"] = gpu;

@@ -4,8 +4,11 @@
 #
 #   benchmarks/run_raft_bench.sh [--large W.safetensors] [--small W.safetensors]
 #       [--build DIR] [--out DIR] [--height 440] [--width 1024] [--iters 12] [--repeats 2]
-#       [--corr auto|volume|onthefly] [--threads T] [--wait-idle] [--max-load L] [--busy-ok]
+#       [--corr auto|volume|onthefly] [--precisions fp32,fp16] [--threads T] [--wait-idle]
+#       [--max-load L] [--busy-ok]
 #
+# --precisions: vkflow runs each model once per precision (default fp32,fp16); torchvision
+# runs in fp32, and every row's ratio is against it.
 # Without --large/--small, seeded random weights are generated (timing does not depend on
 # the values). --threads sets torchvision's threads (default: torch's default, all cores).
 # --wait-idle waits, before timing, until no vkflow test binary runs (up to 30 min) and then
@@ -22,6 +25,7 @@ build="$repo/build"
 out=""
 large="" small=""
 height=440 width=1024 iters=12 repeats=2 corr=auto threads=0 wait_idle=0 max_load=1 busy_ok=0
+precisions=fp32,fp16
 
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -34,11 +38,12 @@ while [[ $# -gt 0 ]]; do
     --iters) iters=$2; shift 2 ;;
     --repeats) repeats=$2; shift 2 ;;
     --corr) corr=$2; shift 2 ;;
+    --precisions) precisions=$2; shift 2 ;;
     --threads) threads=$2; shift 2 ;;
     --wait-idle) wait_idle=1; shift ;;
     --busy-ok) busy_ok=1; shift ;;
     --max-load) max_load=$2; shift 2 ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "run_raft_bench.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -99,30 +104,35 @@ threads_arg=()
 for model in large small; do
   weights=$large
   [[ $model == small ]] && weights=$small
-  echo "== vkflow RAFT-$model"
-  "$bench" --weights "$weights" --height "$height" --width "$width" --iters "$iters" \
-    --repeats "$repeats" --corr "$corr" --save-pair "$out/pair" | tee "$out/vkflow_$model.log"
+  for precision in ${precisions//,/ }; do
+    echo "== vkflow RAFT-$model $precision"
+    "$bench" --weights "$weights" --height "$height" --width "$width" --iters "$iters" \
+      --repeats "$repeats" --corr "$corr" --precision "$precision" --save-pair "$out/pair" |
+      tee "$out/vkflow_${model}_$precision.log"
+  done
   echo "== torchvision RAFT-$model"
   "$python" "$repo/benchmarks/torchvision_bench.py" "$weights" "$out/pair" --iters "$iters" \
     --repeats "$repeats" "${threads_arg[@]}" | tee "$out/torchvision_$model.log"
 done
 echo "== load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 
-"$python" - "$out" <<'PY'
+"$python" - "$out" "$precisions" <<'PY'
 import json, os, sys
-out = sys.argv[1]
+out, precisions = sys.argv[1], sys.argv[2].split(",")
 last = lambda path: json.loads(open(path).read().strip().splitlines()[-1])
 rows = []
 for model in ("large", "small"):
-    v, t = last(os.path.join(out, f"vkflow_{model}.log")), last(os.path.join(out, f"torchvision_{model}.log"))
-    rows.append((f"RAFT-{model}", v["corr"], f"{v['gpu_ms']:.0f}", f"{v['wall_ms']:.0f}",
+  t = last(os.path.join(out, f"torchvision_{model}.log"))
+  for precision in precisions:
+    v = last(os.path.join(out, f"vkflow_{model}_{precision}.log"))
+    rows.append((f"RAFT-{model}", precision, v["corr"], f"{v['gpu_ms']:.0f}", f"{v['wall_ms']:.0f}",
                  f"{v['iteration_mean_ms']:.0f}", f"{t['wall_ms']:.0f} ({t['threads']} thr)",
                  f"{t['wall_ms'] / v['gpu_ms']:.2f}",
                  f"{v['reserved_bytes'] / 2**20:.0f} / {v['peak_live_bytes'] / 2**20:.0f}",
                  f"{v['mean_flow'][0]:.3f},{v['mean_flow'][1]:.3f} | "
                  f"{t['mean_flow'][0]:.3f},{t['mean_flow'][1]:.3f}"))
     size = f"{v['width']}x{v['height']}, {v['iterations']} iterations, {v['repeats']} timed runs (medians)"
-head = ("model", "corr", "vkflow GPU ms", "vkflow wall ms", "ms/iteration", "torchvision ms",
+head = ("model", "precision", "corr", "vkflow GPU ms", "vkflow wall ms", "ms/iteration", "torchvision ms",
         "ratio tv/vkflow", "device MiB reserved / peak live", "mean flow vkflow | torchvision")
 widths = [max(len(str(r[i])) for r in rows + [head]) for i in range(len(head))]
 print(f"\n{size}; ratio = torchvision ms / vkflow GPU ms (> 1: vkflow faster)")

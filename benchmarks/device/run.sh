@@ -97,6 +97,11 @@ for model in small large; do
     --weights "$weights/raft_${model}_weights.safetensors" "${size[@]}" --iters "$iters" \
     --repeats "$repeats" --save-pair "$out/pair"
   status[vkflow_$model]=$?
+  say "vkflow RAFT-$model fp16"
+  step "$out/vkflow_${model}_fp16.txt" "$build/benchmarks/vkflow_raft_bench" \
+    --weights "$weights/raft_${model}_weights.safetensors" "${size[@]}" --iters "$iters" \
+    --repeats "$repeats" --precision fp16
+  status[vkflow_${model}_fp16]=$?
   if [[ $cuda == 1 ]]; then
     runs=("cuda fp32:--device cuda" "cuda fp16:--device cuda --fp16")
   else
@@ -164,13 +169,16 @@ report = {
 }
 for model in ("small", "large"):
     v = last_json(os.path.join(out, f"vkflow_{model}.txt"))
+    v16 = last_json(os.path.join(out, f"vkflow_{model}_fp16.txt"))
     report["vkflow"][model] = v
+    report["vkflow"][f"{model}_fp16"] = v16
     for path in sorted(glob.glob(os.path.join(out, f"torchvision_{model}_*.txt"))):
         name = os.path.basename(path)[len(f"torchvision_{model}_"):-4]
         t = last_json(path)
         report["torchvision"][f"{model}_{name}"] = t
-        if v and t:
-            report["ratios_torchvision_over_vkflow"][f"{model}_{name}"] = t["wall_ms"] / v["gpu_ms"]
+        for key, run in ((model, v), (f"{model}_fp16", v16)):
+            if run and t:
+                report["ratios_torchvision_over_vkflow"][f"{key}_vs_{name}"] = t["wall_ms"] / run["gpu_ms"]
 json.dump(report, open(os.path.join(out, "device_check.json"), "w"), indent=2)
 
 ok = all(report["tests"][k] and report["tests"][k]["tests"] > 0 and report["tests"][k]["failures"] == 0
