@@ -65,6 +65,8 @@ rt::ContextOptions context_options(const EngineOptions& options) {
   o.fault_injection.time_out_fence_wait = options.fault_injection.time_out_fence_wait;
   o.fault_injection.lose_device_at_submit = options.fault_injection.lose_device_at_submit;
   o.fault_injection.fail_allocation_at = options.fault_injection.fail_allocation_at;
+  o.fault_injection.validation_message_after_submit =
+      options.fault_injection.validation_message_after_submit;
   return o;
 }
 

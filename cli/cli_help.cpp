@@ -72,9 +72,9 @@ options:
   --corr MODE           correlation: auto (default; the full volume when it fits the
                         device), volume, onthefly (less memory, for large images)
   --kitti               pad at the bottom only (KITTI evaluation) instead of centred
-  --precision P         fp32 (default) or fp16: the correlation volume and its pyramid kept
-                        as 16-bit floats (half their memory; arithmetic stays fp32), on
-                        devices with 16-bit storage
+  --precision P         fp32 (default) or fp16: the correlation volume pyramid and the
+                        encoders' activations kept as 16-bit floats (about a third less
+                        device memory; arithmetic stays fp32), on devices with 16-bit storage
   --device N|UUID       Vulkan device by index or UUID (see `vkflow devices`;
                         $VKFLOW_DEVICE overrides)
   --timing              print per-stage GPU milliseconds and the total

@@ -21,8 +21,9 @@ enum class CorrelationMode { kAuto, kVolume, kOnTheFly };
 // the bottom.
 enum class PaddingMode { kCentered, kKittiBottom };
 // How values are stored on the device between kernels (arithmetic is fp32 either way): kFp16
-// keeps the correlation volume and its pyramid as 16-bit floats, half the memory, where the
-// device has 16-bit storage (storageBuffer16BitAccess) and the volume is read as texels.
+// keeps the correlation volume pyramid and the encoders' intermediate activations as 16-bit
+// floats where they are read as texels, on a device with 16-bit storage
+// (storageBuffer16BitAccess); the encoders' outputs, the update block and the weights stay fp32.
 enum class Precision { kFp32, kFp16 };
 // How an input image's bytes are laid out. Every format is converted to RGB on the device
 // (shaders/prepare_input.comp) and then normalised as RAFT does, 2 * (x / 255) - 1:

@@ -78,7 +78,7 @@ typedef enum vkflow_correlation {
 
 typedef enum vkflow_precision {
   VKFLOW_PRECISION_FP32 = 0,
-  VKFLOW_PRECISION_FP16 = 1 /* the correlation volume as 16-bit floats; needs 16-bit storage */
+  VKFLOW_PRECISION_FP16 = 1 /* volume and encoder activations in 16 bits; needs 16-bit storage */
 } vkflow_precision;
 
 typedef enum vkflow_padding {

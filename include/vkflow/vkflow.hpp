@@ -110,6 +110,9 @@ struct EngineOptions {
     uint64_t time_out_fence_wait = 0;    // the N-th fence wait times out (kTimeout)
     uint64_t lose_device_at_submit = 0;  // the N-th submission loses the device (kDeviceLost)
     uint64_t fail_allocation_at = 0;     // the N-th device allocation fails (kOutOfDeviceMemory)
+    // With validation on: after the N-th submission one made-up message reaches the layer's
+    // callback, and the call fails with kValidation and its text.
+    uint64_t validation_message_after_submit = 0;
   } fault_injection;
 };
 

@@ -131,8 +131,9 @@ class Engine:
     weights: a vkflow .safetensors file (weights/convert.py writes them); None = the default
         model ($VKFLOW_WEIGHTS, else the copy installed with the library or in the source tree).
     device: None = automatic (discrete GPU first); a device index or a UUID string.
-    precision: "fp32" or "fp16" (the correlation volume kept as 16-bit floats, half its memory;
-        arithmetic stays fp32; kUnsupported on a device without 16-bit storage).
+    precision: "fp32" or "fp16" (the correlation volume and the encoders' activations kept as
+        16-bit floats, about a third less device memory; arithmetic stays fp32; kUnsupported on
+        a device without 16-bit storage).
     correlation: "auto" | "volume" | "onthefly", the default of this engine's sessions.
     model: "small" | "large" to refuse weights of the other architecture; None accepts both.
     """

@@ -230,5 +230,41 @@ TEST(SyncValidation, InjectedMessageFailsTheCheckWithItsText) {
   EXPECT_TRUE(later.ok());
 }
 
+// The same through the public API: a message during an estimate fails that call with
+// kValidation naming it; the session's next call, with no message, succeeds.
+TEST(SyncValidation, InjectedMessageFailsThePublicCall) {
+  VKFLOW_REQUIRE_GOLDEN();
+  VKFLOW_REQUIRE_VALIDATION_LAYER();
+  const GoldenCase c = load_case("raft_small", 128, 160);
+  EngineOptions options;
+  options.validation = true;
+  auto engine = Engine::create(weights_path("raft_small"), options);
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  auto session = (*engine)->create_session();
+  ASSERT_TRUE(session.ok());
+  auto clean = (*session)->estimate(c.view1(), c.view2(), two_iterations());
+  ASSERT_TRUE(clean.ok()) << clean.error().message;
+
+  EngineOptions injected = options;
+  injected.fault_injection.validation_message_after_submit = 1;
+  auto faulty = Engine::create(weights_path("raft_small"), injected);
+  // Engine creation may itself submit (uploads on a device without host-visible memory): the
+  // message then fails creation, which is as much the path under test.
+  if (!faulty.ok()) {
+    EXPECT_EQ(faulty.error().code, ErrorCode::kValidation) << faulty.error().message;
+    return;
+  }
+  auto faulty_session = (*faulty)->create_session();
+  ASSERT_TRUE(faulty_session.ok());
+  auto failed = (*faulty_session)->estimate(c.view1(), c.view2(), two_iterations());
+  ASSERT_FALSE(failed.ok());
+  EXPECT_EQ(failed.error().code, ErrorCode::kValidation);
+  EXPECT_NE(failed.error().message.find("made-up validation message"), std::string::npos)
+      << failed.error().message;
+  auto again = (*faulty_session)->estimate(c.view1(), c.view2(), two_iterations());
+  ASSERT_TRUE(again.ok()) << again.error().message;
+  EXPECT_EQ(again->uv, clean->uv);
+}
+
 }  // namespace
 }  // namespace vkflow::api_test
