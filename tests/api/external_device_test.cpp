@@ -48,6 +48,16 @@ class OwnDevice {
     vkGetDeviceQueue(device, family, 0, &queue);
     return true;
   }
+  // The handles as vkflow takes them (no queue hooks, no 16-bit storage: none is enabled).
+  ExternalDevice external() const {
+    ExternalDevice e;
+    e.instance = instance;
+    e.physical_device = physical;
+    e.device = device;
+    e.queue_family = family;
+    e.queue = queue;
+    return e;
+  }
   ~OwnDevice() {
     for (auto& [buffer, memory] : buffers) {
       vkDestroyBuffer(device, buffer, nullptr);
@@ -141,12 +151,7 @@ TEST(ApiExternalDevice, SharesTheCallersDeviceAndBuffers) {
   ASSERT_TRUE(host.create(why)) << why;
   std::mutex queue_mutex;
   std::atomic<int> locks{0}, unlocks{0};
-  ExternalDevice external;
-  external.instance = host.instance;
-  external.physical_device = host.physical;
-  external.device = host.device;
-  external.queue_family = host.family;
-  external.queue = host.queue;
+  ExternalDevice external = host.external();
   external.lock_queue = [&] {
     queue_mutex.lock();
     ++locks;
@@ -311,12 +316,7 @@ TEST(ApiExternalDevice, Fp16NeedsTheCallersSixteenBitStorage) {
   OwnDevice host;
   std::string why;
   ASSERT_TRUE(host.create(why)) << why;
-  ExternalDevice external;
-  external.instance = host.instance;
-  external.physical_device = host.physical;
-  external.device = host.device;
-  external.queue_family = host.family;
-  external.queue = host.queue;
+  ExternalDevice external = host.external();
   EngineOptions options;
   options.precision = Precision::kFp16;
   auto refused = Engine::create(weights_path("raft_small"), external, options);

@@ -26,6 +26,19 @@ ref::Tensor random_tensor(int n, int c, int h, int w, uint32_t seed, float lo = 
   return t;
 }
 
+// coords1 = grid + U(-5, 5) on an h x w map.
+ref::Tensor random_coords(int h, int w, uint32_t seed) {
+  ref::Tensor coords(1, 2, h, w);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> flow(-5.f, 5.f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      coords.at(0, 0, y, x) = float(x) + flow(rng);
+      coords.at(0, 1, y, x) = float(y) + flow(rng);
+    }
+  return coords;
+}
+
 struct Tolerance {
   double atol, rtol;
 };
@@ -103,6 +116,35 @@ class OpsTest : public testing::VulkanTest {
                             : exponent == 31 ? (mantissa ? NAN : INFINITY)
                                              : std::ldexp(float(mantissa | 0x400), exponent - 25);
     return sign ? -magnitude : magnitude;
+  }
+  // The pyramid of f1, f2 built from channel blocks and written in ranges of a 16 KiB binding
+  // (several ranges), 16-bit or not, and its texel lookup at coords: the four levels and the
+  // lookup, downloaded.
+  std::vector<std::vector<float>> packed_pyramid(const ref::Tensor& f1, const ref::Tensor& f2,
+                                                 const ref::Tensor& coords, int radius, bool half) {
+    const int c = f1.c, h = f1.h, w = f1.w, side = 2 * radius + 1;
+    DeviceTensor d1 = upload(f1, "f1"), d2 = upload(f2, "f2"), dcoords = upload(coords, "coords");
+    DeviceTensor b1 = make_tensor(ctx(), 1, c, h, w, "b1"),
+                 b2 = make_tensor(ctx(), 1, c, h, w, "b2");
+    std::vector<DeviceTensor> levels;
+    levels.push_back(make_tensor(ctx(), h * w, 1, h, w, "corr0", rt::MemoryKind::kDevice, half));
+    for (int l = 1; l < 4; ++l)
+      levels.push_back(make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2,
+                                   "corr", rt::MemoryKind::kDevice, half));
+    DeviceTensor out = make_tensor(ctx(), 1, 4 * side * side, h, w, "lookup");
+    constexpr uint64_t kBinding = 16 << 10;
+    run([&](rt::Sequence& seq) {
+      pack_channel_blocks(ctx(), seq, d1, b1);
+      pack_channel_blocks(ctx(), seq, d2, b2);
+      correlation_volume(ctx(), seq, b1, b2, levels[0], true, kBinding);
+      for (int l = 1; l < 4; ++l) avg_pool2x2(ctx(), seq, levels[l - 1], levels[l], kBinding);
+      corr_lookup_volume(ctx(), seq, {&levels[0], &levels[1], &levels[2], &levels[3]}, dcoords,
+                         radius, all_of(out), true);
+    });
+    std::vector<std::vector<float>> result;
+    for (const DeviceTensor& level : levels) result.push_back(download(level));
+    result.push_back(download(out));
+    return result;
   }
   template <class Record>
   void run(Record&& record) {
@@ -264,6 +306,9 @@ TEST_F(OpsTest, InstanceNormMatchesReference) {
 // 2^-10 |ref| (one ulp: round to nearest or towards zero) to the op's fp32 tolerance.
 TEST_F(OpsTest, HalfTensorsMatchReference) {
   if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
+  // 16-bit tensors are read as texels only (the engine keeps larger ones in fp32).
+  if (ctx().info().max_texel_buffer_elements < 64 * 21 * 26)
+    GTEST_SKIP() << "this device's texel buffers do not hold the tensors (a device property)";
   const double ulp = std::ldexp(1.0, -10);
   auto expect_half = [&](const DeviceTensor& got, const ref::Tensor& want, Tolerance fp32,
                          const std::string& what) {
@@ -410,43 +455,19 @@ TEST_F(OpsTest, CorrelationVolumeAndPyramidMatchReference) {
 // volume rows, 3 of level 1's), then read through texel buffers by the lookup: the same
 // values as the reference.
 TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
-  const int c = 32, h = 13, w = 17, radius = 3, side = 2 * radius + 1;
+  const int c = 32, h = 13, w = 17, radius = 3;
   if (ctx().info().max_texel_buffer_elements < uint64_t(h * w) * (h * w))
     GTEST_SKIP() << "this device's texel buffers do not hold the volume (a device property)";
   ref::Tensor f1 = random_tensor(1, c, h, w, 53), f2 = random_tensor(1, c, h, w, 54);
   std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2)};
   for (int l = 1; l < 4; ++l) want.push_back(ref::avg_pool2x2(want.back()));
-  ref::Tensor coords(1, 2, h, w);
-  std::mt19937 rng(55);
-  std::uniform_real_distribution<float> flow(-5.f, 5.f);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      coords.at(0, 0, y, x) = float(x) + flow(rng);
-      coords.at(0, 1, y, x) = float(y) + flow(rng);
-    }
-  ref::Tensor want_lookup = ref::corr_lookup(want, coords, radius);
-
-  DeviceTensor d1 = upload(f1, "f1"), d2 = upload(f2, "f2"), dcoords = upload(coords, "coords");
-  DeviceTensor b1 = make_tensor(ctx(), 1, c, h, w, "b1"), b2 = make_tensor(ctx(), 1, c, h, w, "b2");
-  std::vector<DeviceTensor> levels;
-  levels.push_back(make_tensor(ctx(), h * w, 1, h, w, "corr0"));
-  for (int l = 1; l < 4; ++l)
-    levels.push_back(
-        make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2, "corr"));
-  DeviceTensor out = make_tensor(ctx(), 1, 4 * side * side, h, w, "lookup");
-  constexpr uint64_t kBinding = 16 << 10;
-  run([&](rt::Sequence& seq) {
-    pack_channel_blocks(ctx(), seq, d1, b1);
-    pack_channel_blocks(ctx(), seq, d2, b2);
-    correlation_volume(ctx(), seq, b1, b2, levels[0], true, kBinding);
-    for (int l = 1; l < 4; ++l) avg_pool2x2(ctx(), seq, levels[l - 1], levels[l], kBinding);
-    corr_lookup_volume(ctx(), seq, {&levels[0], &levels[1], &levels[2], &levels[3]}, dcoords,
-                       radius, all_of(out), true);
-  });
+  const ref::Tensor coords = random_coords(h, w, 55);
+  const auto got = packed_pyramid(f1, f2, coords, radius, false);
   // 32-term dot products of U(-1,1) values (~1e-6), as the storage-buffer volume.
   for (int l = 0; l < 4; ++l)
-    expect_close(download(levels[l]), want[l].data, {1e-5, 1e-5}, "level " + std::to_string(l));
-  expect_close(download(out), want_lookup.data, {1e-5, 1e-5}, "texel volume lookup");
+    expect_close(got[l], want[l].data, {1e-5, 1e-5}, "level " + std::to_string(l));
+  expect_close(got[4], ref::corr_lookup(want, coords, radius).data, {1e-5, 1e-5},
+               "texel volume lookup");
 }
 
 // Precision::kFp16: the same pyramid stored as 16-bit floats, written in ranges and pooled
@@ -455,7 +476,7 @@ TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
 // by 2^-10 * M_l with M_0 = |v_0| and M_l = pool(M_(l-1)) + |v_l|, and a lookup, a convex
 // combination of taps, by 2^-10 times the same lookup of M; plus the fp32 test's 1e-5.
 TEST_F(OpsTest, HalfVolumeInRangesMatchesReference) {
-  const int c = 32, h = 13, w = 17, radius = 3, side = 2 * radius + 1;
+  const int c = 32, h = 13, w = 17, radius = 3;
   if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
   if (ctx().info().max_texel_buffer_elements < uint64_t(h * w) * (h * w))
     GTEST_SKIP() << "this device's texel buffers do not hold the volume (a device property)";
@@ -467,34 +488,10 @@ TEST_F(OpsTest, HalfVolumeInRangesMatchesReference) {
     bound.push_back(ref::avg_pool2x2(bound.back()));
     for (size_t i = 0; i < bound[l].data.size(); ++i) bound[l].data[i] += std::abs(want[l].data[i]);
   }
-  ref::Tensor coords(1, 2, h, w);
-  std::mt19937 rng(58);
-  std::uniform_real_distribution<float> flow(-5.f, 5.f);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      coords.at(0, 0, y, x) = float(x) + flow(rng);
-      coords.at(0, 1, y, x) = float(y) + flow(rng);
-    }
+  const ref::Tensor coords = random_coords(h, w, 58);
   const ref::Tensor want_lookup = ref::corr_lookup(want, coords, radius);
   const ref::Tensor bound_lookup = ref::corr_lookup(bound, coords, radius);
-
-  DeviceTensor d1 = upload(f1, "f1"), d2 = upload(f2, "f2"), dcoords = upload(coords, "coords");
-  DeviceTensor b1 = make_tensor(ctx(), 1, c, h, w, "b1"), b2 = make_tensor(ctx(), 1, c, h, w, "b2");
-  std::vector<DeviceTensor> levels;
-  levels.push_back(make_tensor(ctx(), h * w, 1, h, w, "corr0", rt::MemoryKind::kDevice, true));
-  for (int l = 1; l < 4; ++l)
-    levels.push_back(make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2, "corr",
-                                 rt::MemoryKind::kDevice, true));
-  DeviceTensor out = make_tensor(ctx(), 1, 4 * side * side, h, w, "lookup");
-  constexpr uint64_t kBinding = 16 << 10;
-  run([&](rt::Sequence& seq) {
-    pack_channel_blocks(ctx(), seq, d1, b1);
-    pack_channel_blocks(ctx(), seq, d2, b2);
-    correlation_volume(ctx(), seq, b1, b2, levels[0], true, kBinding);
-    for (int l = 1; l < 4; ++l) avg_pool2x2(ctx(), seq, levels[l - 1], levels[l], kBinding);
-    corr_lookup_volume(ctx(), seq, {&levels[0], &levels[1], &levels[2], &levels[3]}, dcoords,
-                       radius, all_of(out), true);
-  });
+  const auto half = packed_pyramid(f1, f2, coords, radius, true);
   const double ulp = std::ldexp(1.0, -10);
   auto expect_within = [&](const std::vector<float>& got, const ref::Tensor& ref,
                            const ref::Tensor& magnitude, const std::string& what, bool stored) {
@@ -513,8 +510,8 @@ TEST_F(OpsTest, HalfVolumeInRangesMatchesReference) {
     }
   };
   for (int l = 0; l < 4; ++l)
-    expect_within(download(levels[l]), want[l], bound[l], "half level " + std::to_string(l), true);
-  expect_within(download(out), want_lookup, bound_lookup, "half volume lookup", false);
+    expect_within(half[l], want[l], bound[l], "half level " + std::to_string(l), true);
+  expect_within(half[4], want_lookup, bound_lookup, "half volume lookup", false);
 }
 
 TEST_F(OpsTest, HalfVolumeNeedsTexelReads) {
