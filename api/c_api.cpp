@@ -177,6 +177,8 @@ vkflow_device_info to_c(const vkflow::DeviceDescription& d) {
   info.subgroup_size = d.subgroup_size;
   info.timestamps_supported = d.timestamps_supported ? 1 : 0;
   info.storage_16bit = d.storage_16bit ? 1 : 0;
+  copy_text(info.driver_name, d.driver_name);
+  copy_text(info.driver_info, d.driver_info);
   return info;
 }
 

@@ -50,6 +50,10 @@ DeviceDescription describe(const rt::DeviceInfo& info) {
   d.subgroup_size = info.subgroup_size;
   d.timestamps_supported = info.timestamps_supported;
   d.storage_16bit = info.storage_16bit;
+  d.driver_name = info.driver_name;
+  d.driver_info = info.driver_info;
+  for (const auto& heap : info.memory_heaps)
+    d.memory_heaps.push_back({heap.bytes, heap.device_local});
   return d;
 }
 

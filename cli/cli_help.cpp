@@ -121,8 +121,10 @@ options:
                         driver_version_text (read as VK_MAKE_VERSION), max_storage_buffer_bytes,
                         max_texel_buffer_elements, max_memory_allocation_bytes,
                         max_compute_shared_memory_bytes, subgroup_size, device_memory_bytes
-                        (the largest device-local heap), timestamps_supported and
-                        storage_16bit (what --precision fp16 needs)
+                        (the largest device-local heap), timestamps_supported,
+                        storage_16bit (what --precision fp16 needs), driver_name and
+                        driver_info (Vulkan 1.2 devices; empty before) and memory_heaps
+                        [{bytes, device_local}, ...] (every heap, in the device's order)
 )";
 
 constexpr const char* kGolden =

@@ -17,6 +17,9 @@ std::string version_text(uint32_t version) {
 }  // namespace
 
 nlohmann::json device_json(const DeviceDescription& device) {
+  nlohmann::json heaps = nlohmann::json::array();
+  for (const auto& heap : device.memory_heaps)
+    heaps.push_back({{"bytes", heap.bytes}, {"device_local", heap.device_local}});
   return {
       {"index", device.index},
       {"name", device.name},
@@ -35,6 +38,9 @@ nlohmann::json device_json(const DeviceDescription& device) {
       {"device_memory_bytes", device.device_memory_bytes},
       {"timestamps_supported", device.timestamps_supported},
       {"storage_16bit", device.storage_16bit},
+      {"driver_name", device.driver_name},
+      {"driver_info", device.driver_info},
+      {"memory_heaps", heaps},
   };
 }
 

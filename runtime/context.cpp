@@ -97,7 +97,11 @@ int type_preference(VkPhysicalDeviceType t) {
 }
 
 DeviceInfo query_info(VkPhysicalDevice pd, uint32_t index) {
+  VkPhysicalDeviceProperties base{};
+  vkGetPhysicalDeviceProperties(pd, &base);
+  VkPhysicalDeviceDriverProperties driver{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_DRIVER_PROPERTIES};
   VkPhysicalDeviceIDProperties id{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_ID_PROPERTIES};
+  if (base.apiVersion >= VK_API_VERSION_1_2) id.pNext = &driver;  // core from 1.2 on
   VkPhysicalDeviceSubgroupProperties subgroup{
       VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_SUBGROUP_PROPERTIES};
   subgroup.pNext = &id;
@@ -113,6 +117,10 @@ DeviceInfo query_info(VkPhysicalDevice pd, uint32_t index) {
   info.index = index;
   info.name = p.deviceName;
   info.uuid = hex_uuid(id.deviceUUID);
+  if (base.apiVersion >= VK_API_VERSION_1_2) {
+    info.driver_name = driver.driverName;
+    info.driver_info = driver.driverInfo;
+  }
   info.vendor_id = p.vendorID;
   info.device_id = p.deviceID;
   std::copy(std::begin(p.pipelineCacheUUID), std::end(p.pipelineCacheUUID),
@@ -143,10 +151,13 @@ DeviceInfo query_info(VkPhysicalDevice pd, uint32_t index) {
 
   VkPhysicalDeviceMemoryProperties mem;
   vkGetPhysicalDeviceMemoryProperties(pd, &mem);
-  for (uint32_t h = 0; h < mem.memoryHeapCount; ++h)
-    if (mem.memoryHeaps[h].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT)
+  for (uint32_t h = 0; h < mem.memoryHeapCount; ++h) {
+    const bool local = mem.memoryHeaps[h].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT;
+    info.memory_heaps.push_back({mem.memoryHeaps[h].size, local});
+    if (local)
       info.device_local_heap_bytes =
           std::max<uint64_t>(info.device_local_heap_bytes, mem.memoryHeaps[h].size);
+  }
 
   uint32_t family_count = 0;
   vkGetPhysicalDeviceQueueFamilyProperties(pd, &family_count, nullptr);

@@ -49,6 +49,13 @@ struct DeviceInfo {
   // 16-bit floats in storage buffers (storageBuffer16BitAccess): what Precision::kFp16 needs.
   // Supported by the device; for an external device, also enabled by its creator.
   bool storage_16bit = false;
+  // VkPhysicalDeviceDriverProperties (empty before Vulkan 1.2): e.g. "llvmpipe", "Mesa 22.3.6".
+  std::string driver_name, driver_info;
+  struct MemoryHeap {
+    uint64_t bytes = 0;
+    bool device_local = false;
+  };
+  std::vector<MemoryHeap> memory_heaps;
 
   std::string describe() const;  // one line: name, type, key limits
 };

@@ -218,8 +218,10 @@ typedef struct vkflow_device_info {
   uint64_t device_memory_bytes; /* the largest device-local memory heap */
   uint32_t max_compute_shared_memory_bytes;
   uint32_t subgroup_size;
-  int32_t timestamps_supported; /* non-zero when per-stage timings can be measured */
-  int32_t storage_16bit;        /* non-zero when VKFLOW_PRECISION_FP16 can run */
+  int32_t timestamps_supported;              /* non-zero when per-stage timings can be measured */
+  int32_t storage_16bit;                     /* non-zero when VKFLOW_PRECISION_FP16 can run */
+  char driver_name[VK_MAX_DRIVER_NAME_SIZE]; /* e.g. "llvmpipe"; "" before Vulkan 1.2 */
+  char driver_info[VK_MAX_DRIVER_INFO_SIZE]; /* e.g. "Mesa 22.3.6" */
 } vkflow_device_info;
 
 /* The size of vkflow_stage_time.label; every label vkflow makes is shorter. */

@@ -55,8 +55,14 @@ struct DeviceDescription {
   uint64_t max_memory_allocation_bytes = 0;
   uint32_t max_compute_shared_memory_bytes = 0;
   uint32_t subgroup_size = 0;
-  bool timestamps_supported = false;  // per-stage timings need them
-  bool storage_16bit = false;         // 16-bit storage: what Precision::kFp16 needs
+  bool timestamps_supported = false;     // per-stage timings need them
+  bool storage_16bit = false;            // 16-bit storage: what Precision::kFp16 needs
+  std::string driver_name, driver_info;  // e.g. "llvmpipe", "Mesa 22.3.6" (Vulkan 1.2 devices)
+  struct MemoryHeap {
+    uint64_t bytes = 0;
+    bool device_local = false;
+  };
+  std::vector<MemoryHeap> memory_heaps;  // every heap the device reports, in its order
 };
 
 // "discrete-gpu", "integrated-gpu", "virtual-gpu", "cpu" or "other".

@@ -180,6 +180,16 @@ py::dict device_dict(const vkflow::DeviceDescription& device) {
   d["subgroup_size"] = device.subgroup_size;
   d["timestamps_supported"] = device.timestamps_supported;
   d["storage_16bit"] = device.storage_16bit;
+  d["driver_name"] = device.driver_name;
+  d["driver_info"] = device.driver_info;
+  py::list heaps;
+  for (const auto& heap : device.memory_heaps) {
+    py::dict h;
+    h["bytes"] = heap.bytes;
+    h["device_local"] = heap.device_local;
+    heaps.append(h);
+  }
+  d["memory_heaps"] = heaps;
   return d;
 }
 

@@ -22,6 +22,8 @@ struct LoaderDevice {
   uint64_t max_memory_allocation = 0;
   uint64_t largest_device_local_heap = 0;
   bool storage_16bit = false;
+  std::string driver_name, driver_info;
+  VkPhysicalDeviceMemoryProperties memory{};
 };
 
 std::vector<LoaderDevice> loader_devices() {
@@ -38,6 +40,10 @@ std::vector<LoaderDevice> loader_devices() {
   std::vector<LoaderDevice> devices;
   for (VkPhysicalDevice handle : handles) {
     VkPhysicalDeviceIDProperties id{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_ID_PROPERTIES};
+    VkPhysicalDeviceDriverProperties driver{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_DRIVER_PROPERTIES};
+    VkPhysicalDeviceProperties base{};
+    vkGetPhysicalDeviceProperties(handle, &base);
+    if (base.apiVersion >= VK_API_VERSION_1_2) id.pNext = &driver;
     VkPhysicalDeviceMaintenance3Properties maintenance{
         VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_MAINTENANCE_3_PROPERTIES};
     maintenance.pNext = &id;
@@ -52,6 +58,10 @@ std::vector<LoaderDevice> loader_devices() {
       d.uuid += hex;
     }
     d.max_memory_allocation = maintenance.maxMemoryAllocationSize;
+    if (base.apiVersion >= VK_API_VERSION_1_2) {
+      d.driver_name = driver.driverName;
+      d.driver_info = driver.driverInfo;
+    }
     VkPhysicalDevice16BitStorageFeatures storage16{
         VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_16BIT_STORAGE_FEATURES};
     VkPhysicalDeviceFeatures2 features{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2};
@@ -60,7 +70,7 @@ std::vector<LoaderDevice> loader_devices() {
       vkGetPhysicalDeviceFeatures2(handle, &features);
       d.storage_16bit = storage16.storageBuffer16BitAccess == VK_TRUE;
     }
-    VkPhysicalDeviceMemoryProperties memory;
+    VkPhysicalDeviceMemoryProperties& memory = d.memory;
     vkGetPhysicalDeviceMemoryProperties(handle, &memory);
     for (uint32_t h = 0; h < memory.memoryHeapCount; ++h)
       if (memory.memoryHeaps[h].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT)
@@ -91,7 +101,8 @@ TEST_F(DevicesJson, ListsEveryDeviceWithTheLoadersValues) {
   ASSERT_FALSE(loader.empty()) << "the loader reports no device";
   ASSERT_EQ(devices.size(), loader.size());
 
-  const char* const strings[] = {"name", "uuid", "type", "api_version", "driver_version_text"};
+  const char* const strings[] = {
+      "name", "uuid", "type", "api_version", "driver_version_text", "driver_name", "driver_info"};
   const char* const numbers[] = {"index",
                                  "driver_version",
                                  "max_storage_buffer_bytes",
@@ -108,7 +119,7 @@ TEST_F(DevicesJson, ListsEveryDeviceWithTheLoadersValues) {
     for (const char* key : strings) EXPECT_TRUE(d.at(key).is_string()) << key;
     for (const char* key : numbers) EXPECT_TRUE(d.at(key).is_number_unsigned()) << key;
     for (const char* key : flags) EXPECT_TRUE(d.at(key).is_boolean()) << key;
-    EXPECT_EQ(d.size(), std::size(strings) + std::size(numbers) + std::size(flags)) << d.dump();
+    EXPECT_EQ(d.size(), std::size(strings) + std::size(numbers) + std::size(flags) + 1) << d.dump();
 
     const LoaderDevice& want = loader[i];
     const VkPhysicalDeviceProperties& p = want.properties;
@@ -136,6 +147,16 @@ TEST_F(DevicesJson, ListsEveryDeviceWithTheLoadersValues) {
     EXPECT_EQ(d.at("device_memory_bytes").get<uint64_t>(), want.largest_device_local_heap);
     EXPECT_GT(d.at("device_memory_bytes").get<uint64_t>(), 0u);
     EXPECT_EQ(d.at("storage_16bit").get<bool>(), want.storage_16bit);
+    EXPECT_EQ(d.at("driver_name").get<std::string>(), want.driver_name);
+    EXPECT_EQ(d.at("driver_info").get<std::string>(), want.driver_info);
+    const auto& heaps = d.at("memory_heaps");
+    ASSERT_EQ(heaps.size(), want.memory.memoryHeapCount);
+    for (uint32_t h = 0; h < want.memory.memoryHeapCount; ++h) {
+      EXPECT_EQ(heaps[h].size(), 2u) << heaps[h].dump();
+      EXPECT_EQ(heaps[h].at("bytes").get<uint64_t>(), want.memory.memoryHeaps[h].size);
+      EXPECT_EQ(heaps[h].at("device_local").get<bool>(),
+                (want.memory.memoryHeaps[h].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) != 0);
+    }
   }
 }
 

@@ -158,8 +158,13 @@ def test_device_dict_describes_the_device(small_engine):
         "subgroup_size",
         "timestamps_supported",
         "storage_16bit",
+        "driver_name",
+        "driver_info",
     ):
         assert key in device, key
+    heaps = device["memory_heaps"]
+    assert heaps and all(set(h) == {"bytes", "device_local"} for h in heaps)
+    assert max(h["bytes"] for h in heaps if h["device_local"]) == device["device_memory_bytes"]
     assert device["type"] in ("discrete-gpu", "integrated-gpu", "virtual-gpu", "cpu", "other")
     assert device["is_cpu"] == (device["type"] == "cpu")
 
