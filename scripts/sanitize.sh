@@ -6,6 +6,9 @@
 #   SANITIZE_TARGETS="vkflow_runtime_tests vkflow_api_tests" bash scripts/sanitize.sh
 #                                              # builds only those GoogleTest executables (and
 #                                              # what they link) and runs only their tests
+#   SANITIZE_TARGETS="vkflow_c_api_test vkflow_c_api_parity_test" \
+#     SANITIZE_TESTS="api_c_test|api_c_parity_test" bash scripts/sanitize.sh
+#                                              # programs without GoogleTest: their ctest names
 # Environment: BUILD_DIR (default build-asan), JOBS (default nproc). The golden fixtures are
 # made by the build's own fixture tests, as in the normal build. The Python tests are left out
 # (the interpreter is not instrumented). Leaks inside the Vulkan loader, Mesa's lavapipe and the
@@ -33,6 +36,9 @@ else
     find "$build" -name "$t\[*\]_tests.cmake" \
       -exec sed -n 's/^add_test(\[=\[\(.*\)\]=\].*/\1/p' {} +
   done | sed 's/[][\\.^$*+?(){}|]/\\&/g' | paste -sd'|')
+  # Plus tests named outright (programs that are not GoogleTest executables).
+  extra=${SANITIZE_TESTS:-}
+  names=$(printf '%s\n%s\n' "$names" "$extra" | sed '/^$/d' | paste -sd'|')
   [ -n "$names" ] || { echo "sanitize: no tests found for: $targets" >&2; exit 1; }
   only=(-R "^($names)\$")
 fi
