@@ -1,6 +1,5 @@
 #include "raft/encoder.hpp"
 
-#include <map>
 #include <set>
 #include <string>
 
@@ -29,18 +28,16 @@ class Slots {
   }
   DeviceTensor& tensor(const std::string& name, int n, int c, int h, int w) {
     const bool half = half_ && uint64_t(n) * c * h * w <= rec_.ctx.info().max_texel_buffer_elements;
-    DeviceTensor& t = rec_.tensor(name, n, c, h, w, rt::MemoryKind::kDevice, half);
-    names_[&t] = name;
-    return t;
+    return rec_.tensor(name, n, c, h, w, rt::MemoryKind::kDevice, half);
   }
-  void release(const DeviceTensor* t) { live_.erase(names_.at(t)); }
+  // Its buffer carries the slot's name.
+  void release(const DeviceTensor* t) { live_.erase(t->buffer.name()); }
 
  private:
   Recorder& rec_;
   std::string prefix_;
   bool half_;
   std::set<std::string> live_;
-  std::map<const DeviceTensor*, std::string> names_;
 };
 
 // conv (+ norm) of x into a slot of the output's shape.

@@ -34,19 +34,42 @@ const rt::Pipeline& pipeline(rt::Context& ctx, const char* name, std::span<const
       {name, spirv, bindings, push_bytes, {workgroup, 1, 1}, std::move(constants)});
 }
 
-// A kernel with a texel-load variant: the `<name>_texel` shader, whose `texel_mask` bindings
-// are uniform texel buffers, or its storage-buffer twin `<name>`.
-const rt::Pipeline& variant(rt::Context& ctx, bool texel, const std::string& name,
-                            std::span<const uint32_t> plain, std::span<const uint32_t> texel_spirv,
-                            uint32_t bindings, uint32_t push_bytes, uint32_t workgroup,
-                            std::vector<uint32_t> constants, uint32_t texel_mask) {
-  return ctx.pipelines().get({texel ? name + "_texel" : name,
-                              texel ? texel_spirv : plain,
+// A kernel's compiled variants: storage-buffer loads, texel loads (its `texel_mask` bindings
+// as uniform texel buffers), and the `_half` twins of both writing 16-bit outputs (empty where
+// the build has none).
+struct KernelVariants {
+  std::span<const uint32_t> plain, texel, plain_half, texel_half;
+};
+
+// The pipeline `<name>[_texel][_half]` of one of them.
+const rt::Pipeline& variant(rt::Context& ctx, bool texel, bool half, const std::string& name,
+                            const KernelVariants& spirv, uint32_t bindings, uint32_t push_bytes,
+                            uint32_t workgroup, std::vector<uint32_t> constants,
+                            uint32_t texel_mask) {
+  const std::span<const uint32_t> code =
+      half ? (texel ? spirv.texel_half : spirv.plain_half) : (texel ? spirv.texel : spirv.plain);
+  if (code.empty())
+    fail(ErrorCode::kInternal, name + ": no " + (texel ? "texel-load" : "storage-load") + " " +
+                                   (half ? "16-bit" : "32-bit") + " variant");
+  std::string key = name;
+  if (texel) key += "_texel";
+  if (half) key += "_half";
+  return ctx.pipelines().get({key,
+                              code,
                               bindings,
                               push_bytes,
                               {workgroup, 1, 1},
                               std::move(constants),
                               texel ? texel_mask : 0u});
+}
+
+// A kernel with a texel-load variant only (fp32 outputs).
+const rt::Pipeline& variant(rt::Context& ctx, bool texel, const std::string& name,
+                            std::span<const uint32_t> plain, std::span<const uint32_t> texel_spirv,
+                            uint32_t bindings, uint32_t push_bytes, uint32_t workgroup,
+                            std::vector<uint32_t> constants, uint32_t texel_mask) {
+  return variant(ctx, texel, false, name, {plain, texel_spirv, {}, {}}, bindings, push_bytes,
+                 workgroup, std::move(constants), texel_mask);
 }
 
 // Whether `values` floats fit one of the device's texel buffers.
@@ -63,11 +86,6 @@ void check(bool ok, const std::string& message) {
 rt::BufferArg read_arg(const DeviceTensor& t, bool texel) {
   check(texel || !t.half, "a 16-bit tensor is read through texel views only");
   return texel ? rt::texels(t.buffer, t.half) : rt::in(t.buffer);
-}
-
-// The `_half` twin of a kernel that writes 16-bit outputs.
-std::string with_output(std::string name, bool half) {
-  return half ? name + "_half" : name;
 }
 
 }  // namespace
@@ -349,15 +367,13 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
     uint32_t o4;
   } out_push{u32(out.h), u32(out.w),      g.tiles_x,          g.tiles_per_image, span.tile_offset,
              span.count, u32(conv.out_c), u32(output.offset), u32(out.c),        o4};
-  using Spirv = std::span<const uint32_t> (*)();
-  // [shape][half output][texel loads]
-  static constexpr Spirv kOutput[3][2][2] = {
-      {{shaders::spirv_winograd_output_3x3, shaders::spirv_winograd_output_3x3_texel},
-       {shaders::spirv_winograd_output_3x3_half, shaders::spirv_winograd_output_3x3_texel_half}},
-      {{shaders::spirv_winograd_output_1x5, shaders::spirv_winograd_output_1x5_texel},
-       {shaders::spirv_winograd_output_1x5_half, shaders::spirv_winograd_output_1x5_texel_half}},
-      {{shaders::spirv_winograd_output_5x1, shaders::spirv_winograd_output_5x1_texel},
-       {shaders::spirv_winograd_output_5x1_half, shaders::spirv_winograd_output_5x1_texel_half}}};
+  const KernelVariants kOutput[3] = {
+      {shaders::spirv_winograd_output_3x3(), shaders::spirv_winograd_output_3x3_texel(),
+       shaders::spirv_winograd_output_3x3_half(), shaders::spirv_winograd_output_3x3_texel_half()},
+      {shaders::spirv_winograd_output_1x5(), shaders::spirv_winograd_output_1x5_texel(),
+       shaders::spirv_winograd_output_1x5_half(), shaders::spirv_winograd_output_1x5_texel_half()},
+      {shaders::spirv_winograd_output_5x1(), shaders::spirv_winograd_output_5x1_texel(),
+       shaders::spirv_winograd_output_5x1_half(), shaders::spirv_winograd_output_5x1_texel_half()}};
   static constexpr const char* kOutputName[3] = {"winograd_output_3x3", "winograd_output_1x5",
                                                  "winograd_output_5x1"};
   const int shape = winograd_shape(conv.kh);
@@ -365,9 +381,8 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
                              shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push,
                              t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
   const auto& output_stage =
-      variant(ctx, texel, with_output(kOutputName[shape], out.half), kOutput[shape][out.half][0](),
-              kOutput[shape][out.half][1](), 3, sizeof out_push, kWorkgroup,
-              {static_cast<uint32_t>(conv.activation)}, 0b001u);
+      variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 3, sizeof out_push,
+              kWorkgroup, {static_cast<uint32_t>(conv.activation)}, 0b001u);
   seq.dispatch(
       gemm, {vec4_arg(*span.v), vec4_arg(conv.weights), rt::out(products)},
       rt::Sequence::bytes_of(gemm_push),
@@ -525,22 +540,20 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
     fail(ErrorCode::kTooLarge,
          "conv2d: a tensor exceeds the device's texel buffer limit; "
          "build the conv with oc_lanes off");
-  const bool half = out.half;
-  rt::PipelineDesc desc{
-      with_output(oc_lanes ? "conv2d_oc_lanes"
-                  : texel  ? "conv2d_texel"
-                           : "conv2d",
-                  half),
-      oc_lanes ? (half ? shaders::spirv_conv2d_oc_lanes_half() : shaders::spirv_conv2d_oc_lanes())
-      : texel  ? (half ? shaders::spirv_conv2d_texel_half() : shaders::spirv_conv2d_texel())
-               : (half ? shaders::spirv_conv2d_half() : shaders::spirv_conv2d()),
-      6,
-      sizeof push,
-      {conv.tiling.workgroup, 1, 1},
-      {u32(conv.kh), u32(conv.kw), u32(conv.stride), static_cast<uint32_t>(conv.activation),
-       conv.tiling.pixels, conv.tiling.oc_vecs},
-      texel ? 0b1111u : 0u};
-  const auto& p = ctx.pipelines().get(desc);
+  // Channel lanes exist with texel loads only.
+  const KernelVariants spirv =
+      oc_lanes ? KernelVariants{{},
+                                shaders::spirv_conv2d_oc_lanes(),
+                                {},
+                                shaders::spirv_conv2d_oc_lanes_half()}
+               : KernelVariants{shaders::spirv_conv2d(), shaders::spirv_conv2d_texel(),
+                                shaders::spirv_conv2d_half(), shaders::spirv_conv2d_texel_half()};
+  const auto& p =
+      variant(ctx, texel, out.half, oc_lanes ? "conv2d_oc_lanes" : "conv2d", spirv, 6, sizeof push,
+              conv.tiling.workgroup,
+              {u32(conv.kh), u32(conv.kw), u32(conv.stride), static_cast<uint32_t>(conv.activation),
+               conv.tiling.pixels, conv.tiling.oc_vecs},
+              0b1111u);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
   if (oc_lanes)
     seq.dispatch(p, args, rt::Sequence::bytes_of(push),
@@ -561,12 +574,10 @@ void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool re
   // A 16-bit tensor is read through binding 0 as well where it does not fit a texel view.
   const bool texel = fits_texels(ctx, x.elements());
   const auto& p =
-      x.half ? variant(ctx, texel, "instance_norm_half", shaders::spirv_instance_norm_half(),
-                       shaders::spirv_instance_norm_texel_half(), 2, sizeof push, kThreads,
-                       {relu ? 1u : 0u}, 0b10u)
-             : variant(ctx, texel, "instance_norm", shaders::spirv_instance_norm(),
-                       shaders::spirv_instance_norm_texel(), 2, sizeof push, kThreads,
-                       {relu ? 1u : 0u}, 0b10u);
+      variant(ctx, texel, x.half, "instance_norm",
+              {shaders::spirv_instance_norm(), shaders::spirv_instance_norm_texel(),
+               shaders::spirv_instance_norm_half(), shaders::spirv_instance_norm_texel_half()},
+              2, sizeof push, kThreads, {relu ? 1u : 0u}, 0b10u);
   seq.dispatch(p, {rt::inout(x.buffer), texel ? rt::texels(x.buffer, x.half) : rt::in(x.buffer)},
                rt::Sequence::bytes_of(push), {u32(x.n * x.c), 1, 1});
 }
@@ -584,16 +595,12 @@ void pointwise(rt::Context& ctx, rt::Sequence& seq, Pointwise op, const DeviceTe
   // The two inputs through texel buffers where they fit the device's texel limit.
   const bool texel = fits_texels(ctx, a.elements()) && fits_texels(ctx, b.elements());
   check(texel || !half_out, "pointwise: 16-bit outputs are written by the texel-input kernel only");
-  const auto& p = half_out ? ctx.pipelines().get({"pointwise_texel_half",
-                                                  shaders::spirv_pointwise_texel_half(),
-                                                  4,
-                                                  sizeof push,
-                                                  {kWorkgroup, 1, 1},
-                                                  {static_cast<uint32_t>(op)},
-                                                  0b11u})
-                           : variant(ctx, texel, "pointwise", shaders::spirv_pointwise(),
-                                     shaders::spirv_pointwise_texel(), 4, sizeof push, kWorkgroup,
-                                     {static_cast<uint32_t>(op)}, 0b11u);
+  const auto& p = variant(ctx, texel, half_out, "pointwise",
+                          {shaders::spirv_pointwise(),
+                           shaders::spirv_pointwise_texel(),
+                           {},
+                           shaders::spirv_pointwise_texel_half()},
+                          4, sizeof push, kWorkgroup, {static_cast<uint32_t>(op)}, 0b11u);
   seq.dispatch(p, {read_arg(a, texel), read_arg(b, texel), out, aux}, rt::Sequence::bytes_of(push),
                flat_groups(push.count, kWorkgroup));
 }
@@ -701,14 +708,10 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
   check(f1.c % 4 == 0, "correlation: packed features need whole channel blocks");
   // Lanes over q, 8 rows p per workgroup (uniform f1 loads), 4 columns q per lane.
   constexpr uint32_t kTileP = 8, kTileQ = 4;
-  const auto& p = ctx.pipelines().get(
-      {corr.half ? "correlation_packed_half" : "correlation_packed",
-       corr.half ? shaders::spirv_correlation_packed_half() : shaders::spirv_correlation_packed(),
-       3,
-       4 * sizeof(uint32_t),
-       {kWorkgroup, 1, 1},
-       {kTileP, kTileQ},
-       0b011u});
+  const auto& p = variant(
+      ctx, true, corr.half, "correlation_packed",
+      {{}, shaders::spirv_correlation_packed(), {}, shaders::spirv_correlation_packed_half()}, 3,
+      4 * sizeof(uint32_t), kWorkgroup, {kTileP, kTileQ}, 0b011u);
   const uint64_t row_bytes = pixels * corr.element_bytes();
   const uint64_t rows =
       planes_per_binding(ctx.info(), row_bytes, row_bytes, binding_limit(ctx, max_binding));
@@ -735,16 +738,12 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
   // output in ranges of planes where it exceeds a binding.
   const bool texel = fits_texels(ctx, in.elements());
   check(texel || !in.half, "avg_pool2x2: a half input must fit one texel buffer");
-  const auto& p = in.half ? ctx.pipelines().get({"avg_pool_texel_half",
-                                                 shaders::spirv_avg_pool_texel_half(),
-                                                 2,
-                                                 6 * sizeof(uint32_t),
-                                                 {kWorkgroup, 1, 1},
-                                                 {},
-                                                 0b1u})
-                          : variant(ctx, texel, "avg_pool", shaders::spirv_avg_pool(),
-                                    shaders::spirv_avg_pool_texel(), 2, 6 * sizeof(uint32_t),
-                                    kWorkgroup, {}, 0b1u);
+  const auto& p = variant(ctx, texel, in.half, "avg_pool",
+                          {shaders::spirv_avg_pool(),
+                           shaders::spirv_avg_pool_texel(),
+                           {},
+                           shaders::spirv_avg_pool_texel_half()},
+                          2, 6 * sizeof(uint32_t), kWorkgroup, {}, 0b1u);
   const uint64_t planes = uint64_t(in.n) * in.c;
   const uint64_t in_bytes = in.plane() * in.element_bytes(),
                  out_bytes = out.plane() * out.element_bytes();

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <optional>
 
 #include "raft/estimator.hpp"
 #include "support/test_support.hpp"
@@ -100,6 +101,21 @@ class OfficialTest : public testing::VulkanTest {
     return f;
   }
 
+  // The pair's flow on `estimator`, scored against its ground truth; fails the test (and returns
+  // nothing) when a file or the run fails.
+  std::optional<io::FlowMetrics> score(const Pair& p, Estimator* estimator) {
+    io::FlowField flow = run(p, estimator);
+    EXPECT_GT(flow.width, 0);
+    if (flow.width == 0) return std::nullopt;
+    auto gt = io::read_flow(testing::shared_dir() / "data" / p.gt);
+    EXPECT_TRUE(gt.ok()) << gt.error().message;
+    if (!gt.ok()) return std::nullopt;
+    auto m = io::evaluate_flow(flow, *gt);
+    EXPECT_TRUE(m.ok()) << m.error().message;
+    if (!m.ok()) return std::nullopt;
+    return *m;
+  }
+
   static inline std::unique_ptr<Estimator> estimator_, half_estimator_;
 };
 
@@ -113,12 +129,8 @@ TEST_P(ReferenceTable, EpeMatchesTorchvision) {
   VKFLOW_REQUIRE_OFFICIAL();
   const Pair& p = GetParam();
   VKFLOW_REQUIRE_SHARED("data/" + p.gt);
-  io::FlowField flow = run(p);
-  ASSERT_GT(flow.width, 0);
-  auto gt = io::read_flow(testing::shared_dir() / "data" / p.gt);
-  ASSERT_TRUE(gt.ok()) << gt.error().message;
-  auto m = io::evaluate_flow(flow, *gt);
-  ASSERT_TRUE(m.ok()) << m.error().message;
+  const auto m = score(p, nullptr);
+  ASSERT_TRUE(m);
   std::printf("%-36s EPE %.4f (reference %.3f)  Fl-all %.2f %%\n", p.name.c_str(), m->epe,
               p.reference_epe, 100 * m->fl_all);
   // The table is given to 3 decimals; the bound is 0.01.
@@ -139,12 +151,8 @@ TEST_P(ReferenceTable, Fp16EpeMatchesTorchvision) {
   if (!half_estimator_) GTEST_SKIP() << "no 16-bit storage on this device";
   const Pair& p = GetParam();
   VKFLOW_REQUIRE_SHARED("data/" + p.gt);
-  io::FlowField flow = run(p, half_estimator_.get());
-  ASSERT_GT(flow.width, 0);
-  auto gt = io::read_flow(testing::shared_dir() / "data" / p.gt);
-  ASSERT_TRUE(gt.ok()) << gt.error().message;
-  auto m = io::evaluate_flow(flow, *gt);
-  ASSERT_TRUE(m.ok()) << m.error().message;
+  const auto m = score(p, half_estimator_.get());
+  ASSERT_TRUE(m);
   std::printf("%-36s fp16 EPE %.4f (reference %.3f, difference %+.4f)\n", p.name.c_str(), m->epe,
               p.reference_epe, m->epe - p.reference_epe);
   EXPECT_NEAR(m->epe, p.reference_epe, p.kitti ? 0.3 : 0.01) << p.name;
