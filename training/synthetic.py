@@ -55,6 +55,10 @@ class SceneConfig:
     nonrigid_max_gradient: float = 0.25  # keeps q + d(q) invertible by fixed-point iteration
     grain: float = 0.03  # largest std of the per-texture fine noise
     texture_blur: float = 0.0  # Gaussian σ applied to every texture (tests use smooth ones)
+    # Driving scenes: with this probability the camera moves along a ground plane, whose
+    # flow grows towards the bottom of the image (up to `road_flow` px there at 512 px width).
+    road_prob: float = 0.0
+    road_flow: float = 160.0
 
     @property
     def motion_scale(self) -> float:
@@ -93,11 +97,20 @@ class Layer:
     deformation: Deformation
     shape: dict | None  # None: the background, covering everything
     radius: float = math.inf  # bound of the shape's support in q
+    # The ground plane: frame 2 shows q at c2 + H(q) (a homography, d = 0) instead of the
+    # affine map, and the shape is the half-plane below the horizon q_y = 0.
+    homography: np.ndarray | None = None
+
+    def _ground_w(self, qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
+        h = self.homography
+        return h[2, 0] * qx + h[2, 1] * qy + h[2, 2]
 
     def inside(self, qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
         if self.shape is None:
             return np.ones(qx.shape, bool)
         s = self.shape
+        if s["kind"] == "ground":  # below the horizon and in front of the camera in frame 2
+            return (qy > 0) & (self._ground_w(qx, qy) > 1e-6)
         if s["kind"] == "blob":
             phi = np.arctan2(qy, qx)
             r = np.full_like(phi, s["radius"])
@@ -117,8 +130,16 @@ class Layer:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Solves A_2·(q + d(q)) + c_2 = p by q ← A_2⁻¹(p − c_2) − d(q): a contraction, since
         |∇d| < 1."""
-        inv = np.linalg.inv(self.a2)
         x, y = px - self.c2[0], py - self.c2[1]
+        if self.homography is not None:
+            inv = np.linalg.inv(self.homography)
+            w = inv[2, 0] * x + inv[2, 1] * y + inv[2, 2]
+            ahead = w > 1e-6  # elsewhere the ray meets no ground: far outside the shape
+            w = np.where(ahead, w, 1.0)
+            qx = np.where(ahead, (inv[0, 0] * x + inv[0, 1] * y + inv[0, 2]) / w, 0.0)
+            qy = np.where(ahead, (inv[1, 0] * x + inv[1, 1] * y + inv[1, 2]) / w, -1e6)
+            return qx, qy
+        inv = np.linalg.inv(self.a2)
         base_x, base_y = inv[0, 0] * x + inv[0, 1] * y, inv[1, 0] * x + inv[1, 1] * y
         qx, qy = base_x.copy(), base_y.copy()
         if not len(self.deformation.phases):
@@ -135,6 +156,12 @@ class Layer:
         return qx, qy
 
     def to_screen_frame2(self, qx: np.ndarray, qy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.homography is not None:
+            h, w = self.homography, self._ground_w(qx, qy)
+            return (
+                (h[0, 0] * qx + h[0, 1] * qy + h[0, 2]) / w + self.c2[0],
+                (h[1, 0] * qx + h[1, 1] * qy + h[1, 2]) / w + self.c2[1],
+            )
         dx, dy = self.deformation(qx, qy)
         x, y = qx + dx, qy + dy
         a = self.a2
@@ -142,7 +169,7 @@ class Layer:
 
     def screen_box(self, frame: int, height: int, width: int) -> tuple[slice, slice] | None:
         """The pixels the layer can cover in a frame (all of them for the background)."""
-        if self.shape is None:
+        if self.shape is None or self.homography is not None:
             return slice(0, height), slice(0, width)
         a, c = (self.a1, self.c1) if frame == 1 else (self.a2, self.c2)
         extent = self.radius + (self.deformation.bound if frame == 2 else 0.0)
@@ -341,6 +368,8 @@ def _shape(rng: np.random.Generator, radius: float) -> tuple[dict, float]:
 def make_scene(rng: np.random.Generator, cfg: SceneConfig) -> list[Layer]:
     height, width, scale = cfg.height, cfg.width, cfg.motion_scale
     centre = np.array([(width - 1) / 2, (height - 1) / 2])
+    # Drawn only when enabled, so scenes without roads keep their bytes.
+    road = cfg.road_prob > 0 and rng.random() < cfg.road_prob
     # Background: the camera's motion, with an optional smooth parallax-like deformation.
     th, tw = int(height * 1.6) + 16, int(width * 1.6) + 16
     a2 = _rotation(math.radians(rng.uniform(-1, 1) * cfg.camera_rotation_deg)) * (
@@ -363,6 +392,8 @@ def make_scene(rng: np.random.Generator, cfg: SceneConfig) -> list[Layer]:
             shape=None,
         )
     ]
+    if road:
+        layers = _road(rng, cfg, layers[0])
     for _ in range(int(rng.integers(cfg.objects[0], cfg.objects[1] + 1))):
         radius = width * 2 ** rng.uniform(math.log2(0.04), math.log2(0.25))
         shape, bound = _shape(rng, radius)
@@ -391,6 +422,47 @@ def make_scene(rng: np.random.Generator, cfg: SceneConfig) -> list[Layer]:
             )
         )
     return layers
+
+
+def _road(rng: np.random.Generator, cfg: SceneConfig, far: Layer) -> list[Layer]:
+    """A camera driving over a ground plane: the plane's flow, exact through the homography
+    p' − h = (p − h) / (1 − k·(y − h_y)) about the horizon point h, with k = T/(f·height of
+    the camera) set by the flow at the bottom row; the far background (everything above
+    the horizon) expands about h by a fraction of the ground's rate."""
+    height, width, scale = cfg.height, cfg.width, cfg.motion_scale
+    horizon = np.array(
+        [(width - 1) / 2 + rng.uniform(-0.1, 0.1) * width, rng.uniform(0.3, 0.55) * height]
+    )
+    below = height - 1 - horizon[1]  # rows of ground under the horizon
+    forward = rng.random() < 0.85
+    limit = cfg.road_flow * scale if forward else min(cfg.road_flow * scale, 0.5 * below)
+    bottom_flow = float(np.linalg.norm(_translation(rng, limit)))
+    k = bottom_flow / (below * (below + bottom_flow))
+    if not forward:
+        k = -bottom_flow / (below * (below - bottom_flow))
+    roll = _rotation(math.radians(rng.uniform(-0.5, 0.5) * cfg.camera_rotation_deg))
+    shift = np.array(
+        [rng.uniform(-1, 1) * cfg.camera_translation * scale / 3, rng.uniform(-3, 3) * scale]
+    )
+    steer = np.eye(3)
+    steer[:2, :2], steer[:2, 2] = roll, shift
+    ground_rate = 1 / (1 - k * below) - 1  # the bottom row's expansion
+    far.c1 = horizon
+    far.c2 = horizon + shift
+    far.a2 = roll * (1 + rng.uniform(0, 0.3) * ground_rate)
+    th, tw = far.texture.shape[:2]
+    ground = Layer(
+        texture=make_texture(rng, th, tw, cfg.grain, cfg.texture_blur),
+        origin=np.array([tw / 2, th / 4]),
+        a1=np.eye(2),
+        c1=horizon,
+        a2=np.eye(2),
+        c2=horizon,
+        deformation=Deformation(),
+        shape={"kind": "ground"},
+        homography=steer @ np.array([[1.0, 0, 0], [0, 1, 0], [0, -k, 1]]),
+    )
+    return [far, ground]
 
 
 @dataclass

@@ -69,6 +69,35 @@ def test_frame2_inverse_is_exact():
         assert np.abs(px - xs).max() < 1e-5 and np.abs(py - ys).max() < 1e-5
 
 
+def test_road_scenes_are_exact_and_expand_towards_the_bottom():
+    # A ground plane seen by a camera driving over it: warping by the flow reproduces frame 1
+    # as for the affine layers (same bound), the homography's inverse is exact, and the
+    # ground's vertical motion grows from the horizon to the bottom row.
+    growing = 0
+    for index in range(6):
+        layers, scene = render(index, road_prob=1.0, texture_blur=1.5, grain=0.0)
+        ground = layers[1]
+        assert ground.homography is not None and ground.shape == {"kind": "ground"}
+        error, kept = warp_error(scene, scene.flow)
+        shifted, _ = warp_error(scene, scene.flow + np.float32([1.0, 0.0]))
+        assert kept > 0.5 and error < 0.006 and shifted > 2 * error + 0.004, index
+        ys, xs = np.mgrid[0:192, 0:256].astype(np.float64)
+        qx, qy = ground.to_texture_frame2(xs, ys)
+        inside = ground.inside(qx, qy)
+        px, py = ground.to_screen_frame2(qx[inside], qy[inside])
+        assert inside.mean() > 0.3
+        assert np.abs(px - xs[inside]).max() < 1e-6 and np.abs(py - ys[inside]).max() < 1e-6
+        on_ground = scene.layer1 == 1
+        assert not on_ground[: int(ground.c1[1])].any()  # nothing of it above the horizon
+        rows = np.flatnonzero(on_ground.any(axis=1))
+        near, far_rows = rows[: len(rows) // 4], rows[-len(rows) // 4 :]
+        v = scene.flow[..., 1]
+        growing += abs(v[far_rows][on_ground[far_rows]].mean()) > abs(
+            v[near][on_ground[near]].mean()
+        )
+    assert growing >= 5
+
+
 def test_occlusion_is_where_the_destination_is_hidden_or_leaves():
     for index in range(3):
         _, scene = render(index)
