@@ -71,6 +71,7 @@ rt::ContextOptions context_options(const EngineOptions& options) {
   o.fault_injection.fail_allocation_at = options.fault_injection.fail_allocation_at;
   o.fault_injection.validation_message_after_submit =
       options.fault_injection.validation_message_after_submit;
+  o.force_staging = options.fault_injection.force_staging;
   return o;
 }
 

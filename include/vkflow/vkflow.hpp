@@ -119,6 +119,9 @@ struct EngineOptions {
     // With validation on: after the N-th submission one made-up message reaches the layer's
     // callback, and the call fails with kValidation and its text.
     uint64_t validation_message_after_submit = 0;
+    // Copy through staging buffers even where device memory is host visible, as on a discrete
+    // GPU: engine creation then submits (the weights' upload), so its faults can be tested.
+    bool force_staging = false;
   } fault_injection;
 };
 

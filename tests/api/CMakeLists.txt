@@ -44,12 +44,15 @@ add_test(NAME api_c_parity_test
 set_tests_properties(api_c_parity_test PROPERTIES FIXTURES_REQUIRED vkflow_data SKIP_RETURN_CODE 77
                                                   ENVIRONMENT "VKFLOW_VALIDATION=1")
 
-# cmake --install into a scratch prefix, then examples/ as an outside project against it.
+# cmake --install into a scratch prefix, then examples/ as an outside project against it, built
+# with this build's compiler and linker flags (so under scripts/sanitize.sh they are sanitized).
 add_test(NAME api_install_test
          COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR}
                  -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test
                  -DPYTHON=${VKFLOW_PYTHON}
                  -DWEIGHTS=${PROJECT_BINARY_DIR}/golden/raft_small_weights.safetensors
+                 "-DC_FLAGS=${CMAKE_C_FLAGS}" "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}"
+                 "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}"
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
 set_tests_properties(api_install_test PROPERTIES FIXTURES_REQUIRED vkflow_data TIMEOUT 600
                                                  ENVIRONMENT "OMP_NUM_THREADS=1")

@@ -75,11 +75,50 @@ TEST(FaultInjection, LostDeviceIsReportedRefusedAfterwardsAndANewEngineWorks) {
     EXPECT_EQ(another.error().code, ErrorCode::kDeviceLost);
     // The session and engine go here, after the loss: their destructors must not crash.
   }
-  // Creation submits only where the weights go through staging (not on unified memory).
+  // Creation submits only where the weights go through staging (not on unified memory; the
+  // staging path has its own test below).
   std::cout << "device lost during creation at " << lost_in_creation << ", during a frame at "
             << lost_in_estimate << " submission(s)\n";
   EXPECT_GE(lost_in_estimate, 1u) << "no estimate ever submitted";
   // A new engine afterwards computes the same flow, bit for bit.
+  EXPECT_TRUE(clean_flow(c) == reference);
+}
+
+// On a discrete GPU the weights reach the device through staging copies, so engine creation
+// submits and waits: a loss or a timeout there fails the creation with its code, the staging
+// memory outlives the copy that reads it, and a new engine afterwards is unaffected.
+TEST(FaultInjection, CreationThroughStagingReportsLossAndTimeout) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 128, 160);
+  const std::vector<float> reference = clean_flow(c);
+  ASSERT_FALSE(reference.empty());
+  for (uint64_t n : {1, 2, 7}) {
+    EngineOptions lose;
+    lose.fault_injection.force_staging = true;
+    lose.fault_injection.lose_device_at_submit = n;
+    auto lost = Engine::create(weights_path("raft_small"), lose);
+    ASSERT_FALSE(lost.ok()) << "submission " << n << " is not in creation";
+    EXPECT_EQ(lost.error().code, ErrorCode::kDeviceLost) << lost.error().message;
+    EXPECT_NE(lost.error().message.find("VK_ERROR_DEVICE_LOST"), std::string::npos)
+        << lost.error().message;
+
+    EngineOptions stall;
+    stall.fault_injection.force_staging = true;
+    stall.fault_injection.time_out_fence_wait = n;
+    auto timed_out = Engine::create(weights_path("raft_small"), stall);
+    ASSERT_FALSE(timed_out.ok()) << "fence wait " << n << " is not in creation";
+    EXPECT_EQ(timed_out.error().code, ErrorCode::kTimeout) << timed_out.error().message;
+  }
+  // Through staging without a fault: the same flow, bit for bit, and then a plain engine too.
+  EngineOptions staging;
+  staging.fault_injection.force_staging = true;
+  auto engine = Engine::create(weights_path("raft_small"), staging);
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  auto session = (*engine)->create_session();
+  ASSERT_TRUE(session.ok()) << session.error().message;
+  auto flow = (*session)->estimate(c.view1(), c.view2(), two_iterations());
+  ASSERT_TRUE(flow.ok()) << flow.error().message;
+  EXPECT_TRUE(flow->uv == reference);
   EXPECT_TRUE(clean_flow(c) == reference);
 }
 

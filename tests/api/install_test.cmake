@@ -1,10 +1,16 @@
-# cmake -DBUILD_DIR=... -DSOURCE_DIR=... -DWORK_DIR=... -DPYTHON=... -DWEIGHTS=... -P install_test.cmake
+# cmake -DBUILD_DIR=... -DSOURCE_DIR=... -DWORK_DIR=... -DPYTHON=... -DWEIGHTS=...
+#       [-DC_FLAGS=... -DCXX_FLAGS=... -DLINKER_FLAGS=...] -P install_test.cmake
 # Installs vkflow into WORK_DIR/prefix, configures and builds SOURCE_DIR/examples against it as
 # an outside project (find_package(vkflow) only) and checks that nothing of OpenCV reaches it
 # (no include directory, no library), runs both examples on a generated pair, then does the same
 # with examples/flow_files, which uses the io component (find_package(vkflow COMPONENTS io)),
-# and checks both pkg-config files.
+# and checks both pkg-config files. The flags (the build's own, e.g. the sanitizers') go to
+# every program it compiles.
 cmake_minimum_required(VERSION 3.25)
+separate_arguments(c_flags UNIX_COMMAND "${C_FLAGS}")
+separate_arguments(linker_flags UNIX_COMMAND "${LINKER_FLAGS}")
+set(outside_flags "-DCMAKE_C_FLAGS=${C_FLAGS}" "-DCMAKE_CXX_FLAGS=${CXX_FLAGS}"
+                  "-DCMAKE_EXE_LINKER_FLAGS=${LINKER_FLAGS}")
 
 function(run)
   execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
@@ -65,8 +71,8 @@ if(PKG_CONFIG AND C_COMPILER)
   string(STRIP "${last_output}" libdir)
   run(${PKG_CONFIG} --cflags --libs vkflow)
   separate_arguments(flags UNIX_COMMAND "${last_output}")
-  run(${C_COMPILER} -std=c99 ${SOURCE_DIR}/tests/api/c_api_test.c -o ${WORK_DIR}/c_api_test
-      ${flags} -lm -Wl,-rpath,${libdir})
+  run(${C_COMPILER} -std=c99 ${c_flags} ${SOURCE_DIR}/tests/api/c_api_test.c
+      -o ${WORK_DIR}/c_api_test ${flags} -lm -Wl,-rpath,${libdir} ${linker_flags})
   run(${WORK_DIR}/c_api_test ${WEIGHTS} ${BUILD_DIR}/golden/raft_small_128x160.safetensors)
   run(${PKG_CONFIG} --static --cflags --libs vkflow)
   expect_no_opencv("pkg-config --static vkflow" "${last_output}")
@@ -83,7 +89,8 @@ endif()
 
 # Outside project: nothing of the build tree is visible, only the prefix.
 run(${CMAKE_COMMAND} -S ${SOURCE_DIR}/examples -B ${WORK_DIR}/examples -G Ninja
-    -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH=${prefix} -DCMAKE_EXPORT_COMPILE_COMMANDS=ON)
+    -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH=${prefix} -DCMAKE_EXPORT_COMPILE_COMMANDS=ON
+    ${outside_flags})
 run(${CMAKE_COMMAND} --build ${WORK_DIR}/examples -j2)
 # The core-only examples compile without an OpenCV include directory and link no OpenCV, the
 # static build included (build.ninja holds every compile and link command line).
@@ -121,7 +128,7 @@ endif()
 # The io component: an outside project with find_package(vkflow COMPONENTS io), run with the
 # default weights the package installed (vkflow_DEFAULT_WEIGHTS).
 run(${CMAKE_COMMAND} -S ${SOURCE_DIR}/examples/flow_files -B ${WORK_DIR}/flow_files -G Ninja
-    -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH=${prefix})
+    -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH=${prefix} ${outside_flags})
 run(${CMAKE_COMMAND} --build ${WORK_DIR}/flow_files -j2)
 needed_libraries(${WORK_DIR}/flow_files/flow_files)
 if(NOT last_output MATCHES "libvkflow_io[.]so")
