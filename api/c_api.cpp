@@ -372,6 +372,45 @@ vkflow_status estimate(vkflow_session session, const Image* image1, const Image*
   });
 }
 
+template <class CImage>
+vkflow_status estimate_both(vkflow_session session, const CImage* image1, const CImage* image2,
+                            const vkflow_estimate_options* options,
+                            const vkflow_consistency_options* consistency,
+                            const vkflow_flow_buffer* forward, const vkflow_flow_buffer* backward,
+                            uint8_t* consistent) {
+  return guarded([&] {
+    const std::shared_ptr<vkflow::Session> live_session = live(session);
+    require(image1, "image1");
+    require(image2, "image2");
+    require(forward, "forward");
+    require(backward, "backward");
+    const vkflow::EstimateOptions o = to_cpp(read_struct(options, default_estimate_options()));
+    vkflow_consistency_options thresholds{sizeof(vkflow_consistency_options), 0.01f, 0.5f};
+    thresholds = read_struct(consistency, thresholds);
+    const vkflow::BidirectionalFlow both = vkflow::unwrap(live_session->estimate_bidirectional(
+        to_cpp(*image1), to_cpp(*image2), o, {thresholds.alpha, thresholds.beta}));
+    // Into the caller's memory, which must have the result's size.
+    for (const auto& [flow, out] :
+         {std::pair{&both.forward, forward}, {&both.backward, backward}}) {
+      if (!out->data || out->width != flow->width || out->height != flow->height)
+        vkflow::fail(ErrorCode::kInvalidArgument,
+                     "output flow is " + std::to_string(out->width) + "x" +
+                         std::to_string(out->height) + " but this call produces " +
+                         std::to_string(flow->width) + "x" + std::to_string(flow->height));
+      const size_t row = size_t(flow->width) * 2;
+      const size_t stride = out->row_stride_floats ? out->row_stride_floats : row;
+      if (stride < row) vkflow::fail(ErrorCode::kInvalidArgument, "output row stride too small");
+      for (int y = 0; y < flow->height; ++y)
+        std::memcpy(out->data + y * stride, flow->uv.data() + y * row, row * sizeof(float));
+    }
+    if (consistent) {
+      if (both.consistent.empty())
+        vkflow::fail(ErrorCode::kInvalidArgument, "there is no consistency mask at low resolution");
+      std::memcpy(consistent, both.consistent.data(), both.consistent.size());
+    }
+  });
+}
+
 }  // namespace
 
 extern "C" {
@@ -551,37 +590,16 @@ vkflow_status vkflow_session_estimate_bidirectional(
     vkflow_session session, const vkflow_image* image1, const vkflow_image* image2,
     const vkflow_estimate_options* options, const vkflow_consistency_options* consistency,
     const vkflow_flow_buffer* forward, const vkflow_flow_buffer* backward, uint8_t* consistent) {
-  return guarded([&] {
-    const std::shared_ptr<vkflow::Session> live_session = live(session);
-    require(image1, "image1");
-    require(image2, "image2");
-    require(forward, "forward");
-    require(backward, "backward");
-    const vkflow::EstimateOptions o = to_cpp(read_struct(options, default_estimate_options()));
-    vkflow_consistency_options thresholds{sizeof(vkflow_consistency_options), 0.01f, 0.5f};
-    thresholds = read_struct(consistency, thresholds);
-    const vkflow::BidirectionalFlow both = vkflow::unwrap(live_session->estimate_bidirectional(
-        to_cpp(*image1), to_cpp(*image2), o, {thresholds.alpha, thresholds.beta}));
-    // Into the caller's memory, which must have the result's size.
-    for (const auto& [flow, out] :
-         {std::pair{&both.forward, forward}, {&both.backward, backward}}) {
-      if (!out->data || out->width != flow->width || out->height != flow->height)
-        vkflow::fail(ErrorCode::kInvalidArgument,
-                     "output flow is " + std::to_string(out->width) + "x" +
-                         std::to_string(out->height) + " but this call produces " +
-                         std::to_string(flow->width) + "x" + std::to_string(flow->height));
-      const size_t row = size_t(flow->width) * 2;
-      const size_t stride = out->row_stride_floats ? out->row_stride_floats : row;
-      if (stride < row) vkflow::fail(ErrorCode::kInvalidArgument, "output row stride too small");
-      for (int y = 0; y < flow->height; ++y)
-        std::memcpy(out->data + y * stride, flow->uv.data() + y * row, row * sizeof(float));
-    }
-    if (consistent) {
-      if (both.consistent.empty())
-        vkflow::fail(ErrorCode::kInvalidArgument, "there is no consistency mask at low resolution");
-      std::memcpy(consistent, both.consistent.data(), both.consistent.size());
-    }
-  });
+  return estimate_both(session, image1, image2, options, consistency, forward, backward,
+                       consistent);
+}
+
+vkflow_status vkflow_session_estimate_bidirectional_device(
+    vkflow_session session, const vkflow_device_image* image1, const vkflow_device_image* image2,
+    const vkflow_estimate_options* options, const vkflow_consistency_options* consistency,
+    const vkflow_flow_buffer* forward, const vkflow_flow_buffer* backward, uint8_t* consistent) {
+  return estimate_both(session, image1, image2, options, consistency, forward, backward,
+                       consistent);
 }
 
 void vkflow_session_reset_warm_start(vkflow_session session) {

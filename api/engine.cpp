@@ -138,7 +138,9 @@ struct Session::Impl {
 
   rt::Context& context;  // kept alive by the estimator's model
   raft::Estimator estimator;
-  raft::WarmStart warm_start;
+  // Each direction carries its own flow to the next frame; the backward one only from one
+  // bidirectional frame to the next.
+  raft::WarmStart warm_start{raft::Pass::kForward}, warm_start_backward{raft::Pass::kBackward};
   uint64_t frames = 0;
   // Set for the length of a call: a second thread on the same session gets kBusy instead of
   // racing on its buffers and command buffers.
@@ -208,7 +210,55 @@ struct Session::Impl {
       // A message means the flow may be wrong on some other driver: never a quiet success.
       context.check_validation(seen, "an estimate");
       warm_start.frame_done();
+      warm_start_backward.reset();  // its flow is now a frame older than the next pair
       ++frames;
+    });
+  }
+
+  template <class Image>
+  Result<BidirectionalFlow> run_bidirectional(const Image& image1, const Image& image2,
+                                              const EstimateOptions& options,
+                                              const ConsistencyOptions& consistency) {
+    return capture([&] {
+      const BusyGuard guard(busy);
+      require_settled();
+      BidirectionalFlow out;
+      const bool full = options.resolution == OutputResolution::kFull;
+      for (Flow* flow : {&out.forward, &out.backward}) {
+        if (full) {
+          flow->width = image1.width;
+          flow->height = image1.height;
+        } else {
+          std::tie(flow->width, flow->height) =
+              raft::Estimator::low_size(std::max(image1.width, 0), std::max(image1.height, 0));
+        }
+        flow->uv.resize(size_t(2) * flow->width * flow->height);
+      }
+      if (full) out.consistent.resize(size_t(out.forward.width) * out.forward.height);
+      raft::EstimateOptions o;
+      o.iterations = options.iterations;
+      o.corr = options.correlation;
+      o.pad = options.padding;
+      o.full_resolution = full;
+      o.consistency_alpha = consistency.alpha;
+      o.consistency_beta = consistency.beta;
+      if (options.warm_start) {
+        o.flow_init = warm_start.next_start(estimator, image1.width, image1.height);
+        o.flow_init_backward =
+            warm_start_backward.next_start(estimator, image1.width, image1.height);
+      }
+      auto target = [](Flow& f) { return raft::FlowTarget{f.uv.data(), f.width, f.height, 0}; };
+      const uint64_t seen = context.validation_message_count();
+      unwrap(estimator.estimate_bidirectional_into(to_raft(image1), to_raft(image2), o,
+                                                   target(out.forward), target(out.backward),
+                                                   out.consistent));
+      context.check_validation(seen, "an estimate");
+      warm_start.frame_done();
+      warm_start_backward.frame_done();
+      ++frames;
+      out.forward.correlation_used = out.backward.correlation_used = estimator.last_corr_mode();
+      for (const auto& t : estimator.timings()) out.timings.push_back({t.label, t.milliseconds});
+      return out;
     });
   }
 };
@@ -431,51 +481,21 @@ Result<BidirectionalFlow> Session::estimate_bidirectional(const ImageView& image
                                                           const ImageView& image2,
                                                           const EstimateOptions& options,
                                                           const ConsistencyOptions& consistency) {
-  return capture([&] {
-    if (options.warm_start)
-      fail(ErrorCode::kInvalidArgument,
-           "estimate_bidirectional starts both directions cold: warm_start must be false");
-    const Impl::BusyGuard guard(impl_->busy);
-    impl_->require_settled();
-    BidirectionalFlow out;
-    const bool full = options.resolution == OutputResolution::kFull;
-    for (Flow* flow : {&out.forward, &out.backward}) {
-      if (full) {
-        flow->width = image1.width;
-        flow->height = image1.height;
-      } else {
-        std::tie(flow->width, flow->height) =
-            raft::Estimator::low_size(std::max(image1.width, 0), std::max(image1.height, 0));
-      }
-      flow->uv.resize(size_t(2) * flow->width * flow->height);
-    }
-    if (full) out.consistent.resize(size_t(out.forward.width) * out.forward.height);
-    raft::EstimateOptions o;
-    o.iterations = options.iterations;
-    o.corr = options.correlation;
-    o.pad = options.padding;
-    o.full_resolution = full;
-    o.consistency_alpha = consistency.alpha;
-    o.consistency_beta = consistency.beta;
-    auto target = [](Flow& f) { return raft::FlowTarget{f.uv.data(), f.width, f.height, 0}; };
-    const uint64_t seen = impl_->context.validation_message_count();
-    unwrap(impl_->estimator.estimate_bidirectional_into(to_raft(image1), to_raft(image2), o,
-                                                        target(out.forward), target(out.backward),
-                                                        out.consistent));
-    impl_->context.check_validation(seen, "an estimate");
-    impl_->warm_start.frame_done();
-    ++impl_->frames;
-    out.forward.correlation_used = out.backward.correlation_used =
-        impl_->estimator.last_corr_mode();
-    out.timings = last_timings();
-    return out;
-  });
+  return impl_->run_bidirectional(image1, image2, options, consistency);
+}
+
+Result<BidirectionalFlow> Session::estimate_bidirectional(const DeviceImage& image1,
+                                                          const DeviceImage& image2,
+                                                          const EstimateOptions& options,
+                                                          const ConsistencyOptions& consistency) {
+  return impl_->run_bidirectional(image1, image2, options, consistency);
 }
 
 void Session::reset_warm_start() {
   // A call in flight on another thread owns the state; it is left alone then.
   if (impl_->busy.exchange(true)) return;
   impl_->warm_start.reset();
+  impl_->warm_start_backward.reset();
   impl_->busy.store(false);
 }
 

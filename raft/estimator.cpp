@@ -77,7 +77,7 @@ void Estimator::prepare(int height, int width, const EstimateOptions& options, C
                std::to_string(info.max_texel_buffer_elements) + " values per texel buffer",
            ErrorHint::kUseOnTheFlyCorrelation);
   }
-  has_result_ = false;  // the old workspace's flow goes with it
+  has_result_ = has_backward_result_ = false;  // the old workspace's flow goes with it
   ws_ = Workspace::create(ctx, height, width, pad, mode, image_bytes);
   recorded_.reset();
 }
@@ -95,6 +95,11 @@ void Estimator::record(const RecordKey& key, CorrelationMode mode) {
     for (const HostLink& link : ws.image_bytes) link.record_copy_in(seq);
   ws.init_coords.record_copy_in(seq);
   ws.init_flow.record_copy_in(seq);
+  if (key.backward) {
+    const Workspace::Backward& back = ws.backward_links(model_->context());
+    back.init_coords.record_copy_in(seq);
+    back.init_flow.record_copy_in(seq);
+  }
   ForwardSettings settings;
   settings.iterations = key.iterations;
   settings.corr = mode;
@@ -173,6 +178,29 @@ void Estimator::check_target(const EstimateOptions& options, int height, int wid
     fail(ErrorCode::kInvalidArgument, "output row stride is smaller than width * 2 floats");
 }
 
+namespace {
+
+// A pass's start state: coords1 = coords0 + flow_init, and the flow channels of the motion
+// input (zero flow for a cold start).
+void write_start(const HostLink& coords_link, const HostLink& flow_link, int w8, int h8,
+                 std::span<const float> flow_init) {
+  const size_t plane8 = size_t(w8) * h8;
+  auto* coords = static_cast<float*>(coords_link.host());
+  auto* flow0 = static_cast<float*>(flow_link.host());
+  for (int y = 0; y < h8; ++y)
+    for (int x = 0; x < w8; ++x) {
+      const size_t p = size_t(y) * w8 + x;
+      const float u = flow_init.empty() ? 0.f : flow_init[2 * p];
+      const float v = flow_init.empty() ? 0.f : flow_init[2 * p + 1];
+      coords[p] = float(x) + u;
+      coords[plane8 + p] = float(y) + v;
+      flow0[p] = u;
+      flow0[plane8 + p] = v;
+    }
+}
+
+}  // namespace
+
 void Estimator::begin_frame(int height, int width, const EstimateOptions& options,
                             const RecordKey& frame_key) {
   RecordKey key = frame_key;
@@ -183,27 +211,22 @@ void Estimator::begin_frame(int height, int width, const EstimateOptions& option
                    packed_bytes(key.format[1], width, height)));
   Workspace& ws = *ws_;
   const size_t plane8 = ws.plane8();
-  if (!options.flow_init.empty() && options.flow_init.size() != 2 * plane8)
-    fail(ErrorCode::kInvalidArgument,
-         "warm-start flow has " + std::to_string(options.flow_init.size()) +
-             " values; expected 2 x " + std::to_string(ws.w8) + " x " + std::to_string(ws.h8));
+  for (const auto& [init, what] :
+       {std::pair{options.flow_init, "warm-start flow"},
+        std::pair{options.flow_init_backward, "backward warm-start flow"}})
+    if (!init.empty() && init.size() != 2 * plane8)
+      fail(ErrorCode::kInvalidArgument, std::string(what) + " has " + std::to_string(init.size()) +
+                                            " values; expected 2 x " + std::to_string(ws.w8) +
+                                            " x " + std::to_string(ws.h8));
+  if (!key.backward && !options.flow_init_backward.empty())
+    fail(ErrorCode::kInvalidArgument, "a backward warm start needs a bidirectional estimate");
   if (recorded_ != key) record(key, mode);
   last_mode_ = mode;
-  has_result_ = false;
-
-  // The start state: coords1 = coords0 + flow_init, and the flow channels of the motion input.
-  auto* coords = static_cast<float*>(ws.init_coords.host());
-  auto* flow0 = static_cast<float*>(ws.init_flow.host());
-  for (int y = 0; y < ws.h8; ++y)
-    for (int x = 0; x < ws.w8; ++x) {
-      const size_t p = size_t(y) * ws.w8 + x;
-      const float u = options.flow_init.empty() ? 0.f : options.flow_init[2 * p];
-      const float v = options.flow_init.empty() ? 0.f : options.flow_init[2 * p + 1];
-      coords[p] = float(x) + u;
-      coords[plane8 + p] = float(y) + v;
-      flow0[p] = u;
-      flow0[plane8 + p] = v;
-    }
+  has_result_ = has_backward_result_ = false;
+  write_start(ws.init_coords, ws.init_flow, ws.w8, ws.h8, options.flow_init);
+  if (key.backward)
+    write_start(ws.backward->init_coords, ws.backward->init_flow, ws.w8, ws.h8,
+                options.flow_init_backward);
 }
 
 // The raw bytes into the image buffers, rows tightly packed; the shader converts the format.
@@ -329,13 +352,10 @@ Status Estimator::estimate_into(const DeviceImageSource& image1, const DeviceIma
       [&] { copy_device_images(image1, image2); });
 }
 
-Status Estimator::estimate_bidirectional_into(const HostImage& image1, const HostImage& image2,
-                                              const EstimateOptions& options,
-                                              const FlowTarget& forward, const FlowTarget& backward,
-                                              std::span<uint8_t> consistency) {
-  if (!options.flow_init.empty())
-    return Error{ErrorCode::kInvalidArgument,
-                 "the backward flow starts cold: a bidirectional estimate takes no warm start"};
+template <class Image>
+Status Estimator::run_bidirectional(const Image& image1, const Image& image2,
+                                    const EstimateOptions& options, const FlowTarget& forward,
+                                    const FlowTarget& backward, std::span<uint8_t> consistency) {
   if (forward.device_buffer || backward.device_buffer)
     return Error{ErrorCode::kInvalidArgument,
                  "a bidirectional estimate writes host memory only (no device buffer targets)"};
@@ -345,15 +365,19 @@ Status Estimator::estimate_bidirectional_into(const HostImage& image1, const Hos
                  options.full_resolution
                      ? "the consistency mask needs width x height bytes"
                      : "there is no consistency mask at low resolution (pass an empty span)"};
-  RecordKey key{options.iterations, options.full_resolution};
+  RecordKey key{options.iterations,
+                options.full_resolution,
+                std::is_same_v<Image, DeviceImageSource>,
+                {image1.format, image2.format}};
   key.backward = true;
   key.consistency_alpha = options.consistency_alpha;
   key.consistency_beta = options.consistency_beta;
   const Status ran = run_frame(image1, image2, options, forward, key, [&] {
     check_target(options, image1.height, image1.width, backward);
-    write_host_images(image1, image2);
+    write_images(image1, image2);
   });
   if (!ran.ok()) return ran;
+  has_backward_result_ = true;
   return capture([&] {
     const Workspace::Backward& back = *ws_->backward;
     write_flow(options, back.flow_up.host(), back.flow_low.host(), backward);
@@ -363,9 +387,26 @@ Status Estimator::estimate_bidirectional_into(const HostImage& image1, const Hos
   });
 }
 
-Status Estimator::copy_flow_low(std::span<float> out) {
-  if (!ws_ || !has_result_)
-    return Error{ErrorCode::kInvalidArgument, "no flow has been estimated yet"};
+Status Estimator::estimate_bidirectional_into(const HostImage& image1, const HostImage& image2,
+                                              const EstimateOptions& options,
+                                              const FlowTarget& forward, const FlowTarget& backward,
+                                              std::span<uint8_t> consistency) {
+  return run_bidirectional(image1, image2, options, forward, backward, consistency);
+}
+
+Status Estimator::estimate_bidirectional_into(const DeviceImageSource& image1,
+                                              const DeviceImageSource& image2,
+                                              const EstimateOptions& options,
+                                              const FlowTarget& forward, const FlowTarget& backward,
+                                              std::span<uint8_t> consistency) {
+  return run_bidirectional(image1, image2, options, forward, backward, consistency);
+}
+
+Status Estimator::copy_flow_low(std::span<float> out, Pass pass) {
+  const bool backward = pass == Pass::kBackward;
+  if (!ws_ || !(backward ? has_backward_result_ : has_result_))
+    return Error{ErrorCode::kInvalidArgument, backward ? "the last estimate made no backward flow"
+                                                       : "no flow has been estimated yet"};
   const Workspace& ws = *ws_;
   const size_t plane8 = ws.plane8();
   if (out.size() != 2 * plane8)
@@ -374,8 +415,9 @@ Status Estimator::copy_flow_low(std::span<float> out) {
                                                   std::to_string(ws.h8) + " floats"};
   return capture([&] {
     // The sequence copies the 1/8 flow to the host only when it is the output.
-    if (!recorded_ || recorded_->full_resolution) ws.flow_low.read_back(copies());
-    const auto* low = static_cast<const float*>(ws.flow_low.host());
+    const HostLink& link = backward ? ws.backward->flow_low : ws.flow_low;
+    if (!recorded_ || recorded_->full_resolution) link.read_back(copies());
+    const auto* low = static_cast<const float*>(link.host());
     for (size_t p = 0; p < plane8; ++p) {
       out[2 * p] = low[p];
       out[2 * p + 1] = low[plane8 + p];
@@ -383,8 +425,8 @@ Status Estimator::copy_flow_low(std::span<float> out) {
   });
 }
 
-std::optional<std::pair<int, int>> Estimator::flow_low_size() const {
-  if (!ws_ || !has_result_) return std::nullopt;
+std::optional<std::pair<int, int>> Estimator::flow_low_size(Pass pass) const {
+  if (!ws_ || !(pass == Pass::kBackward ? has_backward_result_ : has_result_)) return std::nullopt;
   return std::pair{ws_->w8, ws_->h8};
 }
 

@@ -22,6 +22,9 @@ namespace vkflow::raft {
 
 struct Workspace;
 
+// The two directions of a bidirectional estimate: image 1 to image 2, and back.
+enum class Pass { kForward, kBackward };
+
 struct EstimateOptions {
   int iterations = 12;
   CorrelationMode corr = CorrelationMode::kAuto;
@@ -29,6 +32,8 @@ struct EstimateOptions {
   bool full_resolution = true;  // false: skip the upsampling, return the 1/8 flow only
   // Warm start: the low-resolution flow (interleaved u, v on the padded 1/8 grid), or empty.
   std::span<const float> flow_init;
+  // estimate_bidirectional_into only: the backward pass's warm start, or empty.
+  std::span<const float> flow_init_backward;
   // estimate_bidirectional_into's thresholds of the forward-backward check.
   float consistency_alpha = 0.01f, consistency_beta = 0.5f;
   // Diagnostics: time every dispatch on its own (timings gain "dispatch <shader>" entries).
@@ -97,9 +102,13 @@ class Estimator {
                        const EstimateOptions& options, const FlowTarget& out);
   // Forward and backward flow in one submission sharing the feature encoder (raft/raft.hpp),
   // into host memory; at full resolution also the consistency mask, width × height bytes, 1 =
-  // consistent, 0 = inconsistent or leaving the image (empty span at low resolution). The
-  // backward flow starts cold: options.flow_init must be empty.
+  // consistent, 0 = inconsistent or leaving the image (empty span at low resolution). Each
+  // pass starts from its own warm start (options.flow_init, options.flow_init_backward).
   Status estimate_bidirectional_into(const HostImage& image1, const HostImage& image2,
+                                     const EstimateOptions& options, const FlowTarget& forward,
+                                     const FlowTarget& backward, std::span<uint8_t> consistency);
+  Status estimate_bidirectional_into(const DeviceImageSource& image1,
+                                     const DeviceImageSource& image2,
                                      const EstimateOptions& options, const FlowTarget& forward,
                                      const FlowTarget& backward, std::span<uint8_t> consistency);
 
@@ -108,11 +117,12 @@ class Estimator {
     return {(width + 7) / 8, (height + 7) / 8};
   }
   // The low-resolution flow of the last successful call, interleaved (u, v), into `out`
-  // (2 × low width × low height floats). kInvalidArgument if the size differs or no call ran.
-  // The flow is read off the device only here (or when the call's output was that flow).
-  Status copy_flow_low(std::span<float> out);
+  // (2 × low width × low height floats). kInvalidArgument if the size differs or no call ran
+  // (for the backward pass: if the last call was not bidirectional). The flow is read off the
+  // device only here (or when the call's output was that flow).
+  Status copy_flow_low(std::span<float> out, Pass pass = Pass::kForward);
   // The 1/8 grid of the last successful call's flow ({width, height}), if it is still held.
-  std::optional<std::pair<int, int>> flow_low_size() const;
+  std::optional<std::pair<int, int>> flow_low_size(Pass pass = Pass::kForward) const;
   // GPU milliseconds per stage of the last call.
   std::vector<rt::StageTiming> timings() const;
   // Allocations made by this estimator (buffers and device memory blocks), and recordings.
@@ -146,6 +156,16 @@ class Estimator {
   void record(const RecordKey& key, CorrelationMode mode);
   rt::CopyBatch& copies();
   void write_host_images(const HostImage& image1, const HostImage& image2);
+  void write_images(const HostImage& image1, const HostImage& image2) {
+    write_host_images(image1, image2);
+  }
+  void write_images(const DeviceImageSource& image1, const DeviceImageSource& image2) {
+    copy_device_images(image1, image2);
+  }
+  template <class Image>
+  Status run_bidirectional(const Image& image1, const Image& image2, const EstimateOptions& options,
+                           const FlowTarget& forward, const FlowTarget& backward,
+                           std::span<uint8_t> consistency);
   void copy_device_images(const DeviceImageSource& image1, const DeviceImageSource& image2);
   // One frame: checks, (re)recording, the inputs (`ingest`), the submit and the result.
   template <class Image, class Ingest>
@@ -168,6 +188,7 @@ class Estimator {
   uint64_t recordings_ = 0;
   CorrelationMode last_mode_ = CorrelationMode::kVolume;
   bool has_result_ = false;
+  bool has_backward_result_ = false;  // the last successful call was bidirectional
 };
 
 }  // namespace vkflow::raft

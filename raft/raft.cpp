@@ -23,7 +23,10 @@ DeviceTensor& normalized_image(Recorder& rec, int i, PixelFormat format) {
   return image;
 }
 
-struct RefineTargets {
+// One direction's start state (written by the host) and results.
+struct RefinePass {
+  const HostLink* init_coords;
+  const HostLink* init_flow;
   DeviceTensor* flow_low;
   DeviceTensor* flow_up;
 };
@@ -33,7 +36,7 @@ struct RefineTargets {
 // Labels get `label_prefix` (the backward pass's are "backward ...").
 void refine(Recorder& rec, const Model& model, const ForwardSettings& settings,
             const DeviceTensor& fmap1, const DeviceTensor& fmap2, const DeviceTensor& cnet,
-            const RefineTargets& out, const std::string& label_prefix = "") {
+            const RefinePass& out, const std::string& label_prefix = "") {
   const ModelConfig& cfg = model.config();
   Workspace& ws = rec.ws;
   rt::Sequence& seq = rec.seq;
@@ -58,8 +61,8 @@ void refine(Recorder& rec, const Model& model, const ForwardSettings& settings,
   const ChannelSlice flow = update_block.flow();
   const uint64_t flow_bytes = 2 * plane8 * sizeof(float);
   const uint64_t flow_offset = uint64_t(flow.offset) * plane8 * sizeof(float);
-  seq.copy(ws.init_coords.device.buffer, coords1.buffer, coords1.buffer.size());
-  seq.copy(ws.init_flow.device.buffer, flow.tensor->buffer, flow_bytes, 0, flow_offset);
+  seq.copy(out.init_coords->device.buffer, coords1.buffer, coords1.buffer.size());
+  seq.copy(out.init_flow->device.buffer, flow.tensor->buffer, flow_bytes, 0, flow_offset);
 
   for (int it = 0; it < settings.iterations; ++it) {
     seq.begin_label(label_prefix + "iteration " + std::to_string(it + 1));
@@ -102,7 +105,7 @@ void record_forward(Recorder& rec, const Model& model, const ForwardSettings& se
       record_encoder(rec, model.context_encoder(), image1, "encoder", "cnet.out", half);
   seq.end_label();
 
-  const RefineTargets forward{&ws.flow_low.device, &ws.flow_up.device};
+  const RefinePass forward{&ws.init_coords, &ws.init_flow, &ws.flow_low.device, &ws.flow_up.device};
   refine(rec, model, settings, fmap1, fmap2, cnet, forward);
   if (!settings.backward) return;
 
@@ -115,7 +118,8 @@ void record_forward(Recorder& rec, const Model& model, const ForwardSettings& se
   const DeviceTensor& cnet2 =
       record_encoder(rec, model.context_encoder(), image2, "encoder", "cnet.out", half);
   seq.end_label();
-  refine(rec, model, settings, fmap2, fmap1, cnet2, {&back.flow_low.device, &back.flow_up.device},
+  refine(rec, model, settings, fmap2, fmap1, cnet2,
+         {&back.init_coords, &back.init_flow, &back.flow_low.device, &back.flow_up.device},
          "backward ");
   if (settings.upsample) {
     seq.begin_label("consistency");

@@ -8,7 +8,8 @@
 
 namespace vkflow::raft {
 
-void ForwardSplat::run(std::span<const float> flow, int width, int height, std::span<float> out) {
+void ForwardSplat::run(std::span<const float> flow, int width, int height, std::span<float> out,
+                       float direction) {
   if (width <= 0 || height <= 0) fail(ErrorCode::kInvalidArgument, "warm start: empty flow");
   const size_t pixels = size_t(width) * height;
   if (flow.size() != 2 * pixels || out.size() != 2 * pixels)
@@ -19,8 +20,8 @@ void ForwardSplat::run(std::span<const float> flow, int width, int height, std::
   const size_t cells = pixels;
   cell_start_.assign(cells + 1, 0);
   auto cell_of = [&](size_t p, double& x, double& y) -> int64_t {
-    x = double(p % width) + double(flow[2 * p]);
-    y = double(p / width) + double(flow[2 * p + 1]);
+    x = double(p % width) + double(direction) * double(flow[2 * p]);
+    y = double(p / width) + double(direction) * double(flow[2 * p + 1]);
     // Strict bounds as in the authors' forward_interpolate; NaN fails both tests.
     if (!(x > 0 && x < width && y > 0 && y < height)) return -1;
     return int64_t(y) * width + int64_t(x);
@@ -96,15 +97,17 @@ void ForwardSplat::run(std::span<const float> flow, int width, int height, std::
     }
 }
 
+WarmStart::WarmStart(Pass pass) : pass_(pass) {}
+
 std::span<const float> WarmStart::next_start(Estimator& estimator, int width, int height) {
   if (!has_previous_) return {};
   const auto low = Estimator::low_size(width, height);
-  if (estimator.flow_low_size() != low) return {};
+  if (estimator.flow_low_size(pass_) != low) return {};
   const size_t values = size_t(2) * low.first * low.second;
   previous_.resize(values);  // keeps its capacity: same-size frames allocate nothing
   start_.resize(values);
-  unwrap(estimator.copy_flow_low(previous_));
-  splat_.run(previous_, low.first, low.second, start_);
+  unwrap(estimator.copy_flow_low(previous_, pass_));
+  splat_.run(previous_, low.first, low.second, start_, pass_ == Pass::kBackward ? -1.f : 1.f);
   return start_;
 }
 

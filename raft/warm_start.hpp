@@ -10,6 +10,7 @@
 namespace vkflow::raft {
 
 class Estimator;
+enum class Pass;
 
 // Forward splatting with a reusable bucket grid: after the first call of a size it allocates
 // nothing. Points are the moved pixels strictly inside (0, width) × (0, height), as in the
@@ -18,7 +19,11 @@ class Estimator;
 class ForwardSplat {
  public:
   // `flow` and `out`: interleaved (u, v), height × width, row-major; they must not overlap.
-  void run(std::span<const float> flow, int width, int height, std::span<float> out);
+  // Each pixel x moves to x + direction·f(x) and carries f(x): +1 carries a forward flow to
+  // the next frame; -1 a backward flow (frame t+1 to t) to frame t+2, whose backward flow at
+  // a point is, at constant velocity, the one of the point it came from.
+  void run(std::span<const float> flow, int width, int height, std::span<float> out,
+           float direction = 1.f);
 
  private:
   std::vector<double> point_x_, point_y_;  // moved positions, grouped by cell
@@ -33,6 +38,10 @@ class ForwardSplat {
 // until a warm-started frame asks for it, so a stream without warm start downloads nothing.
 class WarmStart {
  public:
+  // Which of the estimator's flows it carries: the forward one, or a bidirectional call's
+  // backward flow (splatted with direction -1).
+  explicit WarmStart(Pass pass);
+
   // The start flow for the next frame of `estimator` at this input size (interleaved (u, v)
   // on the 1/8 grid): its last flow splatted forward. Empty, a cold start, on the first frame,
   // after reset(), after a failed frame or when the 1/8 grid changed. Valid until the next call.
@@ -43,6 +52,7 @@ class WarmStart {
   void reset() { has_previous_ = false; }
 
  private:
+  Pass pass_;
   ForwardSplat splat_;
   std::vector<float> previous_, start_;
   bool has_previous_ = false;

@@ -64,6 +64,8 @@ DeviceTensor& Workspace::tensor(rt::Context& ctx, const std::string& name, int n
 Workspace::Backward& Workspace::backward_links(rt::Context& ctx) {
   if (!backward) {
     auto b = std::make_unique<Backward>();
+    b->init_coords = HostLink::create(ctx, 1, 2, h8, w8, "backward.coords1.init");
+    b->init_flow = HostLink::create(ctx, 1, 2, h8, w8, "backward.flow.init");
     b->flow_low = HostLink::create(ctx, 1, 2, h8, w8, "backward.flow_low");
     b->flow_up = HostLink::create(ctx, 1, 2, padded_h, padded_w, "backward.flow_up");
     b->consistency = HostLink::create(ctx, 1, 1, height, width, "consistency");

@@ -48,6 +48,7 @@ struct Workspace {
   // The backward flow (image 2 to image 1) and the forward-backward consistency mask (input
   // size, 1 = consistent), made by the first bidirectional call.
   struct Backward {
+    HostLink init_coords, init_flow;  // its start state (zero or warm start)
     HostLink flow_low, flow_up, consistency;
   };
   std::unique_ptr<Backward> backward;

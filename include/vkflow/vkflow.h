@@ -339,14 +339,20 @@ typedef struct vkflow_consistency_options {
 } vkflow_consistency_options;
 
 /* Forward flow (image1 to image2) into `forward`, backward flow (image2 to image1) into
- * `backward` (both as for vkflow_session_estimate; the backward flow is bitwise what
- * vkflow_session_estimate gives on the swapped pair), and at full resolution the consistency
- * mask into `consistent`: width * height bytes, row-major, 1 = consistent, 0 = inconsistent or
- * p + f(p) outside the image (NULL: not wanted; must be NULL at low resolution). One
- * submission shares the feature encoder. consistency may be NULL (defaults); options->warm_start
- * must be 0. */
+ * `backward` (both as for vkflow_session_estimate; from a cold start the backward flow is
+ * bitwise what vkflow_session_estimate gives on the swapped pair), and at full resolution the
+ * consistency mask into `consistent`: width * height bytes, row-major, 1 = consistent, 0 =
+ * inconsistent or p + f(p) outside the image (NULL: not wanted; must be NULL at low
+ * resolution). One submission shares the feature encoder. consistency may be NULL (defaults).
+ * options->warm_start: each direction starts from its own previous flow (the backward one only
+ * after a bidirectional call; Session::estimate_bidirectional in vkflow.hpp says how). */
 vkflow_status vkflow_session_estimate_bidirectional(
     vkflow_session session, const vkflow_image* image1, const vkflow_image* image2,
+    const vkflow_estimate_options* options, const vkflow_consistency_options* consistency,
+    const vkflow_flow_buffer* forward, const vkflow_flow_buffer* backward, uint8_t* consistent);
+/* The same from images in device buffers (as vkflow_session_estimate_device). */
+vkflow_status vkflow_session_estimate_bidirectional_device(
+    vkflow_session session, const vkflow_device_image* image1, const vkflow_device_image* image2,
     const vkflow_estimate_options* options, const vkflow_consistency_options* consistency,
     const vkflow_flow_buffer* forward, const vkflow_flow_buffer* backward, uint8_t* consistent);
 /* The next warm-started call starts cold. NULL is ignored. */

@@ -328,9 +328,17 @@ class Session {
                        const EstimateOptions& options, const DeviceFlowView& out);
   // Forward and backward flow of one pair in one submission, and their consistency mask. The
   // feature encoder runs once per image; the backward pass runs the context encoder on image 2
-  // and its own correlation of (image 2, image 1) features, so `backward` is bitwise what
-  // estimate(image2, image1, options) gives. Both start cold: options.warm_start must be false.
+  // and its own correlation of (image 2, image 1) features, so from a cold start `backward` is
+  // bitwise what estimate(image2, image1, options) gives. With options.warm_start, each
+  // direction starts from its own previous flow: the forward one from the session's last frame
+  // (as estimate does), the backward one from the last frame's backward flow, carried to this
+  // frame at constant velocity, if that frame was bidirectional too (else it starts cold).
   Result<BidirectionalFlow> estimate_bidirectional(const ImageView& image1, const ImageView& image2,
+                                                   const EstimateOptions& options = {},
+                                                   const ConsistencyOptions& consistency = {});
+  // The same from images already on the device (as estimate_into's DeviceImage form).
+  Result<BidirectionalFlow> estimate_bidirectional(const DeviceImage& image1,
+                                                   const DeviceImage& image2,
                                                    const EstimateOptions& options = {},
                                                    const ConsistencyOptions& consistency = {});
   // Forgets the previous frame (the next warm-started call starts cold).

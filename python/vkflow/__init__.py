@@ -260,6 +260,7 @@ class Session:
         iters=12,
         alpha=0.01,
         beta=0.5,
+        warm_start=False,
         timings=False,
         channels="rgb",
         correlation=None,
@@ -271,14 +272,16 @@ class Session:
         """Forward and backward flow of one pair in one submission, and where they agree:
         (forward, backward, consistent).
 
-        forward (img1 to img2) and backward (img2 to img1) are as flow() returns; the backward
-        flow is bitwise flow(img2, img1). consistent: H x W bool, True where
+        forward (img1 to img2) and backward (img2 to img1) are as flow() returns.
+        consistent: H x W bool, True where
         |f + b(p + f)|^2 < alpha (|f|^2 + |b(p + f)|^2) + beta (b sampled bilinearly at
         p + f(p)), False where not (occluded or mismatched) and where p + f(p) leaves the
-        image; None at resolution="low". Both directions start cold (no warm start). Images
-        and other arguments as for flow(); timings: also return the stages of both directions.
+        image; None at resolution="low". warm_start: each direction starts from its own
+        previous flow, the backward one only when the previous call was bidirectional too
+        (from a cold start the backward flow is bitwise flow(img2, img1)). Images and other
+        arguments as for flow(); timings: also return the stages of both directions.
         """
-        options = self._options(iters, False, correlation, padding, resolution)
+        options = self._options(iters, warm_start, correlation, padding, resolution)
         a, b, format_ = _as_pair(img1, img2, float_scale, channels, layout)
         result = self._session.estimate_bidirectional(
             a, b, format_, options, float(alpha), float(beta)

@@ -8,7 +8,12 @@
 #include <cstring>
 
 #include "api_fixtures.hpp"
+#include "raft/estimator.hpp"
+#include "raft/model.hpp"
 #include "raft/reference/reference.hpp"
+#include "raft/warm_start.hpp"
+#include "raft/weights.hpp"
+#include "runtime/context.hpp"
 #include "vkflow/vkflow.h"
 
 namespace vkflow::api_test {
@@ -104,20 +109,15 @@ INSTANTIATE_TEST_SUITE_P(
              (param_info.param.mode == CorrelationMode::kVolume ? "_volume" : "_onthefly");
     });
 
-TEST(Bidirectional, RefusesWarmStartAndLowResolutionHasNoMask) {
+TEST(Bidirectional, LowResolutionHasNoMask) {
   VKFLOW_REQUIRE_GOLDEN();
   const GoldenCase pair = load_case("raft_small", 128, 160);
-  auto engine = Engine::create(weights_path("raft_small"));
-  ASSERT_TRUE(engine.ok()) << engine.error().message;
-  auto session = (*engine)->create_session();
+  auto engine = make_engine("raft_small");
+  ASSERT_TRUE(engine);
+  auto session = engine->create_session();
   ASSERT_TRUE(session.ok());
   EstimateOptions options;
   options.iterations = 2;
-  options.warm_start = true;
-  auto refused = (*session)->estimate_bidirectional(pair.view1(), pair.view2(), options);
-  ASSERT_FALSE(refused.ok());
-  EXPECT_EQ(refused.error().code, ErrorCode::kInvalidArgument);
-  options.warm_start = false;
   options.resolution = OutputResolution::kLow;
   auto low = (*session)->estimate_bidirectional(pair.view1(), pair.view2(), options);
   ASSERT_TRUE(low.ok()) << low.error().message;
@@ -129,13 +129,103 @@ TEST(Bidirectional, RefusesWarmStartAndLowResolutionHasNoMask) {
   EXPECT_EQ(differing_values(low->backward.uv, plain->uv), 0u);
 }
 
-// The C API's bidirectional call gives the C++ call's results, into strided caller memory.
-TEST(Bidirectional, CApiMatchesTheCppApi) {
+// Warm start: the forward pass starts from the session's last forward flow (as estimate does),
+// the backward pass from the last bidirectional frame's backward flow splatted with direction
+// -1 (raft::WarmStart), and cold after a forward-only frame.
+TEST(Bidirectional, WarmStartCarriesEachDirection) {
   VKFLOW_REQUIRE_GOLDEN();
   const GoldenCase pair = load_case("raft_small", 128, 160);
   auto engine = Engine::create(weights_path("raft_small"));
   ASSERT_TRUE(engine.ok()) << engine.error().message;
-  auto session = (*engine)->create_session();
+  EstimateOptions cold;
+  cold.iterations = 3;
+  EstimateOptions warm = cold;
+  warm.warm_start = true;
+  auto both = (*engine)->create_session();
+  auto plain = (*engine)->create_session();
+  ASSERT_TRUE(both.ok() && plain.ok());
+  auto first = (*both)->estimate_bidirectional(pair.view1(), pair.view2(), cold);
+  auto second = (*both)->estimate_bidirectional(pair.view1(), pair.view2(), warm);
+  ASSERT_TRUE(first.ok() && second.ok());
+  ASSERT_TRUE((*plain)->estimate(pair.view1(), pair.view2(), cold).ok());
+  auto plain_warm = (*plain)->estimate(pair.view1(), pair.view2(), warm);
+  ASSERT_TRUE(plain_warm.ok()) << plain_warm.error().message;
+  EXPECT_EQ(differing_values(second->forward.uv, plain_warm->uv), 0u) << "forward";
+  EXPECT_NE(differing_values(second->backward.uv, first->backward.uv), 0u)
+      << "the backward warm start changed nothing";
+
+  // The backward pass's expected start, from the raft layer: the first frame's backward 1/8
+  // flow, splatted with direction -1, starting RAFT on the swapped pair.
+  auto weights = raft::load_weights(weights_path("raft_small"));
+  ASSERT_TRUE(weights.ok()) << weights.error().message;
+  auto ctx = rt::Context::create();
+  ASSERT_TRUE(ctx.ok()) << ctx.error().message;
+  auto model = raft::Model::create(*ctx, *weights);
+  ASSERT_TRUE(model.ok()) << model.error().message;
+  raft::Estimator estimator(*model);
+  const raft::HostImage a{pair.image1.data(), pair.width, pair.height, 0, PixelFormat::kRgb8};
+  const raft::HostImage b{pair.image2.data(), pair.width, pair.height, 0, PixelFormat::kRgb8};
+  raft::EstimateOptions o;
+  o.iterations = 3;
+  std::vector<float> fwd(size_t(2) * pair.width * pair.height), bwd(fwd.size());
+  std::vector<uint8_t> mask(size_t(pair.width) * pair.height);
+  const raft::FlowTarget fwd_target{fwd.data(), pair.width, pair.height, 0};
+  const raft::FlowTarget bwd_target{bwd.data(), pair.width, pair.height, 0};
+  ASSERT_TRUE(estimator.estimate_bidirectional_into(a, b, o, fwd_target, bwd_target, mask).ok());
+  const auto [w8, h8] = raft::Estimator::low_size(pair.width, pair.height);
+  std::vector<float> previous(size_t(2) * w8 * h8), start(previous.size());
+  ASSERT_TRUE(estimator.copy_flow_low(previous, raft::Pass::kBackward).ok());
+  raft::ForwardSplat().run(previous, w8, h8, start, -1.f);
+  o.flow_init = start;
+  auto expected = estimator.estimate(b, a, o);
+  ASSERT_TRUE(expected.ok()) << expected.error().message;
+  EXPECT_EQ(differing_values(second->backward.uv, expected->flow), 0u) << "backward";
+
+  // After a forward-only frame the backward flow is stale: that pass starts cold.
+  ASSERT_TRUE((*both)->estimate(pair.view1(), pair.view2(), warm).ok());
+  auto third = (*both)->estimate_bidirectional(pair.view1(), pair.view2(), warm);
+  ASSERT_TRUE(third.ok()) << third.error().message;
+  EXPECT_EQ(differing_values(third->backward.uv, first->backward.uv), 0u);
+  // And a wrong-sized backward start is refused at the raft layer.
+  o.flow_init = {};
+  o.flow_init_backward = std::span<const float>(start.data(), start.size() - 2);
+  EXPECT_EQ(
+      estimator.estimate_bidirectional_into(a, b, o, fwd_target, bwd_target, mask).error().code,
+      ErrorCode::kInvalidArgument);
+}
+
+// Every input format goes through the bidirectional call as through the forward one.
+TEST(Bidirectional, GrayInputIsConvertedAsInEstimate) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase pair = load_case("raft_small", 128, 160);
+  std::vector<uint8_t> gray1(size_t(pair.width) * pair.height), gray2(gray1.size());
+  for (size_t i = 0; i < gray1.size(); ++i) {
+    gray1[i] = pair.image1[3 * i + 1];
+    gray2[i] = pair.image2[3 * i + 1];
+  }
+  const ImageView v1{gray1.data(), pair.width, pair.height, 0, PixelFormat::kGray8};
+  const ImageView v2{gray2.data(), pair.width, pair.height, 0, PixelFormat::kGray8};
+  auto engine = make_engine("raft_small");
+  ASSERT_TRUE(engine);
+  auto session = engine->create_session();
+  ASSERT_TRUE(session.ok());
+  EstimateOptions options;
+  options.iterations = 2;
+  auto both = (*session)->estimate_bidirectional(v1, v2, options);
+  auto forward = (*session)->estimate(v1, v2, options);
+  auto backward = (*session)->estimate(v2, v1, options);
+  ASSERT_TRUE(both.ok() && forward.ok() && backward.ok());
+  EXPECT_EQ(differing_values(both->forward.uv, forward->uv), 0u);
+  EXPECT_EQ(differing_values(both->backward.uv, backward->uv), 0u);
+}
+
+// The C API's bidirectional call gives the C++ call's results, into strided caller memory.
+TEST(Bidirectional, CApiMatchesTheCppApi) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase pair = load_case("raft_small", 128, 160);
+  auto engine = make_engine("raft_small");
+  ASSERT_TRUE(engine);
+  auto session = engine->create_session();
   ASSERT_TRUE(session.ok());
   EstimateOptions options;
   options.iterations = 2;

@@ -130,6 +130,42 @@ std::vector<uint8_t> bgr_rows(const std::vector<uint8_t>& rgb, int w, int h, siz
   return out;
 }
 
+// Both directions from the caller's device buffers (strided BGR at an offset): what the
+// host-image call gives, flows and mask, bit for bit.
+TEST(ApiExternalDevice, BidirectionalFromDeviceImages) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 130, 197);
+  EstimateOptions options;
+  options.iterations = 3;
+  const ConsistencyOptions thresholds{0.05f, 2.f};
+  OwnDevice host;
+  std::string why;
+  ASSERT_TRUE(host.create(why)) << why;
+  {
+    auto engine = Engine::create(weights_path("raft_small"), host.external());
+    ASSERT_TRUE(engine.ok()) << engine.error().message;
+    auto session = (*engine)->create_session();
+    ASSERT_TRUE(session.ok());
+    auto want = (*session)->estimate_bidirectional(c.view1(), c.view2(), options, thresholds);
+    ASSERT_TRUE(want.ok()) << want.error().message;
+    const size_t stride = size_t(c.width) * 3 + 13, lead = 64;
+    VkBuffer b1 = host.buffer_with(bgr_rows(c.image1, c.width, c.height, stride, lead));
+    VkBuffer b2 = host.buffer_with(bgr_rows(c.image2, c.width, c.height, stride, lead));
+    auto got = (*session)->estimate_bidirectional(
+        DeviceImage{b1, lead, c.width, c.height, stride, PixelFormat::kBgr8},
+        DeviceImage{b2, lead, c.width, c.height, stride, PixelFormat::kBgr8}, options, thresholds);
+    ASSERT_TRUE(got.ok()) << got.error().message;
+    EXPECT_TRUE(got->forward.uv == want->forward.uv);
+    EXPECT_TRUE(got->backward.uv == want->backward.uv);
+    EXPECT_EQ(got->consistent, want->consistent);
+    auto null_image = (*session)->estimate_bidirectional(
+        DeviceImage{VK_NULL_HANDLE, 0, c.width, c.height},
+        DeviceImage{b2, lead, c.width, c.height, stride, PixelFormat::kBgr8}, options);
+    ASSERT_FALSE(null_image.ok());
+    EXPECT_EQ(null_image.error().code, ErrorCode::kInvalidArgument);
+  }
+}
+
 TEST(ApiExternalDevice, SharesTheCallersDeviceAndBuffers) {
   VKFLOW_REQUIRE_GOLDEN();
   const GoldenCase c = load_case("raft_small", 130, 197);
@@ -303,6 +339,30 @@ TEST(ApiExternalDevice, CApiEstimatesFromTheCallersBuffers) {
   EXPECT_EQ(vkflow_session_estimate_device(session, &null_buffer, &d2, &options, &view),
             VKFLOW_ERROR_INVALID_ARGUMENT);
   EXPECT_EQ(vkflow_session_estimate_device(session, &d1, nullptr, &options, &view),
+            VKFLOW_ERROR_INVALID_ARGUMENT);
+
+  // Both directions from the same buffers: what the host-image call gives.
+  std::vector<float> fwd(want.size()), bwd(want.size()), host_fwd(want.size()),
+      host_bwd(want.size());
+  std::vector<uint8_t> mask(size_t(c.width) * c.height), host_mask(mask.size());
+  const vkflow_flow_buffer f{fwd.data(), c.width, c.height, 0}, b{bwd.data(), c.width, c.height, 0};
+  const vkflow_flow_buffer hf{host_fwd.data(), c.width, c.height, 0},
+      hb{host_bwd.data(), c.width, c.height, 0};
+  ASSERT_EQ(vkflow_session_estimate_bidirectional_device(session, &d1, &d2, &options, nullptr, &f,
+                                                         &b, mask.data()),
+            VKFLOW_OK)
+      << vkflow_last_error_message();
+  const vkflow_image h1{c.image1.data(), c.width, c.height, 0, VKFLOW_PIXEL_RGB8};
+  const vkflow_image h2{c.image2.data(), c.width, c.height, 0, VKFLOW_PIXEL_RGB8};
+  ASSERT_EQ(vkflow_session_estimate_bidirectional(session, &h1, &h2, &options, nullptr, &hf, &hb,
+                                                  host_mask.data()),
+            VKFLOW_OK)
+      << vkflow_last_error_message();
+  EXPECT_TRUE(fwd == want);
+  EXPECT_TRUE(bwd == host_bwd);
+  EXPECT_EQ(mask, host_mask);
+  EXPECT_EQ(vkflow_session_estimate_bidirectional_device(session, &null_buffer, &d2, &options,
+                                                         nullptr, &f, &b, nullptr),
             VKFLOW_ERROR_INVALID_ARGUMENT);
   vkflow_session_destroy(session);
   vkflow_engine_destroy(engine);

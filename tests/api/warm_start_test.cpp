@@ -15,14 +15,17 @@ namespace vkflow::api_test {
 namespace {
 
 // The obvious O(N^2) version: every pixel takes the flow of the nearest moved point strictly
-// inside the grid, ties to the lowest source pixel; zero flow when no point is inside.
-std::vector<float> splat_brute_force(const std::vector<float>& flow, int w, int h) {
+// inside the grid, ties to the lowest source pixel; zero flow when no point is inside. Points
+// move by direction · flow (-1: a backward flow carried to the next frame).
+std::vector<float> splat_brute_force(const std::vector<float>& flow, int w, int h,
+                                     double direction = 1) {
   std::vector<double> px, py;
   std::vector<size_t> src;
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       const size_t p = size_t(y) * w + x;
-      const double mx = double(x) + flow[2 * p], my = double(y) + flow[2 * p + 1];
+      const double mx = double(x) + direction * flow[2 * p];
+      const double my = double(y) + direction * flow[2 * p + 1];
       if (mx > 0 && mx < w && my > 0 && my < h) {
         px.push_back(mx);
         py.push_back(my);
@@ -72,6 +75,9 @@ TEST(ForwardSplat, MatchesBruteForce) {
     std::vector<float> out(flow.size());
     splat.run(flow, c.w, c.h, out);  // the same object across sizes: scratch is reused
     EXPECT_TRUE(out == splat_brute_force(flow, c.w, c.h)) << c.w << "x" << c.h << " " << c.scale;
+    splat.run(flow, c.w, c.h, out, -1.f);
+    EXPECT_TRUE(out == splat_brute_force(flow, c.w, c.h, -1))
+        << "direction -1, " << c.w << "x" << c.h << " " << c.scale;
   }
 }
 

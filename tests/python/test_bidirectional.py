@@ -78,3 +78,16 @@ def test_low_resolution_has_no_mask(session):
     assert forward.shape == backward.shape == (16, 20, 2)
     assert consistent is None
     assert bitwise_equal(forward, session.flow(first, second, iters=ITERS, resolution="low"))
+
+
+def test_warm_start_carries_each_direction(vkflow):
+    # Forward: as flow(warm_start=True) after the same previous frame; backward: from the
+    # previous backward flow, so no longer the cold one.
+    first, second = golden_images()
+    engine = vkflow.Engine(small_weights())
+    both, plain = engine.session(), engine.session()
+    _, cold_backward, _ = both.bidirectional(first, second, iters=ITERS)
+    forward, backward, _ = both.bidirectional(first, second, iters=ITERS, warm_start=True)
+    plain.flow(first, second, iters=ITERS)
+    assert bitwise_equal(forward, plain.flow(first, second, iters=ITERS, warm_start=True))
+    assert not bitwise_equal(backward, cold_backward)
