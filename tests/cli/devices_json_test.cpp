@@ -165,7 +165,9 @@ TEST_F(DevicesJson, TheTableNamesTheSameDevices) {
   const auto table = run({"devices"});
   ASSERT_EQ(json.status, 0) << json.err;
   ASSERT_EQ(table.status, 0) << table.err;
-  for (const auto& d : nlohmann::json::parse(json.out).at("devices")) {
+  // Held in a variable: a range-for keeps only the last temporary alive, not parse()'s.
+  const auto parsed = nlohmann::json::parse(json.out);
+  for (const auto& d : parsed.at("devices")) {
     EXPECT_NE(table.out.find(d.at("name").get<std::string>()), std::string::npos) << table.out;
     EXPECT_NE(table.out.find("uuid " + d.at("uuid").get<std::string>()), std::string::npos)
         << table.out;
