@@ -97,6 +97,7 @@ static_assert(int(ErrorCode::kInternal) + 1 == VKFLOW_ERROR_INTERNAL);
 static_assert(int(ErrorCode::kTimeout) + 1 == VKFLOW_ERROR_TIMEOUT);
 static_assert(int(ErrorCode::kBusy) + 1 == VKFLOW_ERROR_BUSY);
 static_assert(int(ErrorCode::kInvalidHandle) + 1 == VKFLOW_ERROR_INVALID_HANDLE);
+static_assert(int(ErrorCode::kNonFinite) + 1 == VKFLOW_ERROR_NON_FINITE);
 
 using vkflow::ErrorHint;
 
@@ -436,7 +437,7 @@ int32_t vkflow_last_error_hint(void) {
 
 const char* vkflow_status_string(vkflow_status status) {
   if (status == VKFLOW_OK) return "ok";
-  if (status < VKFLOW_ERROR_INVALID_ARGUMENT || status > VKFLOW_ERROR_INVALID_HANDLE)
+  if (status < VKFLOW_ERROR_INVALID_ARGUMENT || status > VKFLOW_ERROR_NON_FINITE)
     return "unknown status";
   return vkflow::to_string(static_cast<ErrorCode>(int(status) - 1));
 }

@@ -204,6 +204,7 @@ struct Session::Impl {
       o.corr = options.correlation;
       o.pad = options.padding;
       o.full_resolution = options.resolution == OutputResolution::kFull;
+      o.allow_non_finite = options.allow_non_finite;
       if (options.warm_start)
         o.flow_init = warm_start.next_start(estimator, image1.width, image1.height);
       unwrap(estimator.estimate_into(to_raft(image1), to_raft(image2), o, out));
@@ -242,6 +243,7 @@ struct Session::Impl {
       o.full_resolution = full;
       o.consistency_alpha = consistency.alpha;
       o.consistency_beta = consistency.beta;
+      o.allow_non_finite = options.allow_non_finite;
       if (options.warm_start) {
         o.flow_init = warm_start.next_start(estimator, image1.width, image1.height);
         o.flow_init_backward =
@@ -257,6 +259,8 @@ struct Session::Impl {
       warm_start_backward.frame_done();
       ++frames;
       out.forward.correlation_used = out.backward.correlation_used = estimator.last_corr_mode();
+      out.forward.non_finite = estimator.non_finite(raft::Pass::kForward);
+      out.backward.non_finite = estimator.non_finite(raft::Pass::kBackward);
       for (const auto& t : estimator.timings()) out.timings.push_back({t.label, t.milliseconds});
       return out;
     });
@@ -452,6 +456,7 @@ Result<Flow> Session::estimate(const ImageView& image1, const ImageView& image2,
     unwrap(
         impl_->run(image1, image2, options, FlowView{flow.uv.data(), flow.width, flow.height, 0}));
     flow.correlation_used = impl_->estimator.last_corr_mode();
+    flow.non_finite = impl_->estimator.non_finite();
     flow.timings = last_timings();
     return flow;
   });
@@ -489,6 +494,11 @@ Result<BidirectionalFlow> Session::estimate_bidirectional(const DeviceImage& ima
                                                           const EstimateOptions& options,
                                                           const ConsistencyOptions& consistency) {
   return impl_->run_bidirectional(image1, image2, options, consistency);
+}
+
+uint64_t Session::last_non_finite() const {
+  return impl_->estimator.non_finite(raft::Pass::kForward) +
+         impl_->estimator.non_finite(raft::Pass::kBackward);
 }
 
 void Session::reset_warm_start() {

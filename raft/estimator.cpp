@@ -95,6 +95,7 @@ void Estimator::record(const RecordKey& key, CorrelationMode mode) {
     for (const HostLink& link : ws.image_bytes) link.record_copy_in(seq);
   ws.init_coords.record_copy_in(seq);
   ws.init_flow.record_copy_in(seq);
+  ws.non_finite.record_copy_in(seq);
   if (key.backward) {
     const Workspace::Backward& back = ws.backward_links(model_->context());
     back.init_coords.record_copy_in(seq);
@@ -109,6 +110,16 @@ void Estimator::record(const RecordKey& key, CorrelationMode mode) {
   settings.consistency_alpha = key.consistency_alpha;
   settings.consistency_beta = key.consistency_beta;
   record_forward(rec, *model_, settings);
+  // Every result is checked on the device, whatever memory it goes to.
+  count_non_finite(model_->context(), seq,
+                   key.full_resolution ? ws.flow_up.device : ws.flow_low.device,
+                   ws.non_finite.device, 0);
+  if (key.backward)
+    count_non_finite(
+        model_->context(), seq,
+        key.full_resolution ? ws.backward->flow_up.device : ws.backward->flow_low.device,
+        ws.non_finite.device, 1);
+  ws.non_finite.record_copy_out(seq);
   if (key.full_resolution)
     ws.flow_up.record_copy_out(seq);
   else
@@ -223,6 +234,8 @@ void Estimator::begin_frame(int height, int width, const EstimateOptions& option
   if (recorded_ != key) record(key, mode);
   last_mode_ = mode;
   has_result_ = has_backward_result_ = false;
+  non_finite_[0] = non_finite_[1] = 0;
+  std::memset(ws.non_finite.host(), 0, 2 * sizeof(uint32_t));
   write_start(ws.init_coords, ws.init_flow, ws.w8, ws.h8, options.flow_init);
   if (key.backward)
     write_start(ws.backward->init_coords, ws.backward->init_flow, ws.w8, ws.h8,
@@ -317,6 +330,20 @@ void Estimator::write_flow(const EstimateOptions& options, const void* flow_up,
   }
 }
 
+void Estimator::check_non_finite(const EstimateOptions& options) {
+  uint32_t counts[2];
+  std::memcpy(counts, ws_->non_finite.host(), sizeof counts);
+  non_finite_[0] = counts[0];
+  non_finite_[1] = counts[1];
+  if (options.allow_non_finite || counts[0] + uint64_t(counts[1]) == 0) return;
+  std::string where = counts[0] ? std::to_string(counts[0]) + " in the flow" : "";
+  if (counts[1])
+    where += std::string(where.empty() ? "" : " and ") + std::to_string(counts[1]) +
+             " in the backward flow";
+  fail(ErrorCode::kNonFinite, "the estimate produced NaN or infinite values (" + where +
+                                  "): the weights or the device computed no usable flow");
+}
+
 template <class Image, class Ingest>
 Status Estimator::run_frame(const Image& image1, const Image& image2,
                             const EstimateOptions& options, const FlowTarget& out,
@@ -328,6 +355,7 @@ Status Estimator::run_frame(const Image& image1, const Image& image2,
     begin_frame(image1.height, image1.width, options, key);
     ingest();
     ws_->sequence->submit_and_wait();
+    check_non_finite(options);
     has_result_ = true;
     if (out.device_buffer)
       copy_result_to_device(options, out);

@@ -34,6 +34,9 @@ struct EstimateOptions {
   std::span<const float> flow_init;
   // estimate_bidirectional_into only: the backward pass's warm start, or empty.
   std::span<const float> flow_init_backward;
+  // A flow with NaN or infinite values fails the call with kNonFinite unless this is set;
+  // non_finite() then says how many there were.
+  bool allow_non_finite = false;
   // estimate_bidirectional_into's thresholds of the forward-backward check.
   float consistency_alpha = 0.01f, consistency_beta = 0.5f;
   // Diagnostics: time every dispatch on its own (timings gain "dispatch <shader>" entries).
@@ -129,6 +132,10 @@ class Estimator {
   const rt::AllocationCounts& allocation_counts() const { return counts_; }
   uint64_t recordings() const { return recordings_; }
   CorrelationMode last_corr_mode() const { return last_mode_; }
+  // NaN and infinite values in the last call's flow (the padded grid), by pass; 0 before any.
+  uint64_t non_finite(Pass pass = Pass::kForward) const {
+    return non_finite_[pass == Pass::kBackward ? 1 : 0];
+  }
 
   // Which correlation mode `auto` picks for an input size on this device.
   CorrelationMode resolve_corr_mode(int height, int width, CorrelationMode requested) const;
@@ -189,6 +196,9 @@ class Estimator {
   CorrelationMode last_mode_ = CorrelationMode::kVolume;
   bool has_result_ = false;
   bool has_backward_result_ = false;  // the last successful call was bidirectional
+  uint64_t non_finite_[2] = {0, 0};
+  // After a submission: the counts, and kNonFinite unless the options allow them.
+  void check_non_finite(const EstimateOptions& options);
 };
 
 }  // namespace vkflow::raft

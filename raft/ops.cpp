@@ -935,4 +935,17 @@ void consistency_mask(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f
                rt::Sequence::bytes_of(push), flat_groups(mask.elements(), kWorkgroup));
 }
 
+void count_non_finite(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& values,
+                      DeviceTensor& counts, uint32_t slot) {
+  check(!values.half, "count_non_finite: fp32 values only");
+  check(counts.elements() > slot, "count_non_finite: no such counter");
+  struct {
+    uint32_t n, slot;
+  } push{u32(values.elements()), slot};
+  const auto& p =
+      pipeline(ctx, "non_finite", shaders::spirv_non_finite(), 2, sizeof push, kWorkgroup, {});
+  seq.dispatch(p, {rt::in(values.buffer), rt::inout(counts.buffer)}, rt::Sequence::bytes_of(push),
+               flat_groups(values.elements(), kWorkgroup));
+}
+
 }  // namespace vkflow::raft

@@ -213,4 +213,9 @@ void consistency_mask(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f
                       const DeviceTensor& backward, const Pad& pad, float alpha, float beta,
                       DeviceTensor& mask);
 
+// Adds the number of NaN and infinite values of `values` (fp32) to the uint32 counter `slot`
+// of `counts`.
+void count_non_finite(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& values,
+                      DeviceTensor& counts, uint32_t slot);
+
 }  // namespace vkflow::raft

@@ -44,6 +44,7 @@ std::unique_ptr<Workspace> Workspace::create(rt::Context& ctx, int height, int w
         HostLink::create(ctx, 1, 1, 1, words, "image" + std::to_string(i + 1) + ".bytes");
   ws->init_coords = HostLink::create(ctx, 1, 2, ws->h8, ws->w8, "coords1.init");
   ws->init_flow = HostLink::create(ctx, 1, 2, ws->h8, ws->w8, "flow.init");
+  ws->non_finite = HostLink::create(ctx, 1, 1, 1, 2, "non_finite");
   ws->flow_low = HostLink::create(ctx, 1, 2, ws->h8, ws->w8, "flow_low");
   ws->flow_up = HostLink::create(ctx, 1, 2, ws->padded_h, ws->padded_w, "flow_up");
   ws->sequence = std::make_unique<rt::Sequence>(ctx);

@@ -44,6 +44,9 @@ struct Workspace {
   HostLink init_coords, init_flow;
   // The results: the 1/8 flow and the upsampled flow on the padded grid, planar (u, v).
   HostLink flow_low, flow_up;
+  // Counts of NaN and infinite values in the results (uint32: forward, backward), zeroed by the
+  // host before each submission.
+  HostLink non_finite;
 
   // The backward flow (image 2 to image 1) and the forward-backward consistency mask (input
   // size, 1 = consistent), made by the first bidirectional call.

@@ -36,6 +36,8 @@ const char* to_string(ErrorCode code) {
       return "busy";
     case ErrorCode::kInvalidHandle:
       return "invalid handle";
+    case ErrorCode::kNonFinite:
+      return "non-finite flow";
   }
   return "unknown error";
 }

@@ -32,6 +32,7 @@ enum class ErrorCode {
   kTimeout,            // the device did not finish within the fence timeout (work may still run)
   kBusy,               // a session was called while another thread was using it
   kInvalidHandle,      // a C API handle that is not live (destroyed, or never created)
+  kNonFinite,          // the computed flow holds NaN or infinite values (never returned silently)
 };
 
 const char* to_string(ErrorCode code);

@@ -48,9 +48,10 @@ typedef enum vkflow_status {
   VKFLOW_ERROR_UNSUPPORTED = 11,
   VKFLOW_ERROR_VALIDATION = 12,
   VKFLOW_ERROR_INTERNAL = 13,
-  VKFLOW_ERROR_TIMEOUT = 14,       /* the device did not finish within the fence timeout */
-  VKFLOW_ERROR_BUSY = 15,          /* the session is in use by another thread */
-  VKFLOW_ERROR_INVALID_HANDLE = 16 /* a destroyed (or never created) engine or session */
+  VKFLOW_ERROR_TIMEOUT = 14,        /* the device did not finish within the fence timeout */
+  VKFLOW_ERROR_BUSY = 15,           /* the session is in use by another thread */
+  VKFLOW_ERROR_INVALID_HANDLE = 16, /* a destroyed (or never created) engine or session */
+  VKFLOW_ERROR_NON_FINITE = 17      /* the computed flow holds NaN or infinite values */
 } vkflow_status;
 
 /* Mirrors vkflow::ErrorHint: what the caller can do about the most recent failure. */

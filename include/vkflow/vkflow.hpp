@@ -154,6 +154,10 @@ struct EstimateOptions {
   // Initialise from the previous frame's low-resolution flow, forward-splatted (RAFT's video
   // warm start). The first frame of a session, or one after reset_warm_start(), starts cold.
   bool warm_start = false;
+  // Every flow is checked on the device for NaN and infinite values: by default a call whose
+  // flow has any fails with ErrorCode::kNonFinite; set this to get the flow anyway, with the
+  // count in Flow::non_finite (or Session::last_non_finite() after an _into call).
+  bool allow_non_finite = false;
 };
 
 struct StageTime {
@@ -167,6 +171,7 @@ struct Flow {
   std::vector<float> uv;
   CorrelationMode correlation_used = CorrelationMode::kVolume;
   std::vector<StageTime> timings;  // GPU timestamps per stage of this call
+  uint64_t non_finite = 0;         // NaN and infinite values (EstimateOptions::allow_non_finite)
 };
 
 // The thresholds of the forward-backward check (Session::estimate_bidirectional): a pixel p is
@@ -343,6 +348,9 @@ class Session {
                                                    const ConsistencyOptions& consistency = {});
   // Forgets the previous frame (the next warm-started call starts cold).
   void reset_warm_start();
+  // NaN and infinite values in the most recent call's flow (both directions for a
+  // bidirectional call); non-zero only with EstimateOptions::allow_non_finite.
+  uint64_t last_non_finite() const;
   // GPU timings per stage of the most recent call.
   std::vector<StageTime> last_timings() const;
   // Frames, allocations and recordings so far (the steady-state check).

@@ -367,7 +367,8 @@ PYBIND11_MODULE(_vkflow, m) {
       .value("kInternal", vkflow::ErrorCode::kInternal)
       .value("kTimeout", vkflow::ErrorCode::kTimeout)
       .value("kBusy", vkflow::ErrorCode::kBusy)
-      .value("kInvalidHandle", vkflow::ErrorCode::kInvalidHandle);
+      .value("kInvalidHandle", vkflow::ErrorCode::kInvalidHandle)
+      .value("kNonFinite", vkflow::ErrorCode::kNonFinite);
   py::enum_<vkflow::ErrorHint>(m, "ErrorHint")
       .value("kNone", vkflow::ErrorHint::kNone)
       .value("kUseOnTheFlyCorrelation", vkflow::ErrorHint::kUseOnTheFlyCorrelation)

@@ -148,6 +148,8 @@ int main(int argc, char** argv) {
   CHECK(strcmp(vkflow_status_string(VKFLOW_ERROR_INVALID_HANDLE), "invalid handle") == 0);
   CHECK(strcmp(vkflow_status_string(VKFLOW_ERROR_TIMEOUT), "timeout") == 0);
   CHECK(strcmp(vkflow_status_string(VKFLOW_ERROR_BUSY), "busy") == 0);
+  CHECK(strcmp(vkflow_status_string(VKFLOW_ERROR_NON_FINITE), "non-finite flow") == 0);
+  CHECK(strcmp(vkflow_status_string(VKFLOW_ERROR_NON_FINITE + 1), "unknown status") == 0);
   free(flow);
   free(fixture);
   if (failures) fprintf(stderr, "%d check(s) failed\n", failures);

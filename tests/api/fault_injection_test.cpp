@@ -6,6 +6,7 @@
 // that those checks are live).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 
@@ -194,6 +195,69 @@ TEST(FaultInjection, FailedAllocationIsReportedAndTheSameSessionRecovers) {
   }
   EXPECT_GE(failed_in_creation, 1u) << "engine creation never allocated device memory";
   EXPECT_GE(failed_in_estimate, 1u) << "no estimate ever allocated device memory";
+}
+
+// A flow with NaN or infinite values never comes back as if it were a flow: the call fails
+// with kNonFinite, or, with allow_non_finite, returns it with the device's count equal to the
+// host's. Weights holding a NaN are refused at load, so the test poisons the flow head's bias
+// in memory after that check (as a corrupted upload or a faulty device would).
+TEST(NonFinite, FlowWithNaNFailsOrIsCounted) {
+  VKFLOW_REQUIRE_GOLDEN();
+  const GoldenCase c = load_case("raft_small", 128, 160);  // no padding: the grids coincide
+  auto weights = raft::load_weights(weights_path("raft_small"));
+  ASSERT_TRUE(weights.ok()) << weights.error().message;
+  auto head = weights->convs.find("update_block.flow_head.conv2");
+  ASSERT_NE(head, weights->convs.end());
+  head->second.bias[1] = NAN;  // the v component of every update
+  auto ctx = rt::Context::create();
+  ASSERT_TRUE(ctx.ok()) << ctx.error().message;
+  auto model = raft::Model::create(*ctx, *weights);
+  ASSERT_TRUE(model.ok()) << model.error().message;
+  raft::Estimator estimator(*model);
+  const raft::HostImage a{c.image1.data(), c.width, c.height, 0, PixelFormat::kRgb8};
+  const raft::HostImage b{c.image2.data(), c.width, c.height, 0, PixelFormat::kRgb8};
+  auto host_count = [](const std::vector<float>& v) {
+    return uint64_t(std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); }));
+  };
+  for (const bool full : {true, false}) {
+    raft::EstimateOptions o;
+    o.iterations = 2;
+    o.full_resolution = full;
+    auto refused = estimator.estimate(a, b, o);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_EQ(refused.error().code, ErrorCode::kNonFinite) << refused.error().message;
+    EXPECT_NE(refused.error().message.find("NaN or infinite"), std::string::npos);
+    o.allow_non_finite = true;
+    auto allowed = estimator.estimate(a, b, o);
+    ASSERT_TRUE(allowed.ok()) << allowed.error().message;
+    const uint64_t on_host = host_count(full ? allowed->flow : allowed->flow_low);
+    EXPECT_GT(on_host, 0u);
+    EXPECT_EQ(estimator.non_finite(), on_host) << (full ? "full" : "low") << " resolution";
+  }
+  // Both directions are counted.
+  raft::EstimateOptions o;
+  o.iterations = 2;
+  std::vector<float> fwd(size_t(2) * c.width * c.height), bwd(fwd.size());
+  std::vector<uint8_t> mask(size_t(c.width) * c.height);
+  const raft::FlowTarget f{fwd.data(), c.width, c.height, 0}, g{bwd.data(), c.width, c.height, 0};
+  const Status both = estimator.estimate_bidirectional_into(a, b, o, f, g, mask);
+  ASSERT_FALSE(both.ok());
+  EXPECT_NE(both.error().message.find("in the backward flow"), std::string::npos)
+      << both.error().message;
+  o.allow_non_finite = true;
+  ASSERT_TRUE(estimator.estimate_bidirectional_into(a, b, o, f, g, mask).ok());
+  EXPECT_EQ(estimator.non_finite(raft::Pass::kForward), host_count(fwd));
+  EXPECT_EQ(estimator.non_finite(raft::Pass::kBackward), host_count(bwd));
+
+  // The clean weights through the public API: nothing counted, nothing refused.
+  auto engine = make_engine("raft_small");
+  ASSERT_TRUE(engine);
+  auto session = engine->create_session();
+  ASSERT_TRUE(session.ok());
+  auto clean = (*session)->estimate(c.view1(), c.view2(), two_iterations());
+  ASSERT_TRUE(clean.ok()) << clean.error().message;
+  EXPECT_EQ(clean->non_finite, 0u);
+  EXPECT_EQ((*session)->last_non_finite(), 0u);
 }
 
 // A context with the validation layer forced on (whatever VKFLOW_VALIDATION says).
