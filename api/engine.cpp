@@ -75,6 +75,31 @@ rt::ContextOptions context_options(const EngineOptions& options) {
   return o;
 }
 
+// The raft layer's options for a public call (the start flows and thresholds are the caller's).
+raft::EstimateOptions to_raft(const EstimateOptions& options) {
+  raft::EstimateOptions o;
+  o.iterations = options.iterations;
+  o.corr = options.correlation;
+  o.pad = options.padding;
+  o.full_resolution = options.resolution == OutputResolution::kFull;
+  o.allow_non_finite = options.allow_non_finite;
+  return o;
+}
+
+// An empty result of the size a call produces: the input size, or the padded size / 8.
+Flow sized_flow(int width, int height, const EstimateOptions& options) {
+  Flow flow;
+  if (options.resolution == OutputResolution::kFull) {
+    flow.width = width;
+    flow.height = height;
+  } else {
+    std::tie(flow.width, flow.height) =
+        raft::Estimator::low_size(std::max(width, 0), std::max(height, 0));
+  }
+  flow.uv.resize(size_t(2) * flow.width * flow.height);
+  return flow;
+}
+
 raft::HostImage to_raft(const ImageView& image) {
   return {image.data, image.width, image.height, image.row_stride, image.format};
 }
@@ -199,12 +224,7 @@ struct Session::Impl {
       const BusyGuard guard(busy);
       require_settled();
       const uint64_t seen = context.validation_message_count();
-      raft::EstimateOptions o;
-      o.iterations = options.iterations;
-      o.corr = options.correlation;
-      o.pad = options.padding;
-      o.full_resolution = options.resolution == OutputResolution::kFull;
-      o.allow_non_finite = options.allow_non_finite;
+      raft::EstimateOptions o = to_raft(options);
       if (options.warm_start)
         o.flow_init = warm_start.next_start(estimator, image1.width, image1.height);
       unwrap(estimator.estimate_into(to_raft(image1), to_raft(image2), o, out));
@@ -224,26 +244,12 @@ struct Session::Impl {
       const BusyGuard guard(busy);
       require_settled();
       BidirectionalFlow out;
-      const bool full = options.resolution == OutputResolution::kFull;
-      for (Flow* flow : {&out.forward, &out.backward}) {
-        if (full) {
-          flow->width = image1.width;
-          flow->height = image1.height;
-        } else {
-          std::tie(flow->width, flow->height) =
-              raft::Estimator::low_size(std::max(image1.width, 0), std::max(image1.height, 0));
-        }
-        flow->uv.resize(size_t(2) * flow->width * flow->height);
-      }
-      if (full) out.consistent.resize(size_t(out.forward.width) * out.forward.height);
-      raft::EstimateOptions o;
-      o.iterations = options.iterations;
-      o.corr = options.correlation;
-      o.pad = options.padding;
-      o.full_resolution = full;
+      out.forward = sized_flow(image1.width, image1.height, options);
+      out.backward = sized_flow(image1.width, image1.height, options);
+      raft::EstimateOptions o = to_raft(options);
+      if (o.full_resolution) out.consistent.resize(size_t(out.forward.width) * out.forward.height);
       o.consistency_alpha = consistency.alpha;
       o.consistency_beta = consistency.beta;
-      o.allow_non_finite = options.allow_non_finite;
       if (options.warm_start) {
         o.flow_init = warm_start.next_start(estimator, image1.width, image1.height);
         o.flow_init_backward =
@@ -444,15 +450,7 @@ Session::~Session() = default;
 Result<Flow> Session::estimate(const ImageView& image1, const ImageView& image2,
                                const EstimateOptions& options) {
   return capture([&] {
-    Flow flow;
-    if (options.resolution == OutputResolution::kFull) {
-      flow.width = image1.width;
-      flow.height = image1.height;
-    } else {
-      std::tie(flow.width, flow.height) =
-          raft::Estimator::low_size(std::max(image1.width, 0), std::max(image1.height, 0));
-    }
-    flow.uv.resize(size_t(2) * flow.width * flow.height);
+    Flow flow = sized_flow(image1.width, image1.height, options);
     unwrap(
         impl_->run(image1, image2, options, FlowView{flow.uv.data(), flow.width, flow.height, 0}));
     flow.correlation_used = impl_->estimator.last_corr_mode();
