@@ -54,7 +54,8 @@ outputs (at least one):
                         the consistent share
 options:
   --consistency-alpha A, --consistency-beta B
-                        the check's thresholds (default 0.01 and 0.5 px^2)
+                        the check's thresholds (default 0.01 and 0.5 px^2, which also flag
+                        wrong flow); 0.5 and 4 make it an occlusion mask
   --scale S             run the network on the pair resized by S (0.01 to 8; area averaging
                         when shrinking) and bring the flow back to the input's size
                         (bilinear, vectors rescaled): for inputs too large for the device

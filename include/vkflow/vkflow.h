@@ -332,7 +332,8 @@ vkflow_status vkflow_session_estimate_device_to_device(vkflow_session session,
                                                        const vkflow_estimate_options* options,
                                                        const vkflow_device_flow_buffer* out);
 /* Forward-backward consistency thresholds: p is consistent when
- * |f + b(p + f)|^2 < alpha (|f|^2 + |b(p + f)|^2) + beta (b sampled bilinearly). */
+ * |f + b(p + f)|^2 < alpha (|f|^2 + |b(p + f)|^2) + beta (b sampled bilinearly). The
+ * defaults flag wrong flow as well as occlusions; alpha 0.5, beta 4 give an occlusion mask. */
 typedef struct vkflow_consistency_options {
   uint32_t struct_size;
   float alpha; /* default 0.01 */

@@ -177,6 +177,8 @@ struct Flow {
 // The thresholds of the forward-backward check (Session::estimate_bidirectional): a pixel p is
 // consistent when |f + b∘f|² < alpha (|f|² + |b∘f|²) + beta, f the forward flow at p and b∘f
 // the backward flow sampled bilinearly at p + f(p) (the usual values, Sundaram et al. 2010).
+// These flag wrong flow as well as occlusions; alpha 0.5, beta 4 make the mask an occlusion
+// mask (calibrated on generated scenes, README "Forward-backward consistency").
 struct ConsistencyOptions {
   float alpha = 0.01f;
   float beta = 0.5f;  // pixels²

@@ -276,7 +276,8 @@ class Session:
         consistent: H x W bool, True where
         |f + b(p + f)|^2 < alpha (|f|^2 + |b(p + f)|^2) + beta (b sampled bilinearly at
         p + f(p)), False where not (occluded or mismatched) and where p + f(p) leaves the
-        image; None at resolution="low". warm_start: each direction starts from its own
+        image; None at resolution="low". The default alpha and beta flag wrong flow too;
+        alpha=0.5, beta=4 make it an occlusion mask. warm_start: each direction starts from its own
         previous flow, the backward one only when the previous call was bidirectional too
         (from a cold start the backward flow is bitwise flow(img2, img1)). Images and other
         arguments as for flow(); timings: also return the stages of both directions.

@@ -18,13 +18,24 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Measured on lavapipe with the default 12 iterations (README, "Forward-backward
-// consistency"): 85.86 % mean agreement over the 8 generated 320x256 scenes (seed 7), 95.90 %
-// on Sintel clean alley_1 2->3 and 92.36 % on cave_2 2->3. The bounds sit a little under, for
-// another device's rounding.
+// Two threshold settings: the usual ones (the default, alpha 0.01, beta 0.5), which also flag
+// RAFT-small's wrong flow, and the occlusion ones the README documents (alpha 0.5, beta 4),
+// calibrated by scripts/consistency_thresholds.py on generated scenes of another seed than
+// these. Measured on lavapipe with the default 12 iterations: mean agreement over the 8
+// generated 320x256 scenes (seed 7), then Sintel clean alley_1 and cave_2 2->3. The bounds sit
+// a little under, for another device's rounding.
+struct Thresholds {
+  const char* name;
+  std::vector<std::string> options;
+  double generated_bound;  // measured 85.86 % and 95.05 %
+  double alley_bound;      // measured 95.90 % and 97.09 %
+  double cave_bound;       // measured 92.36 % and 94.32 %
+};
+const Thresholds kThresholds[] = {
+    {"usual", {}, 0.845, 0.95, 0.915},
+    {"occlusion", {"--consistency-alpha", "0.5", "--consistency-beta", "4"}, 0.94, 0.965, 0.935},
+};
 constexpr int kScenes = 8;
-constexpr double kGeneratedBound = 0.845;
-constexpr std::pair<const char*, double> kSintelBounds[] = {{"alley_1", 0.95}, {"cave_2", 0.915}};
 
 fs::path official_weights() {
   return testing::binary_dir() / "official/raft-small.safetensors";
@@ -111,36 +122,43 @@ TEST_F(ConsistencyCliTest, BackwardFileIsTheSwappedPairsFlow) {
 TEST_F(ConsistencyCliTest, AgreesWithExactOcclusionOfGeneratedScenes) {
   REQUIRE_OFFICIAL_WEIGHTS();
   const fs::path dir = synthetic_scenes(kScenes);
-  double sum = 0;
-  for (int i = 0; i < kScenes; ++i) {
-    const std::string name = scene(i);
-    const fs::path mask = path(name + "_mask.png");
-    const auto r = flow(dir / (name + "_img1.ppm"), dir / (name + "_img2.ppm"),
-                        {"--consistency", mask.string()});
-    ASSERT_EQ(r.status, 0) << r.err;
-    const double a = agreement(mask, dir / (name + "_occ.png"));
-    std::printf("scene %s: %.2f %% agreement\n", name.c_str(), 100 * a);
-    sum += a;
+  for (const Thresholds& t : kThresholds) {
+    double sum = 0;
+    for (int i = 0; i < kScenes; ++i) {
+      const std::string name = scene(i);
+      const fs::path mask = path(name + "_" + t.name + ".png");
+      std::vector<std::string> options{"--consistency", mask.string()};
+      options.insert(options.end(), t.options.begin(), t.options.end());
+      const auto r = flow(dir / (name + "_img1.ppm"), dir / (name + "_img2.ppm"), options);
+      ASSERT_EQ(r.status, 0) << r.err;
+      const double a = agreement(mask, dir / (name + "_occ.png"));
+      std::printf("%s thresholds, scene %s: %.2f %% agreement\n", t.name, name.c_str(), 100 * a);
+      sum += a;
+    }
+    const double mean = sum / kScenes;
+    std::printf("%s thresholds, generated scenes: mean agreement %.2f %%\n", t.name, 100 * mean);
+    EXPECT_GE(mean, t.generated_bound) << t.name;
   }
-  const double mean = sum / kScenes;
-  std::printf("generated scenes: mean agreement %.2f %%\n", 100 * mean);
-  EXPECT_GE(mean, kGeneratedBound);
 }
 
 TEST_F(ConsistencyCliTest, AgreesWithSintelOcclusions) {
   REQUIRE_OFFICIAL_WEIGHTS();
-  for (const auto& [name, bound] : kSintelBounds) {
-    const std::string scene_name = name;
-    VKFLOW_REQUIRE_SHARED("data/sintel/occlusions/" + scene_name + "/frame_0002.png");
-    const fs::path frames = testing::shared_dir() / "data/sintel/clean" / scene_name;
-    const auto r = flow(frames / "frame_0002.png", frames / "frame_0003.png",
-                        {"--consistency", path(scene_name + ".png").string()});
-    ASSERT_EQ(r.status, 0) << r.err;
-    const double a =
-        agreement(path(scene_name + ".png"),
-                  testing::shared_dir() / "data/sintel/occlusions" / scene_name / "frame_0002.png");
-    std::printf("sintel clean %s 2->3: %.2f %% agreement\n", scene_name.c_str(), 100 * a);
-    EXPECT_GE(a, bound) << scene_name;
+  for (const Thresholds& t : kThresholds) {
+    for (const auto& [scene_name, bound] :
+         {std::pair<std::string, double>{"alley_1", t.alley_bound}, {"cave_2", t.cave_bound}}) {
+      VKFLOW_REQUIRE_SHARED("data/sintel/occlusions/" + scene_name + "/frame_0002.png");
+      const fs::path frames = testing::shared_dir() / "data/sintel/clean" / scene_name;
+      const fs::path mask = path(scene_name + "_" + t.name + ".png");
+      std::vector<std::string> options{"--consistency", mask.string()};
+      options.insert(options.end(), t.options.begin(), t.options.end());
+      const auto r = flow(frames / "frame_0002.png", frames / "frame_0003.png", options);
+      ASSERT_EQ(r.status, 0) << r.err;
+      const double a = agreement(
+          mask, testing::shared_dir() / "data/sintel/occlusions" / scene_name / "frame_0002.png");
+      std::printf("%s thresholds, sintel clean %s 2->3: %.2f %% agreement\n", t.name,
+                  scene_name.c_str(), 100 * a);
+      EXPECT_GE(a, bound) << t.name << " " << scene_name;
+    }
   }
 }
 
