@@ -509,6 +509,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
     uint32_t out_c, out_c_offset, out_c_total;
     uint32_t c[3], off[3], tot[3];
     uint32_t oc_groups;
+    uint32_t relu;
   } push{};
   push.in_h = u32(first.h);
   push.in_w = u32(first.w);
@@ -531,6 +532,10 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   }
   for (; i < 3; ++i) args[i] = read_arg(first, texel);  // unused bindings (count 0)
   push.oc_groups = u32(conv.weight_blocks);
+  // No activation and ReLU share the ReLU pipeline, switched by push.relu (shaders/conv2d.comp).
+  const bool relu_pipeline =
+      conv.activation == Activation::kNone || conv.activation == Activation::kRelu;
+  push.relu = conv.activation == Activation::kRelu ? 1u : 0u;
   args[3] = texel ? rt::texels4(conv.weights) : rt::in(conv.weights);
   args[4] = rt::in(conv.bias);
   args[5] = rt::out(out.buffer);
@@ -551,7 +556,8 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   const auto& p =
       variant(ctx, texel, out.half, oc_lanes ? "conv2d_oc_lanes" : "conv2d", spirv, 6, sizeof push,
               conv.tiling.workgroup,
-              {u32(conv.kh), u32(conv.kw), u32(conv.stride), static_cast<uint32_t>(conv.activation),
+              {u32(conv.kh), u32(conv.kw), u32(conv.stride),
+               static_cast<uint32_t>(relu_pipeline ? Activation::kRelu : conv.activation),
                conv.tiling.pixels, conv.tiling.oc_vecs},
               0b1111u);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);

@@ -19,7 +19,9 @@ layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const int KH = 3;
 layout(constant_id = 4) const int KW = 3;
 layout(constant_id = 5) const int STRIDE = 1;
-layout(constant_id = 6) const int ACTIVATION = ACT_NONE;
+// ACT_RELU stands for "none or ReLU, by pc.relu": the two share one pipeline, since every
+// variant costs lavapipe about 0.3 s of LLVM compilation at its first use.
+layout(constant_id = 6) const int ACTIVATION = ACT_RELU;
 layout(constant_id = 7) const int PIXELS = 8;    // output pixels per invocation along x
 layout(constant_id = 8) const int OC_VECS = 1;   // groups of 4 output channels per invocation
 
@@ -53,6 +55,7 @@ layout(push_constant) uniform Push {
   uint off0, off1, off2;     // first channel taken from each input
   uint tot0, tot1, tot2;     // channel count of each input tensor
   uint oc_groups;            // vec4 blocks of output channels in the weights (padded)
+  uint relu;                 // with ACTIVATION == ACT_RELU: 1 applies it, 0 is no activation
 } pc;
 
 vec4 acc[ACCS];
@@ -119,7 +122,9 @@ void main() {
     for (int p = 0; p < PIXELS; ++p) {
       uint ox = ox0 + uint(p);
       if (ox >= pc.out_w) continue;
-      vec4 r = activate(acc[v * PIXELS + p], ACTIVATION);
+      vec4 r = acc[v * PIXELS + p];
+      if (ACTIVATION != ACT_RELU) r = activate(r, ACTIVATION);
+      else if (pc.relu != 0u) r = max(r, vec4(0.0));
       for (int k = 0; k < 4; ++k) {
         uint oc = (ocb0 + uint(v)) * 4u + uint(k);
         if (oc >= pc.out_c) continue;
