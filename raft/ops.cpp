@@ -558,7 +558,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
               conv.tiling.workgroup,
               {u32(conv.kh), u32(conv.kw), u32(conv.stride),
                static_cast<uint32_t>(relu_pipeline ? Activation::kRelu : conv.activation),
-               conv.tiling.pixels, conv.tiling.oc_vecs},
+               conv.tiling.pixels, conv.tiling.oc_vecs, u32(inputs.size())},
               0b1111u);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
   if (oc_lanes)

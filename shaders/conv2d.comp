@@ -24,6 +24,9 @@ layout(constant_id = 5) const int STRIDE = 1;
 layout(constant_id = 6) const int ACTIVATION = ACT_RELU;
 layout(constant_id = 7) const int PIXELS = 8;    // output pixels per invocation along x
 layout(constant_id = 8) const int OC_VECS = 1;   // groups of 4 output channels per invocation
+// Input buffers in use, 1 to 3: the unused ones' loops are compiled out, a third of the code
+// each (most convs read one input, and LLVM's compile time on lavapipe follows the code size).
+layout(constant_id = 9) const int INPUTS = 3;
 
 const int ROW = (PIXELS - 1) * STRIDE + KW;      // input samples one kernel row touches
 const int ACCS = PIXELS * OC_VECS;
@@ -114,8 +117,8 @@ void main() {
   }
 
   ACCUMULATE(in0, pc.c0, pc.off0, pc.tot0, 0u)
-  ACCUMULATE(in1, pc.c1, pc.off1, pc.tot1, pc.c0)
-  ACCUMULATE(in2, pc.c2, pc.off2, pc.tot2, pc.c0 + pc.c1)
+  if (INPUTS >= 2) ACCUMULATE(in1, pc.c1, pc.off1, pc.tot1, pc.c0)
+  if (INPUTS >= 3) ACCUMULATE(in2, pc.c2, pc.off2, pc.tot2, pc.c0 + pc.c1)
 
   uint plane_size = pc.out_h * pc.out_w;
   for (int v = 0; v < OC_VECS; ++v) {
