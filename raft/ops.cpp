@@ -114,8 +114,8 @@ bool winograd_kernel(int kh, int kw, int stride) {
   return stride == 1 && ((kh == 3 && kw == 3) || (kh == 1 && kw == 5) || (kh == 5 && kw == 1));
 }
 
-ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
-                               int out_c) {
+ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, int kh, int kw,
+                               int stride, int in_c, int out_c) {
   // Measured on lavapipe (vkflow_micro_bench): 16 pixels per invocation beats 8 by 20-25 %;
   // more output channels per invocation (oc_vecs > 1) made LLVM compile for 25 s a pipeline.
   ConvTiling t;
@@ -126,16 +126,10 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
     t.algorithm = ConvAlgorithm::kWinograd;
   t.pixels = stride == 1 ? 16 : 8;
   t.oc_vecs = 1;
-  // On lavapipe, 1x1 convs with enough output channels to fill the SIMD lanes (8 blocks of 4)
-  // run 15-20 % faster with lanes over channels; 3x3 ones run 5-10 % slower.
-  // Channel lanes read through texel buffers only: not on a device whose texel buffers may not
-  // hold RAFT's tensors (fewer than 2^27 values; lavapipe's hold 2^27).
-  const int blocks = (out_c + 3) / 4;
-  if (device.is_cpu && kh == 1 && kw == 1 && blocks >= 8 &&
-      device.max_texel_buffer_elements >= (uint64_t{1} << 27)) {
-    t.oc_lanes = true;
-    t.workgroup = static_cast<uint32_t>(std::min(64, (blocks + 7) / 8 * 8));
-  }
+  // Lanes over output channels (oc_lanes) are not chosen by default. On lavapipe they made
+  // single 1x1 convs 10-15 % faster in vkflow_micro_bench, but whole frames no faster (RAFT-small
+  // at 1024x440: encoders 10 % slower, iterations 3 % faster; RAFT-large unchanged), and each
+  // of their workgroup widths is one more pipeline: 6 for RAFT-small, 1.2 s of a cold first run.
   return t;
 }
 
