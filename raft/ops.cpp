@@ -359,8 +359,18 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
     uint32_t tiles_x, tiles_per_image, tile_offset, chunk;
     uint32_t out_c, out_c_offset, out_c_total;
     uint32_t o4;
-  } out_push{u32(out.h), u32(out.w),      g.tiles_x,          g.tiles_per_image, span.tile_offset,
-             span.count, u32(conv.out_c), u32(output.offset), u32(out.c),        o4};
+    uint32_t activation;
+  } out_push{u32(out.h),
+             u32(out.w),
+             g.tiles_x,
+             g.tiles_per_image,
+             span.tile_offset,
+             span.count,
+             u32(conv.out_c),
+             u32(output.offset),
+             u32(out.c),
+             o4,
+             static_cast<uint32_t>(conv.activation)};
   const KernelVariants kOutput[3] = {
       {shaders::spirv_winograd_output_3x3(), shaders::spirv_winograd_output_3x3_texel(),
        shaders::spirv_winograd_output_3x3_half(), shaders::spirv_winograd_output_3x3_texel_half()},
@@ -374,9 +384,8 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
   const auto& gemm = variant(ctx, texel, "winograd_gemm", shaders::spirv_winograd_gemm(),
                              shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push,
                              t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
-  const auto& output_stage =
-      variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 3, sizeof out_push,
-              kWorkgroup, {static_cast<uint32_t>(conv.activation)}, 0b001u);
+  const auto& output_stage = variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 3,
+                                     sizeof out_push, kWorkgroup, {}, 0b001u);
   seq.dispatch(
       gemm, {vec4_arg(*span.v), vec4_arg(conv.weights), rt::out(products)},
       rt::Sequence::bytes_of(gemm_push),

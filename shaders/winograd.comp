@@ -252,7 +252,6 @@ void main() {
 
 #elif defined(STAGE_OUTPUT)
 // ---- output transform: one invocation per (tile, block of 4 output channels) -----------------
-layout(constant_id = 3) const int ACTIVATION = ACT_NONE;
 
 VEC4_INPUT(0, products);
 layout(std430, binding = 1) readonly buffer Bias { vec4 bias[]; };
@@ -263,13 +262,14 @@ layout(push_constant) uniform Push {
   uint tiles_x, tiles_per_image, tile_offset, chunk;
   uint out_c, out_c_offset, out_c_total;
   uint o4;
+  uint activation;  // ACT_*: a push constant, as one pipeline compiles faster than three
 } pc;
 
 // The activated tile value at (y, x) plus the block's bias b, written for every output
 // channel of block ob.
 void store(uint n, uint ob, vec4 b, uint y, uint x, vec4 value) {
   if (x >= pc.out_w || y >= pc.out_h) return;
-  vec4 r = activate(value + b, ACTIVATION);
+  vec4 r = activate(value + b, int(pc.activation));
   uint plane = pc.out_h * pc.out_w;
   for (int k = 0; k < 4; ++k) {
     uint oc = ob * 4u + uint(k);
