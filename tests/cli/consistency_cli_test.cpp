@@ -64,6 +64,13 @@ double agreement(const fs::path& mask_png, const fs::path& occlusion_png) {
   return double(agree) / double(mask.total());
 }
 
+// `--consistency MASK` and the setting's threshold options.
+std::vector<std::string> mask_options(const Thresholds& t, const fs::path& mask) {
+  std::vector<std::string> options{"--consistency", mask.string()};
+  options.insert(options.end(), t.options.begin(), t.options.end());
+  return options;
+}
+
 class ConsistencyCliTest : public testing::ToolTest {
  protected:
   // Generated scenes with exact occlusion masks, made once per build tree.
@@ -127,8 +134,7 @@ TEST_F(ConsistencyCliTest, AgreesWithExactOcclusionOfGeneratedScenes) {
     for (int i = 0; i < kScenes; ++i) {
       const std::string name = scene(i);
       const fs::path mask = path(name + "_" + t.name + ".png");
-      std::vector<std::string> options{"--consistency", mask.string()};
-      options.insert(options.end(), t.options.begin(), t.options.end());
+      const std::vector<std::string> options = mask_options(t, mask);
       const auto r = flow(dir / (name + "_img1.ppm"), dir / (name + "_img2.ppm"), options);
       ASSERT_EQ(r.status, 0) << r.err;
       const double a = agreement(mask, dir / (name + "_occ.png"));
@@ -149,8 +155,7 @@ TEST_F(ConsistencyCliTest, AgreesWithSintelOcclusions) {
       VKFLOW_REQUIRE_SHARED("data/sintel/occlusions/" + scene_name + "/frame_0002.png");
       const fs::path frames = testing::shared_dir() / "data/sintel/clean" / scene_name;
       const fs::path mask = path(scene_name + "_" + t.name + ".png");
-      std::vector<std::string> options{"--consistency", mask.string()};
-      options.insert(options.end(), t.options.begin(), t.options.end());
+      const std::vector<std::string> options = mask_options(t, mask);
       const auto r = flow(frames / "frame_0002.png", frames / "frame_0003.png", options);
       ASSERT_EQ(r.status, 0) << r.err;
       const double a = agreement(
