@@ -39,16 +39,19 @@ std::string value_string(float value) {
 // flow (or be masked by a later ReLU), so every value is checked before it is used.
 void check_values(const std::string& name, std::span<const float> values) {
   const bool is_variance = name.ends_with(".running_var");
+  // The message is built only for the value that fails: formatting it for each of a model's
+  // million values cost half a second of every start.
+  const auto where = [&](size_t i) {
+    return "tensor '" + name + "' element " + std::to_string(i) + " is " + value_string(values[i]);
+  };
   for (size_t i = 0; i < values.size(); ++i) {
     const float value = values[i];
-    const std::string where =
-        "tensor '" + name + "' element " + std::to_string(i) + " is " + value_string(value);
-    if (!std::isfinite(value)) fail(ErrorCode::kFormat, where + ": weights must be finite");
+    if (!std::isfinite(value)) fail(ErrorCode::kFormat, where(i) + ": weights must be finite");
     if (std::abs(value) > kMaxWeightMagnitude)
       fail(ErrorCode::kFormat,
-           where + ": weights must satisfy |w| <= " + value_string(kMaxWeightMagnitude));
+           where(i) + ": weights must satisfy |w| <= " + value_string(kMaxWeightMagnitude));
     if (is_variance && value < 0.f)
-      fail(ErrorCode::kFormat, where + ": a batch-norm variance cannot be negative");
+      fail(ErrorCode::kFormat, where(i) + ": a batch-norm variance cannot be negative");
   }
 }
 

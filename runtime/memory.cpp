@@ -33,6 +33,21 @@ void count_device_allocation() {
 
 }  // namespace
 
+// llvmpipe compiles a compute shader once per combination of its bound texel buffers' static
+// state, which includes whether the buffer's byte size is a power of two and, through a union
+// with the view's byte range, whether bits 8-15 of that range are all zero. Tensors of sizes on
+// both sides of those lines made one pipeline compile up to three times (34 compilations for
+// RAFT-small's 24 pipelines), and the variant compiled first changed the next one's disk-cache
+// key, so a warm cache still missed. On CPU devices every buffer is therefore padded to a size
+// on the same side of both: a multiple of 16 bytes (so a view of any texel format covers it),
+// not a power of two, bits 8-15 not all zero. It costs at most 287 bytes a buffer.
+uint64_t variant_stable_bytes(uint64_t bytes) {
+  uint64_t size = align_up(bytes, 16);
+  if (((size >> 8) & 0xffu) == 0) size += 256;  // sets bit 8, carries nowhere
+  if ((size & (size - 1)) == 0) size += 16;     // a power of two from 256 to 32768
+  return size;
+}
+
 AllocationScope::AllocationScope(AllocationCounts& counts) : previous_(current_scope) {
   current_scope = &counts;
 }
@@ -53,6 +68,7 @@ Buffer& Buffer::operator=(Buffer&& o) noexcept {
   offset_ = o.offset_;
   reserved_ = o.reserved_;
   size_ = o.size_;
+  buffer_bytes_ = o.buffer_bytes_;
   mapped_ = std::exchange(o.mapped_, nullptr);
   name_ = std::move(o.name_);
   views_ = std::move(o.views_);
@@ -84,7 +100,7 @@ VkBufferView Buffer::texel_view(VkFormat format) const {
   if (!allocator_) fail(ErrorCode::kInternal, "texel view of an empty buffer");
   const Context& ctx = allocator_->context_;
   const uint64_t texel = kFormats[slot].second;
-  const uint64_t range = size_ / texel * texel;
+  const uint64_t range = buffer_bytes_ / texel * texel;
   if (range / texel > ctx.info().max_texel_buffer_elements)
     fail(ErrorCode::kTooLarge, "buffer '" + name_ + "' has " + std::to_string(range / texel) +
                                    " texels; the device's texel buffers hold at most " +
@@ -142,9 +158,16 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
                                    " but the device allocates at most " +
                                    mib(info.max_memory_allocation_size) + " at once");
 
+  uint64_t buffer_bytes = bytes;
+  if (info.is_cpu) {
+    buffer_bytes = variant_stable_bytes(bytes);
+    // A storage binding of the whole buffer must stay within the device's range.
+    if (kind == MemoryKind::kDevice && buffer_bytes > info.max_storage_buffer_range)
+      buffer_bytes = bytes;
+  }
   VkDevice device = context_.device();
   VkBufferCreateInfo bci{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
-  bci.size = bytes;
+  bci.size = buffer_bytes;
   bci.usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT |
               VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT;
   bci.sharingMode = VK_SHARING_MODE_EXCLUSIVE;
@@ -153,6 +176,7 @@ Buffer Allocator::create(uint64_t bytes, MemoryKind kind, std::string name) {
   Buffer buffer;
   buffer.buffer_ = own<VkBuffer, vkDestroyBuffer>(device, raw);
   buffer.size_ = bytes;
+  buffer.buffer_bytes_ = buffer_bytes;
   buffer.name_ = std::move(name);
 
   VkMemoryRequirements req;

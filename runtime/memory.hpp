@@ -18,6 +18,11 @@ namespace vkflow::rt {
 class Context;
 class Allocator;
 
+// The VkBuffer size a CPU device gets for `bytes`: at least `bytes`, a multiple of 16, not a
+// power of two, and with bits 8-15 not all zero, so that llvmpipe compiles each pipeline once
+// whatever the sizes of the buffers it reads (the reason is in memory.cpp).
+uint64_t variant_stable_bytes(uint64_t bytes);
+
 enum class MemoryKind {
   kDevice,  // storage buffer for kernels; host-mapped only on unified-memory devices
   // The same, for a buffer that kernels bind in ranges or read as texel buffers: it may be
@@ -39,9 +44,9 @@ class Buffer {
   bool valid() const { return static_cast<bool>(buffer_); }
   // Non-null when the host can read and write this buffer directly.
   void* mapped() const { return mapped_; }
-  // A view of the whole buffer as a uniform texel buffer of `format` (R32_SFLOAT,
-  // R32G32B32A32_SFLOAT, or their 16-bit R16_SFLOAT, R16G16B16A16_SFLOAT), made on first use
-  // and kept with the buffer.
+  // A view of the whole VkBuffer (which may be a little larger than size()) as a uniform texel
+  // buffer of `format` (R32_SFLOAT, R32G32B32A32_SFLOAT, or their 16-bit R16_SFLOAT,
+  // R16G16B16A16_SFLOAT), made on first use and kept with the buffer.
   VkBufferView texel_view(VkFormat format) const;
 
  private:
@@ -50,6 +55,7 @@ class Buffer {
   Allocator* allocator_ = nullptr;
   uint32_t block_ = 0;
   uint64_t offset_ = 0, reserved_ = 0, size_ = 0;
+  uint64_t buffer_bytes_ = 0;  // the VkBuffer's size: size_, padded on CPU devices
   void* mapped_ = nullptr;
   std::string name_;
   mutable std::array<OwnedBufferView, 4> views_;  // by texel format, as texel_view orders them

@@ -40,6 +40,24 @@ TEST_F(WarmupCli, CompilesAndNamesTheCacheFile) {
   EXPECT_EQ(fs::file_size(file), std::stoull(m[2]));
 }
 
+// Mesa's CPU driver (lavapipe) writes one disk-cache entry per compiled shader variant. One
+// entry per pipeline shows that no pipeline compiled twice for the buffers it was given, which
+// a cold first run would pay for and a warm cache would miss on. Other drivers keep no such
+// folder: the test then has nothing to count.
+TEST_F(WarmupCli, CompilesEachPipelineOnceOnACpuDevice) {
+  const fs::path mesa_cache = path("mesa");
+  const auto r = warmup("env VKFLOW_PIPELINE_CACHE=0 MESA_SHADER_CACHE_DIR=" + mesa_cache.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(r.out, m, std::regex(R"(compiled (\d+) pipelines)"))) << r.out;
+  const fs::path entries_dir = mesa_cache / "mesa_shader_cache";
+  if (!fs::is_directory(entries_dir)) GTEST_SKIP() << "no Mesa multi-file shader cache here";
+  size_t entries = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(entries_dir))
+    if (entry.is_regular_file() && entry.path().parent_path() != entries_dir) ++entries;
+  EXPECT_EQ(entries, std::stoul(m[1])) << r.out;
+}
+
 TEST_F(WarmupCli, KeepsNothingWhenTurnedOff) {
   const fs::path cache = path("cache");
   const auto r = warmup("env VKFLOW_PIPELINE_CACHE=0 VKFLOW_PIPELINE_CACHE_DIR=" + cache.string(),

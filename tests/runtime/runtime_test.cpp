@@ -70,6 +70,32 @@ TEST_F(RuntimeTest, AllocatorReusesFreedMemory) {
   EXPECT_EQ(after.live_bytes, before.live_bytes);
 }
 
+// Every size lands on the same side of llvmpipe's variant lines, close above the request.
+TEST(VariantStableBytes, PadsEverySizeToOneVariant) {
+  std::vector<uint64_t> sizes;
+  for (uint64_t b = 0; b <= 70000; b += 4) sizes.push_back(b);
+  for (int bit = 4; bit < 40; ++bit) {
+    const uint64_t p = uint64_t{1} << bit;
+    sizes.insert(sizes.end(), {p - 16, p, p + 16, 255 * p, 256 * p});
+  }
+  for (const uint64_t bytes : sizes) {
+    const uint64_t padded = variant_stable_bytes(bytes);
+    ASSERT_GE(padded, bytes);
+    EXPECT_LE(padded - bytes, 287u) << bytes;
+    EXPECT_EQ(padded % 16, 0u) << bytes;
+    EXPECT_NE(padded & (padded - 1), 0u) << bytes << " padded to a power of two";
+    EXPECT_NE((padded >> 8) & 0xffu, 0u) << bytes << " padded to " << padded;
+  }
+}
+
+// The padding never pushes a buffer that fits one storage binding past it.
+TEST_F(RuntimeTest, ABufferOfTheWholeBindingRangeStillFits) {
+  const uint64_t limit = ctx().info().max_storage_buffer_range;
+  auto r = capture([&] { return ctx().allocator().create(limit, MemoryKind::kDevice, "whole"); });
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r.value().size(), limit);
+}
+
 TEST_F(RuntimeTest, RefusesABindingLargerThanTheDeviceAllows) {
   const uint64_t too_big = ctx().info().max_storage_buffer_range + 16;
   auto r = capture([&] { return ctx().allocator().create(too_big, MemoryKind::kDevice, "huge"); });
