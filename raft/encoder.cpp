@@ -40,14 +40,14 @@ class Slots {
   std::set<std::string> live_;
 };
 
-// conv (+ norm) of x into a slot of the output's shape.
+// conv (+ norm, unless the caller normalises later) of x into a slot of the output's shape.
 DeviceTensor& conv_norm(Recorder& rec, Slots& slots, const Encoder& e, const DeviceConv& conv,
-                        const DeviceTensor& x, bool relu) {
+                        const DeviceTensor& x, bool relu, bool normalize = true) {
   const int oh = conv_out_size(x.h, conv.kh, conv.stride, conv.pad_y);
   const int ow = conv_out_size(x.w, conv.kw, conv.stride, conv.pad_x);
   DeviceTensor& y = slots.tensor(slots.take(conv.out_c, oh, ow), x.n, conv.out_c, oh, ow);
   conv2d(rec.ctx, rec.seq, conv, {all_of(x)}, all_of(y));
-  if (e.norm == EncoderNorm::kInstance) instance_norm(rec.ctx, rec.seq, y, relu);
+  if (normalize && e.norm == EncoderNorm::kInstance) instance_norm(rec.ctx, rec.seq, y, relu);
   return y;
 }
 
@@ -57,21 +57,31 @@ DeviceTensor& record_encoder(Recorder& rec, const Encoder& e, const DeviceTensor
                              const std::string& prefix, const std::string& output, bool half) {
   Slots slots(rec, prefix, half);
   const DeviceTensor* x = &conv_norm(rec, slots, e, e.stem, image, true);
+  // With instance norm, the last conv's norm also adds the skip and applies the block's ReLU,
+  // in place: one pass over the block's output instead of two.
+  const bool fuse_end = e.norm == EncoderNorm::kInstance;
   for (const ResidualBlock& block : e.blocks) {
-    const DeviceTensor* y = x;
-    for (const DeviceConv& conv : block.convs) {
-      const DeviceTensor* next = &conv_norm(rec, slots, e, conv, *y, true);
-      if (y != x) slots.release(y);
+    DeviceTensor* y = nullptr;
+    for (size_t i = 0; i < block.convs.size(); ++i) {
+      const bool last = i + 1 == block.convs.size();
+      DeviceTensor* next =
+          &conv_norm(rec, slots, e, block.convs[i], y ? *y : *x, true, !(last && fuse_end));
+      if (y) slots.release(y);
       y = next;
     }
     const DeviceTensor* skip =
         block.has_skip ? &conv_norm(rec, slots, e, block.skip, *x, false) : x;
-    DeviceTensor& out = slots.tensor(slots.take(y->c, y->h, y->w), y->n, y->c, y->h, y->w);
-    add_relu(rec.ctx, rec.seq, *skip, *y, out);
+    DeviceTensor* out = y;
+    if (fuse_end) {
+      instance_norm(rec.ctx, rec.seq, *y, true, kInstanceNormEps, skip);
+    } else {
+      out = &slots.tensor(slots.take(y->c, y->h, y->w), y->n, y->c, y->h, y->w);
+      add_relu(rec.ctx, rec.seq, *skip, *y, *out);
+      slots.release(y);
+    }
     slots.release(x);
-    slots.release(y);
     if (skip != x) slots.release(skip);
-    x = &out;
+    x = out;
   }
   DeviceTensor& out = rec.tensor(output, x->n, e.output.out_c, x->h, x->w);
   conv2d(rec.ctx, rec.seq, e.output, {all_of(*x)}, all_of(out));

@@ -573,21 +573,29 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
                   u32(first.n)});
 }
 
-void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool relu, float eps) {
+void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool relu, float eps,
+                   const DeviceTensor* residual) {
+  if (residual)
+    check(residual->elements() == x.elements() && residual->half == x.half,
+          "instance_norm: the residual must match the tensor's size and precision");
   struct {
     uint32_t plane_size;
     float eps;
-  } push{u32(x.plane()), eps};
+    uint32_t residual;
+  } push{u32(x.plane()), eps, residual ? 1u : 0u};
   constexpr uint32_t kThreads = 256;  // power of two: the tree reduction relies on it
-  // Reads through a texel view (binding 1) where the tensor fits the device's texel limit.
-  // A 16-bit tensor is read through binding 0 as well where it does not fit a texel view.
+  // Reads through texel views (bindings 1 and 2) where the tensor fits the device's texel
+  // limit. A 16-bit tensor is read through its storage binding where it does not fit one.
   const bool texel = fits_texels(ctx, x.elements());
   const auto& p =
       variant(ctx, texel, x.half, "instance_norm",
               {shaders::spirv_instance_norm(), shaders::spirv_instance_norm_texel(),
                shaders::spirv_instance_norm_half(), shaders::spirv_instance_norm_texel_half()},
-              2, sizeof push, kThreads, {relu ? 1u : 0u}, 0b10u);
-  seq.dispatch(p, {rt::inout(x.buffer), texel ? rt::texels(x.buffer, x.half) : rt::in(x.buffer)},
+              3, sizeof push, kThreads, {relu ? 1u : 0u}, 0b110u);
+  const rt::Buffer& r = residual ? residual->buffer : x.buffer;  // unread without a residual
+  seq.dispatch(p,
+               {rt::inout(x.buffer), texel ? rt::texels(x.buffer, x.half) : rt::in(x.buffer),
+                texel ? rt::texels(r, x.half) : rt::in(r)},
                rt::Sequence::bytes_of(push), {u32(x.n * x.c), 1, 1});
 }
 

@@ -126,8 +126,12 @@ void winograd_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput
 void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
                         const WinogradInput& v, int block_offset, const ChannelSlice& output);
 
+inline constexpr float kInstanceNormEps = 1e-5f;  // PyTorch's default
+
+// In place; with `residual`, also the end of a residual block: x = relu(residual + norm(x)),
+// norm(x) ReLU'd first when `relu`.
 void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool relu,
-                   float eps = 1e-5f);
+                   float eps = kInstanceNormEps, const DeviceTensor* residual = nullptr);
 
 enum class Pointwise : uint32_t {
   kAddRelu = 0,

@@ -2,7 +2,9 @@
 // Instance norm in place: one workgroup per (image, channel) plane; biased variance over H×W,
 // eps from push constants, no affine, optional ReLU. Two passes (mean, then squared
 // deviations) keep the variance accurate where a sum of squares would cancel. HALF_STORAGE: the
-// tensor is 16-bit floats, the sums fp32.
+// tensor is 16-bit floats, the sums fp32. With pc.residual set, a residual block's end comes in
+// the same pass: data = relu(residual + norm(data), ReLU'd when RELU), one read and write of
+// the block's output fewer than a separate add.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -17,10 +19,15 @@ layout(std430, binding = 0) buffer Data { STORED data[]; };
 #ifdef TEXEL_INPUT
 layout(binding = 1) uniform samplerBuffer data_texels;
 #define LOAD(INDEX) texelFetch(data_texels, int(INDEX)).x
+layout(binding = 2) uniform samplerBuffer residual_texels;
+#define LOAD_RESIDUAL(INDEX) texelFetch(residual_texels, int(INDEX)).x
 #else
 #define LOAD(INDEX) float(data[INDEX])
+layout(std430, binding = 2) readonly buffer Residual { STORED residual[]; };
+#define LOAD_RESIDUAL(INDEX) float(residual[INDEX])
 #endif
-layout(push_constant) uniform Push { uint plane_size; float eps; } pc;
+// residual: 0 or 1 (binding 2 is then a tensor of the same shape; otherwise unread).
+layout(push_constant) uniform Push { uint plane_size; float eps; uint residual; } pc;
 
 shared float partial[THREADS];
 
@@ -55,6 +62,8 @@ void main() {
 
   for (uint i = t; i < pc.plane_size; i += THREADS) {
     float v = (LOAD(base + i) - mean) * inv_std;
-    data[base + i] = STORED(RELU ? max(v, 0.0) : v);
+    if (RELU) v = max(v, 0.0);
+    if (pc.residual != 0u) v = max(LOAD_RESIDUAL(base + i) + v, 0.0);
+    data[base + i] = STORED(v);
   }
 }

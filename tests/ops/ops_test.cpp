@@ -297,6 +297,14 @@ TEST_F(OpsTest, InstanceNormMatchesReference) {
       // Outputs are O(1); float mean/variance over ≤ 5120 values with a tree reduction err
       // by ~1e-6 relative.
       expect_close(download(d), want.data, {2e-5, 2e-5}, relu ? "norm+relu" : "norm");
+
+      // A residual block's end in the same pass: relu(residual + norm(x)); the add rounds once
+      // more, far inside the tolerance.
+      ref::Tensor residual = random_tensor(shape[0], shape[1], shape[2], shape[3], 12, -2.f, 2.f);
+      DeviceTensor dx = upload(x, "x2"), dr = upload(residual, "residual");
+      run([&](rt::Sequence& seq) { instance_norm(ctx(), seq, dx, relu, kInstanceNormEps, &dr); });
+      expect_close(download(dx), ref::add_relu(residual, want).data, {2e-5, 2e-5},
+                   relu ? "norm+relu+residual" : "norm+residual");
     }
   }
 }
@@ -348,6 +356,11 @@ TEST_F(OpsTest, HalfTensorsMatchReference) {
   DeviceTensor dx = upload_half(x, "x");
   run([&](rt::Sequence& seq) { instance_norm(ctx(), seq, dx, true); });
   expect_half(dx, ref::instance_norm(x, true), {2e-5, 2e-5}, "instance norm");
+  ref::Tensor residual = random_tensor(1, 32, 21, 26, 77, -2.f, 2.f);
+  DeviceTensor dx2 = upload_half(x, "x2"), dr = upload_half(residual, "residual");
+  run([&](rt::Sequence& seq) { instance_norm(ctx(), seq, dx2, true, kInstanceNormEps, &dr); });
+  expect_half(dx2, ref::add_relu(residual, ref::instance_norm(x, true)), {2e-5, 2e-5},
+              "instance norm + residual");
 
   ref::Tensor a = random_tensor(1, 32, 21, 26, 75), b = random_tensor(1, 32, 21, 26, 76);
   DeviceTensor da = upload_half(a, "a"), db = upload_half(b, "b");
