@@ -524,16 +524,23 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   push.out_c_offset = u32(output.offset);
   push.out_c_total = u32(out.c);
   const bool texel = conv_texel_loads(ctx, conv, inputs);
+  // 1x1 convs read four input samples per load where rows are whole vec4 texels
+  // (shaders/conv2d.comp, VEC4_ROWS).
+  const bool vec4_rows = texel && !conv.tiling.oc_lanes && conv.kw == 1 && conv.stride == 1 &&
+                         conv.pad_x == 0 && first.w % 4 == 0 && conv.tiling.pixels % 4 == 0;
+  const auto input_arg = [&](const DeviceTensor& t) {
+    return vec4_rows ? rt::texels4(t.buffer, t.half) : read_arg(t, texel);
+  };
   std::array<rt::BufferArg, 6> args;
   size_t i = 0;
   for (const auto& s : inputs) {
     push.c[i] = u32(s.channels());
     push.off[i] = u32(s.offset);
     push.tot[i] = u32(s.tensor->c);
-    args[i] = read_arg(*s.tensor, texel);
+    args[i] = input_arg(*s.tensor);
     ++i;
   }
-  for (; i < 3; ++i) args[i] = read_arg(first, texel);  // unused bindings (count 0)
+  for (; i < 3; ++i) args[i] = input_arg(first);  // unused bindings (count 0)
   push.oc_groups = u32(conv.weight_blocks);
   // No activation and ReLU share the ReLU pipeline, switched by push.relu (shaders/conv2d.comp).
   const bool relu_pipeline =
@@ -561,7 +568,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
               conv.tiling.workgroup,
               {u32(conv.kh), u32(conv.kw), u32(conv.stride),
                static_cast<uint32_t>(relu_pipeline ? Activation::kRelu : conv.activation),
-               conv.tiling.pixels, conv.tiling.oc_vecs, u32(inputs.size())},
+               conv.tiling.pixels, conv.tiling.oc_vecs, u32(inputs.size()), vec4_rows ? 1u : 0u},
               0b1111u);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
   if (oc_lanes)

@@ -27,6 +27,10 @@ layout(constant_id = 8) const int OC_VECS = 1;   // groups of 4 output channels 
 // Input buffers in use, 1 to 3: the unused ones' loops are compiled out, a third of the code
 // each (most convs read one input, and LLVM's compile time on lavapipe follows the code size).
 layout(constant_id = 9) const int INPUTS = 3;
+// Rows read four samples per load, from vec4 texel views of the inputs (TEXEL_INPUT, KW = 1,
+// STRIDE = 1, no x padding, input width and PIXELS multiples of 4): a 1x1 conv is a matrix
+// product whose scalar loads cost lavapipe more than its multiplies.
+layout(constant_id = 10) const bool VEC4_ROWS = false;
 
 const int ROW = (PIXELS - 1) * STRIDE + KW;      // input samples one kernel row touches
 const int ACCS = PIXELS * OC_VECS;
@@ -38,6 +42,7 @@ layout(binding = 1) uniform samplerBuffer in1;
 layout(binding = 2) uniform samplerBuffer in2;
 layout(binding = 3) uniform samplerBuffer weights;
 #define LOAD_INPUT(BUF, INDEX) texelFetch(BUF, int(INDEX)).x
+#define LOAD_INPUT4(BUF, INDEX4) texelFetch(BUF, int(INDEX4))
 #define LOAD_WEIGHT(INDEX) texelFetch(weights, int(INDEX))
 #else
 layout(std430, binding = 0) readonly buffer In0 { float in0[]; };
@@ -45,6 +50,7 @@ layout(std430, binding = 1) readonly buffer In1 { float in1[]; };
 layout(std430, binding = 2) readonly buffer In2 { float in2[]; };
 layout(std430, binding = 3) readonly buffer Weights { vec4 weights[]; };
 #define LOAD_INPUT(BUF, INDEX) BUF[INDEX]
+#define LOAD_INPUT4(BUF, INDEX4) vec4(0.0)  // VEC4_ROWS needs TEXEL_INPUT
 #define LOAD_WEIGHT(INDEX) weights[INDEX]
 #endif
 layout(std430, binding = 4) readonly buffer Bias { vec4 bias[]; };
@@ -82,9 +88,17 @@ float row[ROW];
       int iy = int(oy) * STRIDE - pc.pad_y + ky;                                         \
       if (iy < 0 || iy >= int(pc.in_h)) continue;                                        \
       uint line = plane + uint(iy) * pc.in_w;                                            \
-      for (int j = 0; j < ROW; ++j) {                                                    \
-        int ix = ix0 + j;                                                                \
-        row[j] = (ix >= 0 && ix < int(pc.in_w)) ? LOAD_INPUT(BUF, line + uint(ix)) : 0.0;            \
+      if (VEC4_ROWS) {                                                                   \
+        for (int j = 0; j < ROW / 4; ++j) {                                              \
+          int ix = ix0 + 4 * j;                                                          \
+          vec4 r4 = ix < int(pc.in_w) ? LOAD_INPUT4(BUF, (line + uint(ix)) / 4u) : vec4(0.0); \
+          for (int k = 0; k < 4; ++k) row[4 * j + k] = r4[k];                            \
+        }                                                                                \
+      } else {                                                                           \
+        for (int j = 0; j < ROW; ++j) {                                                  \
+          int ix = ix0 + j;                                                              \
+          row[j] = (ix >= 0 && ix < int(pc.in_w)) ? LOAD_INPUT(BUF, line + uint(ix)) : 0.0; \
+        }                                                                                \
       }                                                                                  \
       for (int kx = 0; kx < KW; ++kx) {                                                  \
         for (int v = 0; v < OC_VECS; ++v) {                                              \

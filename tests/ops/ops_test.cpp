@@ -352,6 +352,20 @@ TEST_F(OpsTest, HalfTensorsMatchReference) {
     else
       expect_close(download(out), want.data, {1e-4, 1e-4}, c.name);
   }
+  {
+    // A 1x1 conv over rows of whole vec4 texels (VEC4_ROWS: a width that is a multiple of 4).
+    ref::Tensor x = random_tensor(1, 32, 9, 20, 78);
+    DeviceTensor dx = upload_half(x, "x");
+    const float bound = std::sqrt(3.f / 32.f);
+    const auto weight = random_floats(size_t(48) * 32, 79, -bound, bound);
+    const auto bias = random_floats(48, 80, -0.5f, 0.5f);
+    DeviceConv conv =
+        make_conv(ctx(), weight, bias, 48, 32, 1, 1, 1, 0, 0, Activation::kRelu, "rows_1x1");
+    ref::Tensor want = ref::conv2d({&x}, weight, bias, 48, 1, 1, {1, 0, 0, ref::Activation::kRelu});
+    DeviceTensor out = make_tensor(ctx(), 1, 48, 9, 20, "out", rt::MemoryKind::kDevice, true);
+    run([&](rt::Sequence& seq) { conv2d(ctx(), seq, conv, {all_of(dx)}, all_of(out)); });
+    expect_half(out, want, {1e-4, 1e-4}, "1x1 over vec4 rows");
+  }
   ref::Tensor x = random_tensor(1, 32, 21, 26, 74, -3.f, 5.f);
   DeviceTensor dx = upload_half(x, "x");
   run([&](rt::Sequence& seq) { instance_norm(ctx(), seq, dx, true); });
