@@ -327,14 +327,17 @@ TEST_F(OpsTest, HalfTensorsMatchReference) {
     const char* name;
     int in_c, out_c, kh, stride, pad;
     bool half_out;
+    int width = 26;
   };
   // The encoders' convs: the 7x7 stem (fp32 image in), 3x3 through Winograd, 3x3 stride 2,
-  // the 1x1 skip (channel lanes) and the 1x1 output conv back to fp32.
-  for (const Case& c : {Case{"stem", 3, 32, 7, 2, 3, true}, Case{"winograd", 32, 32, 3, 1, 1, true},
-                        Case{"k3_s2", 32, 48, 3, 2, 1, true}, Case{"skip", 32, 48, 1, 2, 0, true},
-                        Case{"output", 48, 64, 1, 1, 0, false}}) {
+  // the 1x1 skip (channel lanes), the 1x1 output conv back to fp32, and a 1x1 conv over rows of
+  // whole vec4 texels (VEC4_ROWS: a width that is a multiple of 4).
+  for (const Case& c :
+       {Case{"stem", 3, 32, 7, 2, 3, true}, Case{"winograd", 32, 32, 3, 1, 1, true},
+        Case{"k3_s2", 32, 48, 3, 2, 1, true}, Case{"skip", 32, 48, 1, 2, 0, true},
+        Case{"output", 48, 64, 1, 1, 0, false}, Case{"rows_1x1", 32, 48, 1, 1, 0, true, 20}}) {
     const bool half_in = c.in_c != 3;
-    ref::Tensor x = random_tensor(1, c.in_c, 21, 26, 71);
+    ref::Tensor x = random_tensor(1, c.in_c, 21, c.width, 71);
     DeviceTensor dx = half_in ? upload_half(x, "x") : upload(x, "x");
     const float bound = std::sqrt(3.f / float(c.in_c * c.kh * c.kh));
     const auto weight = random_floats(size_t(c.out_c) * c.in_c * c.kh * c.kh, 72, -bound, bound);
@@ -351,20 +354,6 @@ TEST_F(OpsTest, HalfTensorsMatchReference) {
       expect_half(out, want, {1e-4, 1e-4}, c.name);
     else
       expect_close(download(out), want.data, {1e-4, 1e-4}, c.name);
-  }
-  {
-    // A 1x1 conv over rows of whole vec4 texels (VEC4_ROWS: a width that is a multiple of 4).
-    ref::Tensor x = random_tensor(1, 32, 9, 20, 78);
-    DeviceTensor dx = upload_half(x, "x");
-    const float bound = std::sqrt(3.f / 32.f);
-    const auto weight = random_floats(size_t(48) * 32, 79, -bound, bound);
-    const auto bias = random_floats(48, 80, -0.5f, 0.5f);
-    DeviceConv conv =
-        make_conv(ctx(), weight, bias, 48, 32, 1, 1, 1, 0, 0, Activation::kRelu, "rows_1x1");
-    ref::Tensor want = ref::conv2d({&x}, weight, bias, 48, 1, 1, {1, 0, 0, ref::Activation::kRelu});
-    DeviceTensor out = make_tensor(ctx(), 1, 48, 9, 20, "out", rt::MemoryKind::kDevice, true);
-    run([&](rt::Sequence& seq) { conv2d(ctx(), seq, conv, {all_of(dx)}, all_of(out)); });
-    expect_half(out, want, {1e-4, 1e-4}, "1x1 over vec4 rows");
   }
   ref::Tensor x = random_tensor(1, 32, 21, 26, 74, -3.f, 5.f);
   DeviceTensor dx = upload_half(x, "x");
