@@ -111,7 +111,8 @@ int conv_out_size(int in, int k, int stride, int pad) {
 }
 
 bool winograd_kernel(int kh, int kw, int stride) {
-  return stride == 1 && ((kh == 3 && kw == 3) || (kh == 1 && kw == 5) || (kh == 5 && kw == 1));
+  return (stride == 1 && ((kh == 3 && kw == 3) || (kh == 1 && kw == 5) || (kh == 5 && kw == 1))) ||
+         (stride == 2 && kh == 3 && kw == 3);
 }
 
 ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, int kh, int kw,
@@ -121,7 +122,9 @@ ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, in
   ConvTiling t;
   // Winograd F(4,3) against the direct kernel on lavapipe (vkflow_micro_bench, RAFT's 3x3
   // shapes): 1.4-3.6x faster from 32 channels in and out on, even at 24, 2x slower at 8 or at
-  // 2 outputs (the transforms cost more than the multiplies they save).
+  // 2 outputs (the transforms cost more than the multiplies they save). At stride 2 (over the
+  // input's four phases: as many multiplies as the direct kernel, but at the products' speed)
+  // RAFT-large's 64->96 and 96->128 convs ran 3x faster.
   if (winograd_kernel(kh, kw, stride) && std::min(in_c, out_c) >= 32)
     t.algorithm = ConvAlgorithm::kWinograd;
   t.pixels = stride == 1 ? 16 : 8;
@@ -185,6 +188,24 @@ std::vector<float> winograd_weights(const std::vector<float>& weight, int out_c,
   return u;
 }
 
+// A 3x3 stride-2 kernel padded by 1 as a 3x3 stride-1 kernel over the space-to-depth map
+// (channel 4c + 2 * row parity + column parity holds input channel c's phase), padded by 1:
+// tap offset d = ky - 1 reads phase d mod 2 at offset floor(d / 2). Offset +1 taps stay zero.
+std::vector<float> polyphase_weights(const std::vector<float>& weight, int out_c, int in_c) {
+  std::vector<float> out(size_t(out_c) * 4 * in_c * 9, 0.f);
+  auto phase = [](int k) { return k == 1 ? 0 : 1; };  // parity of k - 1
+  auto tap = [](int k) { return k == 0 ? 0 : 1; };    // floor((k - 1) / 2) + 1
+  for (int oc = 0; oc < out_c; ++oc)
+    for (int c = 0; c < in_c; ++c)
+      for (int ky = 0; ky < 3; ++ky)
+        for (int kx = 0; kx < 3; ++kx) {
+          const int channel = 4 * c + 2 * phase(ky) + phase(kx);
+          out[((size_t(oc) * 4 * in_c + channel) * 3 + tap(ky)) * 3 + tap(kx)] =
+              weight[((size_t(oc) * in_c + c) * 3 + ky) * 3 + kx];
+        }
+  return out;
+}
+
 }  // namespace
 
 DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
@@ -207,22 +228,30 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
   conv.activation = activation;
   conv.tiling = tiling ? *tiling : default_conv_tiling(ctx.info(), kh, kw, stride, in_c, out_c);
 
-  check(conv.tiling.algorithm == ConvAlgorithm::kDirect || winograd_kernel(kh, kw, stride),
-        name + ": Winograd needs a 3x3, 1x5 or 5x1 stride-1 conv");
+  // Stride 2 through Winograd rearranges the kernel for a padding of one (RAFT's).
+  const bool polyphase = stride == 2 && pad_y == 1 && pad_x == 1;
+  if (!tiling && stride == 2 && !polyphase) conv.tiling.algorithm = ConvAlgorithm::kDirect;
+  check(
+      conv.tiling.algorithm == ConvAlgorithm::kDirect ||
+          (winograd_kernel(kh, kw, stride) && (stride == 1 || polyphase)),
+      name + ": Winograd needs a 3x3, 1x5 or 5x1 stride-1 conv, or a 3x3 stride-2 one padded by 1");
   std::vector<float> packed_bias;
   auto pack_bias = [&](int blocks) {
     packed_bias.assign(size_t(blocks) * 4, 0.f);
     for (int oc = 0; oc < out_c && !bias.empty(); ++oc) packed_bias[oc] = bias[oc];
   };
   if (conv.tiling.algorithm == ConvAlgorithm::kWinograd) {
-    conv.input_blocks = (in_c + 3) / 4;
+    // At stride 2, one block per input channel: its four phases.
+    conv.input_blocks = polyphase ? in_c : (in_c + 3) / 4;
     const int per_group = static_cast<int>(conv.tiling.gemm_oc_vecs);
     conv.weight_blocks = ((out_c + 3) / 4 + per_group - 1) / per_group * per_group;
-    conv.weights =
-        rt::upload_floats(ctx,
-                          winograd_weights(weight, out_c, in_c, kh, kw, conv.input_blocks * 4,
-                                           conv.weight_blocks * 4),
-                          name + ".weight");
+    conv.weights = rt::upload_floats(
+        ctx,
+        polyphase ? winograd_weights(polyphase_weights(weight, out_c, in_c), out_c, 4 * in_c, 3, 3,
+                                     conv.input_blocks * 4, conv.weight_blocks * 4)
+                  : winograd_weights(weight, out_c, in_c, kh, kw, conv.input_blocks * 4,
+                                     conv.weight_blocks * 4),
+        name + ".weight");
     pack_bias(conv.weight_blocks);
     conv.bias = rt::upload_floats(ctx, packed_bias, name + ".bias");
     return conv;
@@ -296,9 +325,10 @@ struct WinogradSpan {
 
 // Records the input transform of the concatenated `inputs` (c4 blocks) into V's blocks from
 // span.v_offset on.
-void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int pad_y, int pad_x,
-                          const WinogradGeometry& g, std::initializer_list<ChannelSlice> inputs,
-                          uint32_t c4, bool texel, const WinogradSpan& span) {
+void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int stride, int pad_y,
+                          int pad_x, const WinogradGeometry& g,
+                          std::initializer_list<ChannelSlice> inputs, uint32_t c4, bool texel,
+                          const WinogradSpan& span) {
   const DeviceTensor& first = *inputs.begin()->tensor;
   struct {
     uint32_t in_h, in_w;
@@ -329,13 +359,14 @@ void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int pad_y
   for (; i < 3; ++i) args[i] = read_arg(first, texel);  // unused bindings (count 0)
   args[3] = rt::out(*span.v);
   using Spirv = std::span<const uint32_t> (*)();
-  static constexpr Spirv kInput[3][2] = {
+  static constexpr Spirv kInput[4][2] = {
       {shaders::spirv_winograd_input_3x3, shaders::spirv_winograd_input_3x3_texel},
       {shaders::spirv_winograd_input_1x5, shaders::spirv_winograd_input_1x5_texel},
-      {shaders::spirv_winograd_input_5x1, shaders::spirv_winograd_input_5x1_texel}};
-  static constexpr const char* kInputName[3] = {"winograd_input_3x3", "winograd_input_1x5",
-                                                "winograd_input_5x1"};
-  const int shape = winograd_shape(kh);
+      {shaders::spirv_winograd_input_5x1, shaders::spirv_winograd_input_5x1_texel},
+      {shaders::spirv_winograd_input_3x3_s2, shaders::spirv_winograd_input_3x3_s2_texel}};
+  static constexpr const char* kInputName[4] = {"winograd_input_3x3", "winograd_input_1x5",
+                                                "winograd_input_5x1", "winograd_input_3x3_s2"};
+  const int shape = stride == 2 ? 3 : winograd_shape(kh);
   const auto& stage = variant(ctx, texel, kInputName[shape], kInput[shape][0](), kInput[shape][1](),
                               4, sizeof push, kWorkgroup, {}, 0b0111u);
   seq.dispatch(stage, args, rt::Sequence::bytes_of(push),
@@ -418,7 +449,8 @@ void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   for (uint64_t offset = 0; offset < g.tiles; offset += chunk) {
     const uint32_t count = u32(std::min<uint64_t>(chunk, g.tiles - offset));
     const WinogradSpan span{&transformed, 0, c4, u32(offset), count};
-    winograd_input_stage(ctx, seq, conv.kh, conv.pad_y, conv.pad_x, g, inputs, c4, texel, span);
+    winograd_input_stage(ctx, seq, conv.kh, conv.stride, conv.pad_y, conv.pad_x, g, inputs, c4,
+                         texel, span);
     winograd_product_stages(ctx, seq, conv, g, texel, span, products, output);
   }
 }
@@ -428,7 +460,7 @@ void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
 uint64_t winograd_input_bytes(const rt::Context& ctx, const DeviceConv& conv, int n, int h, int w,
                               int blocks) {
   constexpr uint64_t kVec4 = 16;
-  if (conv.tiling.algorithm != ConvAlgorithm::kWinograd) return 0;
+  if (conv.tiling.algorithm != ConvAlgorithm::kWinograd || conv.stride != 1) return 0;
   const WinogradGeometry g = winograd_geometry(conv.kh, conv.kw, n, h, w);
   const uint64_t v_bytes = g.positions * uint64_t(blocks) * g.tiles * kVec4;
   const uint64_t products = g.positions * uint64_t(conv.weight_blocks) * g.tiles * kVec4;
@@ -454,13 +486,14 @@ void winograd_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput
   check(block_offset >= 0 && block_offset + int(c4) <= v.blocks,
         "winograd_transform: blocks past V's");
   const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
-  winograd_input_stage(ctx, seq, v.kh, v.pad_y, v.pad_x, g, inputs, c4, texel,
+  winograd_input_stage(ctx, seq, v.kh, 1, v.pad_y, v.pad_x, g, inputs, c4, texel,
                        {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)});
 }
 
 void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
                         const WinogradInput& v, int block_offset, const ChannelSlice& output) {
-  check(conv.tiling.algorithm == ConvAlgorithm::kWinograd && conv.kh == v.kh && conv.kw == v.kw,
+  check(conv.tiling.algorithm == ConvAlgorithm::kWinograd && conv.stride == 1 && conv.kh == v.kh &&
+            conv.kw == v.kw,
         "winograd_conv_from: the conv is not a Winograd conv of V's kernel");
   check(block_offset >= 0 && block_offset + conv.input_blocks <= v.blocks,
         "winograd_conv_from: blocks past V's");
@@ -526,7 +559,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   const bool texel = conv_texel_loads(ctx, conv, inputs);
   // 1x1 convs read four input samples per load where rows are whole vec4 texels
   // (shaders/conv2d.comp, VEC4_ROWS).
-  const bool vec4_rows = texel && !conv.tiling.oc_lanes && conv.kw == 1 && conv.stride == 1 &&
+  const bool vec4_rows = texel && !conv.tiling.oc_lanes && conv.kw == 1 && conv.stride <= 2 &&
                          conv.pad_x == 0 && first.w % 4 == 0 && conv.tiling.pixels % 4 == 0;
   const auto input_arg = [&](const DeviceTensor& t) {
     return vec4_rows ? rt::texels4(t.buffer, t.half) : read_arg(t, texel);
@@ -730,26 +763,26 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
     return;
   }
   check(f1.c % 4 == 0, "correlation: packed features need whole channel blocks");
-  // Lanes over q, 8 rows p per workgroup (uniform f1 loads), 4 columns q per lane.
-  constexpr uint32_t kTileP = 8, kTileQ = 4;
+  // Lanes over q (8 columns each, a workgroup apart), 8 rows p per workgroup (uniform f1
+  // loads): the shape of the Winograd products, which reach most of lavapipe's FMA peak.
+  constexpr uint32_t kTileP = 8, kTileQ = 8;
   const auto& p = variant(
       ctx, true, corr.half, "correlation_packed",
       {{}, shaders::spirv_correlation_packed(), {}, shaders::spirv_correlation_packed_half()}, 3,
-      4 * sizeof(uint32_t), kWorkgroup, {kTileP, kTileQ}, 0b011u);
+      5 * sizeof(uint32_t), kWorkgroup, {kTileP, kTileQ}, 0b011u);
   const uint64_t row_bytes = pixels * corr.element_bytes();
   const uint64_t rows =
       planes_per_binding(ctx.info(), row_bytes, row_bytes, binding_limit(ctx, max_binding));
   for (uint64_t begin = 0; begin < pixels; begin += rows) {
     const uint64_t count = std::min<uint64_t>(rows, pixels - begin);
     struct {
-      uint32_t channels, pixels, p_begin, p_count;
-    } push{u32(f1.c), u32(pixels), u32(begin), u32(count)};
-    seq.dispatch(
-        p,
-        {rt::texels4(f1.buffer), rt::texels4(f2.buffer),
-         rt::out_range(corr.buffer, begin * row_bytes, count * row_bytes)},
-        rt::Sequence::bytes_of(push),
-        {groups_for(groups_for(pixels, kTileQ), kWorkgroup), groups_for(count, kTileP), 1});
+      uint32_t channels, pixels, p_begin, p_count, q_pixels;
+    } push{u32(f1.c), u32(pixels), u32(begin), u32(count), u32(pixels)};
+    seq.dispatch(p,
+                 {rt::texels4(f1.buffer), rt::texels4(f2.buffer),
+                  rt::out_range(corr.buffer, begin * row_bytes, count * row_bytes)},
+                 rt::Sequence::bytes_of(push),
+                 {groups_for(pixels, kWorkgroup * kTileQ), groups_for(count, kTileP), 1});
   }
 }
 

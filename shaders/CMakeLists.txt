@@ -21,6 +21,11 @@ foreach(stage input output)
     endif()
   endforeach()
 endforeach()
+# A 3x3 stride-2 conv runs as a 3x3 stride-1 one over the four phases of its input: only the
+# input transform differs.
+list(APPEND winograd_variants
+     "winograd_input_3x3_s2|winograd.comp|-DSTAGE_INPUT=1 -DWINOGRAD_KY=3 -DWINOGRAD_KX=3 -DPOLYPHASE=1"
+     "winograd_input_3x3_s2_texel|winograd.comp|-DSTAGE_INPUT=1 -DWINOGRAD_KY=3 -DWINOGRAD_KX=3 -DPOLYPHASE=1 -DTEXEL_INPUT=1")
 # *_texel: the same kernel reading its large inputs through uniform texel buffers (faster
 # loads on lavapipe; corr_lookup_texel reads the volume levels, or the features as vec4
 # channel blocks); correlation_packed: the volume from vec4 channel blocks, by row ranges;

@@ -28,11 +28,13 @@ layout(constant_id = 8) const int OC_VECS = 1;   // groups of 4 output channels 
 // each (most convs read one input, and LLVM's compile time on lavapipe follows the code size).
 layout(constant_id = 9) const int INPUTS = 3;
 // Rows read four samples per load, from vec4 texel views of the inputs (TEXEL_INPUT, KW = 1,
-// STRIDE = 1, no x padding, input width and PIXELS multiples of 4): a 1x1 conv is a matrix
-// product whose scalar loads cost lavapipe more than its multiplies.
+// no x padding, input width and PIXELS multiples of 4; with STRIDE 2 the odd samples are
+// loaded and skipped): a 1x1 conv is a matrix product whose scalar loads cost lavapipe more
+// than its multiplies.
 layout(constant_id = 10) const bool VEC4_ROWS = false;
 
 const int ROW = (PIXELS - 1) * STRIDE + KW;      // input samples one kernel row touches
+const int ROW_VECS = (ROW + 3) / 4;              // vec4 texels holding them (VEC4_ROWS)
 const int ACCS = PIXELS * OC_VECS;
 
 #ifdef TEXEL_INPUT
@@ -68,7 +70,7 @@ layout(push_constant) uniform Push {
 } pc;
 
 vec4 acc[ACCS];
-float row[ROW];
+float row[4 * ROW_VECS];
 
 #ifdef OC_LANES
 #define WEIGHT_INDEX(v, gic, ky, kx) \
@@ -89,7 +91,7 @@ float row[ROW];
       if (iy < 0 || iy >= int(pc.in_h)) continue;                                        \
       uint line = plane + uint(iy) * pc.in_w;                                            \
       if (VEC4_ROWS) {                                                                   \
-        for (int j = 0; j < ROW / 4; ++j) {                                              \
+        for (int j = 0; j < ROW_VECS; ++j) {                                              \
           int ix = ix0 + 4 * j;                                                          \
           vec4 r4 = ix < int(pc.in_w) ? LOAD_INPUT4(BUF, (line + uint(ix)) / 4u) : vec4(0.0); \
           for (int k = 0; k < 4; ++k) row[4 * j + k] = r4[k];                            \

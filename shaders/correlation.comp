@@ -16,38 +16,53 @@ layout(constant_id = 3) const int TILE_P = 4;
 layout(constant_id = 4) const int TILE_Q = 8;
 
 #ifdef PACKED_FEATURES
+// As a matrix product: lanes over q (TILE_Q columns each, `lanes` apart), the workgroup's
+// rows p shared (uniform f1 loads), accumulators as vec4 over 4 rows p so that every multiply
+// is a vec4 times a scalar of f2. f2 may be a pooled map (q_pixels columns): the volume of a
+// pyramid level is then built directly, since pooling commutes with the product.
 layout(binding = 0) uniform samplerBuffer f1;
 layout(binding = 1) uniform samplerBuffer f2;
 layout(std430, binding = 2) writeonly buffer Corr { STORED corr[]; };
-layout(push_constant) uniform Push { uint channels, pixels, p_begin, p_count; } pc;
+layout(push_constant) uniform Push { uint channels, pixels, p_begin, p_count, q_pixels; } pc;
+
+const int P_VECS = TILE_P / 4;
+vec4 acc[P_VECS * TILE_Q];
 
 void main() {
-  uint q0 = gl_GlobalInvocationID.x * uint(TILE_Q);
+  uint lanes = gl_WorkGroupSize.x;
+  uint q_first = gl_WorkGroupID.x * lanes * uint(TILE_Q) + gl_LocalInvocationID.x;
   uint row0 = gl_WorkGroupID.y * uint(TILE_P);  // within the bound rows
-  if (q0 >= pc.pixels || row0 >= pc.p_count) return;
+  if (row0 >= pc.p_count) return;
   uint p_last = pc.p_begin + pc.p_count - 1u;
+  for (int k = 0; k < P_VECS * TILE_Q; ++k) acc[k] = vec4(0.0);
 
-  float sums[TILE_P * TILE_Q];
-  for (int k = 0; k < TILE_P * TILE_Q; ++k) sums[k] = 0.0;
   for (uint c4 = 0u; c4 < (pc.channels + 3u) / 4u; ++c4) {
-    uint row = c4 * pc.pixels;
     vec4 b[TILE_Q];
-    for (int j = 0; j < TILE_Q; ++j)
-      b[j] = texelFetch(f2, int(row + min(q0 + uint(j), pc.pixels - 1u)));
-    for (int i = 0; i < TILE_P; ++i) {
-      vec4 a = texelFetch(f1, int(row + min(pc.p_begin + row0 + uint(i), p_last)));
-      for (int j = 0; j < TILE_Q; ++j) sums[i * TILE_Q + j] += dot(a, b[j]);
+    for (int t = 0; t < TILE_Q; ++t) {
+      uint q = min(q_first + uint(t) * lanes, pc.q_pixels - 1u);  // clamped: stores are guarded
+      b[t] = texelFetch(f2, int(c4 * pc.q_pixels + q));
+    }
+    uint row = c4 * pc.pixels + pc.p_begin + row0;
+    for (int o = 0; o < P_VECS; ++o) {
+      vec4 a[4];
+      for (int i = 0; i < 4; ++i)
+        a[i] = texelFetch(f1, int(min(row + uint(4 * o + i), c4 * pc.pixels + p_last)));
+      for (int k = 0; k < 4; ++k) {
+        vec4 u = vec4(a[0][k], a[1][k], a[2][k], a[3][k]);
+        for (int t = 0; t < TILE_Q; ++t) acc[o * TILE_Q + t] += u * b[t][k];
+      }
     }
   }
   float scale = sqrt(float(pc.channels));
-  for (int i = 0; i < TILE_P; ++i) {
-    uint r = row0 + uint(i);
-    if (r >= pc.p_count) break;
-    for (int j = 0; j < TILE_Q; ++j) {
-      uint q = q0 + uint(j);
-      if (q < pc.pixels) corr[r * pc.pixels + q] = STORED(sums[i * TILE_Q + j] / scale);
+  for (int o = 0; o < P_VECS; ++o)
+    for (int i = 0; i < 4; ++i) {
+      uint r = row0 + uint(4 * o + i);
+      if (r >= pc.p_count) break;
+      for (int t = 0; t < TILE_Q; ++t) {
+        uint q = q_first + uint(t) * lanes;
+        if (q < pc.q_pixels) corr[r * pc.q_pixels + q] = STORED(acc[o * TILE_Q + t][i] / scale);
+      }
     }
-  }
 }
 #else
 layout(std430, binding = 0) readonly buffer F1 { float f1[]; };

@@ -3,7 +3,7 @@
 // patch, and the per-channel-pair multiplies of the tile become one per patch position in the
 // transformed domain. Kernels (KY × KX, stride 1, one variant each): 3×3 as F(4×4, 3×3) (6×6 patches, 36
 // positions for 144 multiplies), 1×5 as F(1×4, 1×5) and 5×1 as F(4×1, 5×1) (8 positions for
-// 20). Three stages, one per STAGE define, run in order on a chunk of tiles:
+// 20), and 3×3 stride 2 (POLYPHASE) as F(4×4, 3×3) over the four phases of the input. Three stages, one per STAGE define, run in order on a chunk of tiles:
 //  - INPUT:  V[a][c4][t] = Bᵀ d B for the patch d of tile t, 4 input channels per vec4;
 //            reads NCHW over the concatenation of up to three channel slices, zero padding.
 //  - GEMM:   M[a][o4][t] = Σ_c U[a][c][o4] · V[a][c/4][t].c%4, for every position a;
@@ -144,11 +144,18 @@ const int PATCH = ALPHA * ALPHA;
 const int PATCH = ALPHA;
 #endif
 
-// Lane K of the patch from one channel's plane in BUF, zero outside the image.
-#define GATHER_PATCH(BUF, K)                                                             \
+#ifdef POLYPHASE
+const int STEP = 2;  // the patch's samples in the input plane: 2 * position + phase
+#else
+const int STEP = 1;
+#endif
+
+// Lane K of the patch from one channel's plane in BUF (its phase PY, PX), zero outside the
+// image.
+#define GATHER_PATCH(BUF, K, PY, PX)                                                     \
   for (int p = 0; p < PATCH; ++p) {                                                      \
-    int y = y0 + (PATCH == ALPHA ? (ALONG_Y ? p : 0) : p / ALPHA);                      \
-    int x = x0 + (PATCH == ALPHA ? (ALONG_Y ? 0 : p) : p % ALPHA);                      \
+    int y = STEP * (y0 + (PATCH == ALPHA ? (ALONG_Y ? p : 0) : p / ALPHA)) + (PY);      \
+    int x = STEP * (x0 + (PATCH == ALPHA ? (ALONG_Y ? 0 : p) : p % ALPHA)) + (PX);      \
     bool inside = y >= 0 && y < int(pc.in_h) && x >= 0 && x < int(pc.in_w);             \
     values[p][K] = inside ? READ_SCALAR(BUF, base + uint(y) * pc.in_w + uint(x)) : 0.0;   \
   }
@@ -172,13 +179,21 @@ void main() {
   vec4 values[PATCH];
   for (int k = 0; k < 4; ++k) {
     uint base;
+#ifdef POLYPHASE
+    // A stride-2 conv as a stride-1 one over the space-to-depth map: block c4 holds the four
+    // phases (row parity, column parity) of input channel c4; the host rearranges the kernel.
+    uint source = channel_source(n, c4, base);
+    int py = k >> 1, px = k & 1;
+#else
     uint source = channel_source(n, c4 * 4u + uint(k), base);
+    const int py = 0, px = 0;
+#endif
     if (source == 0u) {
-      GATHER_PATCH(in0, k)
+      GATHER_PATCH(in0, k, py, px)
     } else if (source == 1u) {
-      GATHER_PATCH(in1, k)
+      GATHER_PATCH(in1, k, py, px)
     } else if (source == 2u) {
-      GATHER_PATCH(in2, k)
+      GATHER_PATCH(in2, k, py, px)
     } else {
       for (int p = 0; p < PATCH; ++p) values[p][k] = 0.0;
     }

@@ -216,6 +216,9 @@ INSTANTIATE_TEST_SUITE_P(
         ConvCase{"k1x5", 1, 11, 23, {9}, 6, 1, 5, 1, 0, 2, ref::Activation::kSigmoid},
         ConvCase{"k5x1", 1, 11, 23, {9}, 6, 5, 1, 1, 2, 0, ref::Activation::kTanh},
         ConvCase{"k3_s2", 2, 17, 31, {6}, 10, 3, 3, 2, 1, 1, ref::Activation::kRelu},
+        // From 32 channels, stride 2 runs through Winograd over the input's phases (odd sizes:
+        // the last phase row and column are partly outside the image).
+        ConvCase{"k3_s2_winograd", 2, 19, 29, {40, 24}, 36, 3, 3, 2, 1, 1, ref::Activation::kRelu},
         ConvCase{"k1_s2_skip", 2, 17, 31, {6}, 12, 1, 1, 2, 0, 0, ref::Activation::kNone},
         ConvCase{"k3_no_pad", 1, 9, 12, {4}, 3, 3, 3, 1, 0, 0, ref::Activation::kNone},
         ConvCase{"concat3_gru", 1, 10, 14, {5, 3, 6}, 9, 3, 3, 1, 1, 1, ref::Activation::kSigmoid},
@@ -331,11 +334,12 @@ TEST_F(OpsTest, HalfTensorsMatchReference) {
   };
   // The encoders' convs: the 7x7 stem (fp32 image in), 3x3 through Winograd, 3x3 stride 2,
   // the 1x1 skip (channel lanes), the 1x1 output conv back to fp32, and a 1x1 conv over rows of
-  // whole vec4 texels (VEC4_ROWS: a width that is a multiple of 4).
+  // whole vec4 texels (VEC4_ROWS: a width that is a multiple of 4), at stride 1 and 2.
   for (const Case& c :
        {Case{"stem", 3, 32, 7, 2, 3, true}, Case{"winograd", 32, 32, 3, 1, 1, true},
         Case{"k3_s2", 32, 48, 3, 2, 1, true}, Case{"skip", 32, 48, 1, 2, 0, true},
-        Case{"output", 48, 64, 1, 1, 0, false}, Case{"rows_1x1", 32, 48, 1, 1, 0, true, 20}}) {
+        Case{"output", 48, 64, 1, 1, 0, false}, Case{"rows_1x1", 32, 48, 1, 1, 0, true, 20},
+        Case{"rows_1x1_s2", 32, 48, 1, 2, 0, true, 20}}) {
     const bool half_in = c.in_c != 3;
     ref::Tensor x = random_tensor(1, c.in_c, 21, c.width, 71);
     DeviceTensor dx = half_in ? upload_half(x, "x") : upload(x, "x");
