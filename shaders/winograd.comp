@@ -102,7 +102,12 @@ void output_line(inout vec4 x[ALPHA]) {
 SCALAR_INPUT(0, in0);
 SCALAR_INPUT(1, in1);
 SCALAR_INPUT(2, in2);
+#if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
+// V's vec4 blocks written one channel (component) at a time.
+layout(std430, binding = 3) writeonly buffer Transformed { float transformed[]; };
+#else
 layout(std430, binding = 3) writeonly buffer Transformed { vec4 transformed[]; };
+#endif
 
 layout(push_constant) uniform Push {
   uint in_h, in_w;
@@ -150,15 +155,15 @@ const int STEP = 2;  // the patch's samples in the input plane: 2 * position + p
 const int STEP = 1;
 #endif
 
-// Lane K of the patch from one channel's plane in BUF (its phase PY, PX), zero outside the
-// image.
-#define GATHER_PATCH(BUF, K, PY, PX)                                                     \
+// The patch of one channel's plane in BUF (its phase PY, PX), zero outside the image.
+#define GATHER_PATCH(BUF, PY, PX)                                                        \
   for (int p = 0; p < PATCH; ++p) {                                                      \
     int y = STEP * (y0 + (PATCH == ALPHA ? (ALONG_Y ? p : 0) : p / ALPHA)) + (PY);      \
     int x = STEP * (x0 + (PATCH == ALPHA ? (ALONG_Y ? 0 : p) : p % ALPHA)) + (PX);      \
     bool inside = y >= 0 && y < int(pc.in_h) && x >= 0 && x < int(pc.in_w);             \
-    values[p][K] = inside ? READ_SCALAR(BUF, base + uint(y) * pc.in_w + uint(x)) : 0.0;   \
+    values[p] = inside ? READ_SCALAR(BUF, base + uint(y) * pc.in_w + uint(x)) : 0.0;      \
   }
+
 
 void main() {
   uint local = gl_GlobalInvocationID.x;
@@ -176,7 +181,14 @@ void main() {
 #else
   int y0 = (ALONG_Y ? ty * TILE : ty) - pc.pad_y, x0 = (ALONG_Y ? tx : tx * TILE) - pc.pad_x;
 #endif
-  vec4 values[PATCH];
+  // 3x3: one channel at a time (lane k of V's blocks), a patch of 36 live values instead of
+  // 144 (16 % faster on lavapipe, although each component is stored on its own). The 8-long
+  // patches of 1x5 and 5x1 are transformed for 4 channels at once and stored as vec4 (20 %
+  // faster than one at a time).
+  vec4 line[ALPHA];
+#if WINOGRAD_KY != 3 || WINOGRAD_KX != 3
+  vec4 lanes4[PATCH];  // the patch, 4 channels per value
+#endif
   for (int k = 0; k < 4; ++k) {
     uint base;
 #ifdef POLYPHASE
@@ -188,30 +200,35 @@ void main() {
     uint source = channel_source(n, c4 * 4u + uint(k), base);
     const int py = 0, px = 0;
 #endif
+    float values[PATCH];
     if (source == 0u) {
-      GATHER_PATCH(in0, k, py, px)
+      GATHER_PATCH(in0, py, px)
     } else if (source == 1u) {
-      GATHER_PATCH(in1, k, py, px)
+      GATHER_PATCH(in1, py, px)
     } else if (source == 2u) {
-      GATHER_PATCH(in2, k, py, px)
+      GATHER_PATCH(in2, py, px)
     } else {
-      for (int p = 0; p < PATCH; ++p) values[p][k] = 0.0;
+      for (int p = 0; p < PATCH; ++p) values[p] = 0.0;
     }
-  }
-  vec4 line[ALPHA];
 #if WINOGRAD_KY == 3 && WINOGRAD_KX == 3
-  for (int i = 0; i < ALPHA; ++i) {  // rows: d B
-    for (int j = 0; j < ALPHA; ++j) line[j] = values[i * ALPHA + j];
-    input_line(line);
-    for (int j = 0; j < ALPHA; ++j) values[i * ALPHA + j] = line[j];
-  }
-  for (int j = 0; j < ALPHA; ++j) {  // columns: Bᵀ d, stored as they come
-    for (int i = 0; i < ALPHA; ++i) line[i] = values[i * ALPHA + j];
-    input_line(line);
-    for (int i = 0; i < ALPHA; ++i) transformed[uint(i * ALPHA + j) * stride + first] = line[i];
-  }
+    // Only .x of each line is used, and the compiler narrows the transform to it.
+    for (int i = 0; i < ALPHA; ++i) {  // rows: d B
+      for (int j = 0; j < ALPHA; ++j) line[j] = vec4(values[i * ALPHA + j]);
+      input_line(line);
+      for (int j = 0; j < ALPHA; ++j) values[i * ALPHA + j] = line[j].x;
+    }
+    for (int j = 0; j < ALPHA; ++j) {  // columns: Bᵀ d, stored as they come
+      for (int i = 0; i < ALPHA; ++i) line[i] = vec4(values[i * ALPHA + j]);
+      input_line(line);
+      for (int i = 0; i < ALPHA; ++i)
+        transformed[(uint(i * ALPHA + j) * stride + first) * 4u + uint(k)] = line[i].x;
+    }
 #else
-  for (int i = 0; i < ALPHA; ++i) line[i] = values[i];
+    for (int p = 0; p < PATCH; ++p) lanes4[p][k] = values[p];
+#endif
+  }
+#if WINOGRAD_KY != 3 || WINOGRAD_KX != 3
+  line = lanes4;
   input_line(line);
   for (int i = 0; i < ALPHA; ++i) transformed[uint(i) * stride + first] = line[i];
 #endif
