@@ -67,10 +67,12 @@ struct ConvTiling {
   bool oc_lanes = false;
   ConvAlgorithm algorithm = ConvAlgorithm::kDirect;
   // Winograd's products: tiles and groups of 4 output channels per invocation, workgroup
-  // width (lanes over tiles, sharing their weight loads).
-  uint32_t gemm_tiles = 8;
-  uint32_t gemm_oc_vecs = 2;
-  uint32_t gemm_workgroup = 16;
+  // width (lanes over tiles, sharing their weight loads). 4 x 4 in workgroups of 8 took 9 %
+  // less time per RAFT-small iteration on lavapipe (a Zen 5 host) than 8 x 2 in 16, and 10 %
+  // less in RAFT-large's encoders (vkflow_raft_bench --profile; vkflow_micro_bench sweeps).
+  uint32_t gemm_tiles = 4;
+  uint32_t gemm_oc_vecs = 4;
+  uint32_t gemm_workgroup = 8;
   // Winograd's intermediate buffers hold at most this many bytes each; larger maps run in
   // chunks of tiles.
   uint64_t scratch_bytes = 16u << 20;
