@@ -41,19 +41,33 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, Precision precision,
     return &blocks;
   };
   if (mode == CorrelationMode::kVolume) {
-    // The volume as a product of channel blocks, read back through texel buffers where the
-    // device's texel limit allows: then at any size past the storage binding (written and
-    // pooled in ranges of planes).
     texel_ = texel_volume(rec.ctx.info(), h8, w8, fmap1.c);
     const bool half = half_volume(rec.ctx.info(), h8, w8, fmap1.c, precision);
-    DeviceTensor* level =
-        &rec.tensor("corr0", pairs, 1, h8, w8,
-                    texel_ ? rt::MemoryKind::kDeviceRanged : rt::MemoryKind::kDevice, half);
-    if (texel_)
-      correlation_volume(rec.ctx, rec.seq, *pack(fmap1, "corr.fmap1"), *pack(fmap2, "corr.fmap2_0"),
-                         *level, true);
-    else
-      correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, *level);
+    if (texel_) {
+      // Each level as the product of channel blocks, read back through texel buffers where
+      // the device's texel limit allows (then at any size past the storage binding, written in
+      // ranges of planes). Pooling commutes with the product, so level l is the product with
+      // fmap2 pooled l times: a quarter of the work per level, and no pass over the volume.
+      const DeviceTensor* f1 = pack(fmap1, "corr.fmap1");
+      const DeviceTensor* f2 = &fmap2;
+      for (int l = 0; l < levels; ++l) {
+        if (l > 0) {
+          DeviceTensor& pooled =
+              rec.tensor("fmap2_" + std::to_string(l), 1, fmap2.c, f2->h / 2, f2->w / 2);
+          avg_pool2x2(rec.ctx, rec.seq, *f2, pooled);
+          f2 = &pooled;
+        }
+        DeviceTensor& level = rec.tensor("corr" + std::to_string(l), pairs, 1, f2->h, f2->w,
+                                         rt::MemoryKind::kDeviceRanged, half);
+        correlation_volume(rec.ctx, rec.seq, *f1, *pack(*f2, "corr.fmap2_" + std::to_string(l)),
+                           level, true);
+        pyramid_[l] = &level;
+      }
+      return;
+    }
+    // A volume within one storage binding, pooled level by level as RAFT does.
+    DeviceTensor* level = &rec.tensor("corr0", pairs, 1, h8, w8);
+    correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, *level);
     pyramid_[0] = level;
     for (int l = 1; l < levels; ++l) {
       DeviceTensor& next = rec.tensor("corr" + std::to_string(l), pairs, 1, level->h / 2,

@@ -744,10 +744,12 @@ uint64_t binding_limit(const rt::Context& ctx, uint64_t max_binding) {
 void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
                         const DeviceTensor& f2, DeviceTensor& corr, bool packed,
                         uint64_t max_binding) {
-  check(f1.n == 1 && f2.n == 1 && f1.c == f2.c && f1.h == f2.h && f1.w == f2.w,
-        "correlation: feature maps must both be 1xCxHxW");
-  const size_t pixels = f1.plane();
-  check(corr.elements() == pixels * pixels, "correlation: volume has the wrong size");
+  check(f1.n == 1 && f2.n == 1 && f1.c == f2.c, "correlation: feature maps must both be 1xCxHxW");
+  check(packed || (f1.h == f2.h && f1.w == f2.w),
+        "correlation: a pooled second map needs channel blocks");
+  const size_t pixels = f1.plane(), q_pixels = f2.plane();
+  check(corr.elements() == pixels * q_pixels && corr.h == f2.h && corr.w == f2.w,
+        "correlation: volume has the wrong size");
   check(packed || !corr.half, "correlation: a half volume is built from channel blocks only");
   if (!packed) {
     struct {
@@ -765,24 +767,26 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
   check(f1.c % 4 == 0, "correlation: packed features need whole channel blocks");
   // Lanes over q (8 columns each, a workgroup apart), 8 rows p per workgroup (uniform f1
   // loads): the shape of the Winograd products, which reach most of lavapipe's FMA peak.
-  constexpr uint32_t kTileP = 8, kTileQ = 8;
+  // Workgroups of 16 were 10 % faster than of 64 on lavapipe; 12 or 16 rows or columns per
+  // invocation spill and run 15x slower.
+  constexpr uint32_t kTileP = 8, kTileQ = 8, kWg = 16;
   const auto& p = variant(
       ctx, true, corr.half, "correlation_packed",
       {{}, shaders::spirv_correlation_packed(), {}, shaders::spirv_correlation_packed_half()}, 3,
-      5 * sizeof(uint32_t), kWorkgroup, {kTileP, kTileQ}, 0b011u);
-  const uint64_t row_bytes = pixels * corr.element_bytes();
+      5 * sizeof(uint32_t), kWg, {kTileP, kTileQ}, 0b011u);
+  const uint64_t row_bytes = q_pixels * corr.element_bytes();
   const uint64_t rows =
       planes_per_binding(ctx.info(), row_bytes, row_bytes, binding_limit(ctx, max_binding));
   for (uint64_t begin = 0; begin < pixels; begin += rows) {
     const uint64_t count = std::min<uint64_t>(rows, pixels - begin);
     struct {
       uint32_t channels, pixels, p_begin, p_count, q_pixels;
-    } push{u32(f1.c), u32(pixels), u32(begin), u32(count), u32(pixels)};
+    } push{u32(f1.c), u32(pixels), u32(begin), u32(count), u32(q_pixels)};
     seq.dispatch(p,
                  {rt::texels4(f1.buffer), rt::texels4(f2.buffer),
                   rt::out_range(corr.buffer, begin * row_bytes, count * row_bytes)},
                  rt::Sequence::bytes_of(push),
-                 {groups_for(pixels, kWorkgroup * kTileQ), groups_for(count, kTileP), 1});
+                 {groups_for(q_pixels, kWg * kTileQ), groups_for(count, kTileP), 1});
   }
 }
 

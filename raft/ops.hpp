@@ -162,10 +162,11 @@ void relu_of(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d out, size_t c
 void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delta,
                    DeviceTensor& coords1, const ChannelSlice& flow_out);
 
-// corr: (H*W) × 1 × H × W planes. `packed`: f1 and f2 are channel blocks
-// (pack_channel_blocks), and the volume may exceed the device's storage binding: it is written
-// in ranges of planes of at most `max_binding` bytes (0: the device's maxStorageBufferRange);
-// only then may `corr` be half.
+// corr: (H*W) × 1 × H2 × W2 planes, one per pixel of f1 over the H2 × W2 map f2. `packed`: f1
+// and f2 are channel blocks (pack_channel_blocks), f2 may be smaller than f1 (a pooled map:
+// the volume's pyramid level), and the volume may exceed the device's storage binding: it is
+// written in ranges of planes of at most `max_binding` bytes (0: the device's
+// maxStorageBufferRange); only then may `corr` be half.
 void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
                         const DeviceTensor& f2, DeviceTensor& corr, bool packed = false,
                         uint64_t max_binding = 0);

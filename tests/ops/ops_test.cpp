@@ -123,21 +123,27 @@ class OpsTest : public testing::VulkanTest {
   std::vector<std::vector<float>> packed_pyramid(const ref::Tensor& f1, const ref::Tensor& f2,
                                                  const ref::Tensor& coords, int radius, bool half) {
     const int c = f1.c, h = f1.h, w = f1.w, side = 2 * radius + 1;
-    DeviceTensor d1 = upload(f1, "f1"), d2 = upload(f2, "f2"), dcoords = upload(coords, "coords");
-    DeviceTensor b1 = make_tensor(ctx(), 1, c, h, w, "b1"),
-                 b2 = make_tensor(ctx(), 1, c, h, w, "b2");
-    std::vector<DeviceTensor> levels;
-    levels.push_back(make_tensor(ctx(), h * w, 1, h, w, "corr0", rt::MemoryKind::kDevice, half));
-    for (int l = 1; l < 4; ++l)
-      levels.push_back(make_tensor(ctx(), h * w, 1, levels.back().h / 2, levels.back().w / 2,
-                                   "corr", rt::MemoryKind::kDevice, half));
+    DeviceTensor d1 = upload(f1, "f1"), dcoords = upload(coords, "coords");
+    DeviceTensor b1 = make_tensor(ctx(), 1, c, h, w, "b1");
+    // As raft::CorrBlock builds it: level l from f2 pooled l times.
+    std::vector<DeviceTensor> maps, blocks, levels;
+    maps.push_back(upload(f2, "f2"));
+    for (int l = 0; l < 4; ++l) {
+      if (l > 0)
+        maps.push_back(make_tensor(ctx(), 1, c, maps.back().h / 2, maps.back().w / 2, "f2 pooled"));
+      blocks.push_back(make_tensor(ctx(), 1, c, maps.back().h, maps.back().w, "b2"));
+      levels.push_back(make_tensor(ctx(), h * w, 1, maps.back().h, maps.back().w, "corr",
+                                   rt::MemoryKind::kDevice, half));
+    }
     DeviceTensor out = make_tensor(ctx(), 1, 4 * side * side, h, w, "lookup");
     constexpr uint64_t kBinding = 16 << 10;
     run([&](rt::Sequence& seq) {
       pack_channel_blocks(ctx(), seq, d1, b1);
-      pack_channel_blocks(ctx(), seq, d2, b2);
-      correlation_volume(ctx(), seq, b1, b2, levels[0], true, kBinding);
-      for (int l = 1; l < 4; ++l) avg_pool2x2(ctx(), seq, levels[l - 1], levels[l], kBinding);
+      for (int l = 0; l < 4; ++l) {
+        if (l > 0) avg_pool2x2(ctx(), seq, maps[l - 1], maps[l]);
+        pack_channel_blocks(ctx(), seq, maps[l], blocks[l]);
+        correlation_volume(ctx(), seq, b1, blocks[l], levels[l], true, kBinding);
+      }
       corr_lookup_volume(ctx(), seq, {&levels[0], &levels[1], &levels[2], &levels[3]}, dcoords,
                          radius, all_of(out), true);
     });
@@ -490,24 +496,22 @@ TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
                "texel volume lookup");
 }
 
-// Precision::kFp16: the same pyramid stored as 16-bit floats, written in ranges and pooled
-// from texel views of the 16-bit levels. Every stored value carries a relative error of at
-// most 2^-10 (one fp16 ulp: Vulkan rounds to nearest or towards zero), so level l may be off
-// by 2^-10 * M_l with M_0 = |v_0| and M_l = pool(M_(l-1)) + |v_l|, and a lookup, a convex
-// combination of taps, by 2^-10 times the same lookup of M; plus the fp32 test's 1e-5.
+// Precision::kFp16: the same pyramid stored as 16-bit floats, written in ranges. Every level
+// is computed in fp32 and rounded once, with a relative error of at most 2^-10 (one fp16 ulp:
+// Vulkan rounds to nearest or towards zero), so level l may be off by 2^-10 * |v_l|, and a
+// lookup, a convex combination of taps, by 2^-10 times the same lookup of |v|; plus the fp32
+// test's 1e-5.
 TEST_F(OpsTest, HalfVolumeInRangesMatchesReference) {
   const int c = 32, h = 13, w = 17, radius = 3;
   if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
   if (ctx().info().max_texel_buffer_elements < uint64_t(h * w) * (h * w))
     GTEST_SKIP() << "this device's texel buffers do not hold the volume (a device property)";
   ref::Tensor f1 = random_tensor(1, c, h, w, 56), f2 = random_tensor(1, c, h, w, 57);
-  std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2)}, bound{want[0]};
-  for (float& v : bound[0].data) v = std::abs(v);
-  for (int l = 1; l < 4; ++l) {
-    want.push_back(ref::avg_pool2x2(want.back()));
-    bound.push_back(ref::avg_pool2x2(bound.back()));
-    for (size_t i = 0; i < bound[l].data.size(); ++i) bound[l].data[i] += std::abs(want[l].data[i]);
-  }
+  std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2)};
+  for (int l = 1; l < 4; ++l) want.push_back(ref::avg_pool2x2(want.back()));
+  std::vector<ref::Tensor> bound = want;
+  for (ref::Tensor& level : bound)
+    for (float& v : level.data) v = std::abs(v);
   const ref::Tensor coords = random_coords(h, w, 58);
   const ref::Tensor want_lookup = ref::corr_lookup(want, coords, radius);
   const ref::Tensor bound_lookup = ref::corr_lookup(bound, coords, radius);
@@ -520,11 +524,12 @@ TEST_F(OpsTest, HalfVolumeInRangesMatchesReference) {
     for (size_t i = 0; i < got.size(); ++i) {
       const double err = std::abs(double(got[i]) - double(ref.data[i]));
       if (!(err <= 1e-5 + ulp * magnitude.data[i])) ++bad;
-      if (err > 1e-5) ++rounded;
+      if (err > std::ldexp(magnitude.data[i], -16)) ++rounded;
     }
     EXPECT_EQ(bad, 0u) << what << ": " << bad << " of " << got.size() << " values out of bound";
     // A stored level is really 16-bit: most of its values differ from the fp32 reference by
-    // more than fp32 noise.
+    // more than 2^-16 of their size (fp16 rounding moves 97 % of them that far, fp32 sums of
+    // 32 terms none).
     if (stored) {
       EXPECT_GT(rounded, got.size() / 2) << what;
     }
