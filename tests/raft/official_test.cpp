@@ -140,7 +140,8 @@ TEST_P(ReferenceTable, EpeMatchesTorchvision) {
 // Precision::kFp16 (the volume pyramid in 16-bit floats) on the same pairs and the same bound:
 // the fp32 engine matches torchvision to ~1e-4 px, so the table's fp32 EPE is its own.
 // Measured (lavapipe, all 18 pairs): within 0.0007 of the table on 17, but KITTI 000000 gives
-// 7.796 against fp32's 7.564 (+0.23; 7.611 with only the volume in fp16). There RAFT-small
+// 7.698 against fp32's 7.560 (+0.14; it was 7.796 while the pyramid's levels were pooled from
+// 16-bit levels, and 7.611 then with only the volume in fp16). There RAFT-small
 // has not settled on the large motions near the camera: 11 % of the pixels, where |flow| is
 // 110 px on average, move by over 1 px between fp32 and fp16 (fp32's own summation order
 // already moves the EPE by 0.005, against 1e-4 elsewhere), while Fl-all stays at 33.9 %. The
