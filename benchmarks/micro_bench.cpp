@@ -53,19 +53,21 @@ double fma_peak_gflops(rt::Context& ctx, int repeats) {
 
 struct ConvShape {
   const char* name;
-  int in_c, out_c, h, w, k;
+  int in_c, out_c, h, w, k;  // h, w: the output's size
+  int stride = 1;
   double flops() const { return 2.0 * out_c * in_c * k * k * h * w; }
 };
 
-// Median GPU ms of one `same`-padded stride-1 conv of shape `s` under tiling `t`.
+// Median GPU ms of one conv of shape `s` padded by k / 2 under tiling `t`.
 double conv_ms(rt::Context& ctx, int repeats, const ConvShape& s, const raft::ConvTiling& t) {
-  auto x = std::vector<float>(size_t(s.in_c) * s.h * s.w, 0.1f);
+  const int in_h = s.h * s.stride, in_w = s.w * s.stride;
+  auto x = std::vector<float>(size_t(s.in_c) * in_h * in_w, 0.1f);
   auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * s.k * s.k, 0.01f);
-  raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, s.h, s.w, "in");
+  raft::DeviceTensor in = raft::make_tensor(ctx, 1, s.in_c, in_h, in_w, "in");
   rt::upload(ctx, in.buffer, x.data(), x.size() * 4);
   raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
-  raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, 1, s.k / 2,
-                                          s.k / 2, raft::Activation::kRelu, "bench", &t);
+  raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, s.stride,
+                                          s.k / 2, s.k / 2, raft::Activation::kRelu, "bench", &t);
   return time_ms(ctx, repeats, [&](rt::Sequence& seq) {
     raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
   });
@@ -131,10 +133,12 @@ int main(int argc, char** argv) {
                                   {"large flow 128->64 @55x128 ", 128, 64, 55, 128, 3},
                                   {"large motion 256->126 @55x128", 256, 126, 55, 128, 3},
                                   {"large head 128->256 @55x128", 128, 256, 55, 128, 3},
-                                  {"large head 256->2  @55x128 ", 256, 2, 55, 128, 3}};
-    std::printf("\n3x3 stride-1 convs at RAFT shapes (440x1024): direct | Winograd F(4,3)\n");
+                                  {"large head 256->2  @55x128 ", 256, 2, 55, 128, 3},
+                                  {"large enc s2 64->96 @110x256", 64, 96, 110, 256, 3, 2},
+                                  {"large enc s2 96->128 @55x128", 96, 128, 55, 128, 3, 2}};
+    std::printf("\n3x3 convs at RAFT shapes (440x1024; s2: stride 2): direct | Winograd F(4,3)\n");
     for (const auto& s : raft_3x3) {
-      const auto def = raft::default_conv_tiling(ctx.info(), 3, 3, 1, s.in_c, s.out_c);
+      const auto def = raft::default_conv_tiling(ctx.info(), 3, 3, s.stride, s.in_c, s.out_c);
       const double flops = s.flops();
       double ms[2];
       for (int a = 0; a < 2; ++a) {

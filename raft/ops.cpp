@@ -124,7 +124,7 @@ ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, in
   // shapes): 1.4-3.6x faster from 32 channels in and out on, even at 24, 2x slower at 8 or at
   // 2 outputs (the transforms cost more than the multiplies they save). At stride 2 (over the
   // input's four phases: as many multiplies as the direct kernel, but at the products' speed)
-  // RAFT-large's 64->96 and 96->128 convs ran 3x faster.
+  // RAFT-large's 64->96 and 96->128 convs ran 2.1x and 1.7x faster (vkflow_micro_bench).
   if (winograd_kernel(kh, kw, stride) && std::min(in_c, out_c) >= 32)
     t.algorithm = ConvAlgorithm::kWinograd;
   t.pixels = stride == 1 ? 16 : 8;
