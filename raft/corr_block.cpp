@@ -40,60 +40,52 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, Precision precision,
     pack_channel_blocks(rec.ctx, rec.seq, t, blocks);
     return &blocks;
   };
+  // `first` and its 2x2 average pools down to `levels` levels, as tensors called name + l.
+  auto pool_chain = [&](const DeviceTensor& first, const std::string& name, rt::MemoryKind kind,
+                        bool half) {
+    std::array<const DeviceTensor*, 4> chain{&first};
+    for (int l = 1; l < levels; ++l) {
+      const DeviceTensor& above = *chain[l - 1];
+      DeviceTensor& next = rec.tensor(name + std::to_string(l), above.n, above.c, above.h / 2,
+                                      above.w / 2, kind, half);
+      avg_pool2x2(rec.ctx, rec.seq, above, next);
+      chain[l] = &next;
+    }
+    return chain;
+  };
   if (mode == CorrelationMode::kVolume) {
     texel_ = texel_volume(rec.ctx.info(), h8, w8, fmap1.c);
     const bool half = half_volume(rec.ctx.info(), h8, w8, fmap1.c, precision);
-    if (texel_) {
-      // Each level as the product of channel blocks, read back through texel buffers where
-      // the device's texel limit allows (then at any size past the storage binding, written in
-      // ranges of planes). Pooling commutes with the product, so level l is the product with
-      // fmap2 pooled l times: a quarter of the work per level, and no pass over the volume.
-      const DeviceTensor* f1 = pack(fmap1, "corr.fmap1");
-      const DeviceTensor* f2 = &fmap2;
-      for (int l = 0; l < levels; ++l) {
-        if (l > 0) {
-          DeviceTensor& pooled =
-              rec.tensor("fmap2_" + std::to_string(l), 1, fmap2.c, f2->h / 2, f2->w / 2);
-          avg_pool2x2(rec.ctx, rec.seq, *f2, pooled);
-          f2 = &pooled;
-        }
-        DeviceTensor& level = rec.tensor("corr" + std::to_string(l), pairs, 1, f2->h, f2->w,
-                                         rt::MemoryKind::kDeviceRanged, half);
-        correlation_volume(rec.ctx, rec.seq, *f1, *pack(*f2, "corr.fmap2_" + std::to_string(l)),
-                           level, true);
-        pyramid_[l] = &level;
-      }
+    if (!texel_) {
+      // A volume within one storage binding, pooled level by level as RAFT does.
+      DeviceTensor& level0 = rec.tensor("corr0", pairs, 1, h8, w8);
+      correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, level0);
+      pyramid_ = pool_chain(level0, "corr", rt::MemoryKind::kDevice, half);
       return;
     }
-    // A volume within one storage binding, pooled level by level as RAFT does.
-    DeviceTensor* level = &rec.tensor("corr0", pairs, 1, h8, w8);
-    correlation_volume(rec.ctx, rec.seq, fmap1, fmap2, *level);
-    pyramid_[0] = level;
-    for (int l = 1; l < levels; ++l) {
-      DeviceTensor& next = rec.tensor("corr" + std::to_string(l), pairs, 1, level->h / 2,
-                                      level->w / 2, rt::MemoryKind::kDevice, half);
-      avg_pool2x2(rec.ctx, rec.seq, *level, next);
-      pyramid_[l] = &next;
-      level = &next;
+    // Each level as the product of channel blocks, read back through texel buffers where the
+    // device's texel limit allows (then at any size past the storage binding, written in ranges
+    // of planes). Pooling commutes with the product, so level l is the product with fmap2
+    // pooled l times: a quarter of the work per level, and no pass over the volume.
+    const DeviceTensor* f1 = pack(fmap1, "corr.fmap1");
+    const auto maps = pool_chain(fmap2, "fmap2_", rt::MemoryKind::kDevice, false);
+    for (int l = 0; l < levels; ++l) {
+      const std::string name = std::to_string(l);
+      DeviceTensor& level = rec.tensor("corr" + name, pairs, 1, maps[l]->h, maps[l]->w,
+                                       rt::MemoryKind::kDeviceRanged, half);
+      correlation_volume(rec.ctx, rec.seq, *f1, *pack(*maps[l], "corr.fmap2_" + name), level, true);
+      pyramid_[l] = &level;
     }
-  } else {
-    pyramid_[0] = &fmap2;
-    const DeviceTensor* level = &fmap2;
-    for (int l = 1; l < levels; ++l) {
-      DeviceTensor& next =
-          rec.tensor("fmap2_" + std::to_string(l), 1, fmap2.c, level->h / 2, level->w / 2);
-      avg_pool2x2(rec.ctx, rec.seq, *level, next);
-      pyramid_[l] = &next;
-      level = &next;
-    }
-    // The lookup reads 4 channels per load from channel blocks, where the device's texel
-    // buffers hold them.
-    texel_ = fmap1.c % 4 == 0 && fmap1.elements() / 4 <= rec.ctx.info().max_texel_buffer_elements;
-    if (texel_) {
-      fmap1_blocks_ = pack(fmap1, "corr.fmap1");
-      for (int l = 0; l < levels; ++l)
-        pyramid_[l] = pack(*pyramid_[l], "corr.fmap2_" + std::to_string(l));
-    }
+    return;
+  }
+  pyramid_ = pool_chain(fmap2, "fmap2_", rt::MemoryKind::kDevice, false);
+  // The lookup reads 4 channels per load from channel blocks, where the device's texel
+  // buffers hold them.
+  texel_ = fmap1.c % 4 == 0 && fmap1.elements() / 4 <= rec.ctx.info().max_texel_buffer_elements;
+  if (texel_) {
+    fmap1_blocks_ = pack(fmap1, "corr.fmap1");
+    for (int l = 0; l < levels; ++l)
+      pyramid_[l] = pack(*pyramid_[l], "corr.fmap2_" + std::to_string(l));
   }
 }
 

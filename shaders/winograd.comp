@@ -1,9 +1,10 @@
 #version 450
 // Convolutions through Winograd's minimal filtering: each output tile comes from an input
 // patch, and the per-channel-pair multiplies of the tile become one per patch position in the
-// transformed domain. Kernels (KY × KX, stride 1, one variant each): 3×3 as F(4×4, 3×3) (6×6 patches, 36
-// positions for 144 multiplies), 1×5 as F(1×4, 1×5) and 5×1 as F(4×1, 5×1) (8 positions for
-// 20), and 3×3 stride 2 (POLYPHASE) as F(4×4, 3×3) over the four phases of the input. Three stages, one per STAGE define, run in order on a chunk of tiles:
+// transformed domain. Kernels (KY × KX, stride 1, one variant each): 3×3 as F(4×4, 3×3) (6×6
+// patches, 36 positions for 144 multiplies), 1×5 as F(1×4, 1×5) and 5×1 as F(4×1, 5×1) (8
+// positions for 20), and 3×3 stride 2 (POLYPHASE) as F(4×4, 3×3) over the four phases of the
+// input. Three stages, one per STAGE define, run in order on a chunk of tiles:
 //  - INPUT:  V[a][c4][t] = Bᵀ d B for the patch d of tile t, 4 input channels per vec4;
 //            reads NCHW over the concatenation of up to three channel slices, zero padding.
 //  - GEMM:   M[a][o4][t] = Σ_c U[a][c][o4] · V[a][c/4][t].c%4, for every position a;
@@ -163,7 +164,6 @@ const int STEP = 1;
     bool inside = y >= 0 && y < int(pc.in_h) && x >= 0 && x < int(pc.in_w);             \
     values[p] = inside ? READ_SCALAR(BUF, base + uint(y) * pc.in_w + uint(x)) : 0.0;      \
   }
-
 
 void main() {
   uint local = gl_GlobalInvocationID.x;
