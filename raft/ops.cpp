@@ -324,11 +324,11 @@ struct WinogradSpan {
 };
 
 // Records the input transform of the concatenated `inputs` (c4 blocks) into V's blocks from
-// span.v_offset on.
+// span.v_offset on; with `product`, of the elementwise product of the two inputs.
 void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int stride, int pad_y,
                           int pad_x, const WinogradGeometry& g,
                           std::initializer_list<ChannelSlice> inputs, uint32_t c4, bool texel,
-                          const WinogradSpan& span) {
+                          const WinogradSpan& span, bool product = false) {
   const DeviceTensor& first = *inputs.begin()->tensor;
   struct {
     uint32_t in_h, in_w;
@@ -358,6 +358,7 @@ void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int strid
   }
   for (; i < 3; ++i) args[i] = read_arg(first, texel);  // unused bindings (count 0)
   args[3] = rt::out(*span.v);
+  if (product) push.c[1] = 0;  // the second factor adds no channels
   using Spirv = std::span<const uint32_t> (*)();
   static constexpr Spirv kInput[4][2] = {
       {shaders::spirv_winograd_input_3x3, shaders::spirv_winograd_input_3x3_texel},
@@ -368,7 +369,7 @@ void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int strid
                                                 "winograd_input_5x1", "winograd_input_3x3_s2"};
   const int shape = stride == 2 ? 3 : winograd_shape(kh);
   const auto& stage = variant(ctx, texel, kInputName[shape], kInput[shape][0](), kInput[shape][1](),
-                              4, sizeof push, kWorkgroup, {}, 0b0111u);
+                              4, sizeof push, kWorkgroup, {product ? 1u : 0u}, 0b0111u);
   seq.dispatch(stage, args, rt::Sequence::bytes_of(push),
                {groups_for(span.count, kWorkgroup), c4, 1});
 }
@@ -377,7 +378,8 @@ void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int strid
 // span.v_offset on) and the output transform with bias and activation into `output`.
 void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
                              const WinogradGeometry& g, bool texel, const WinogradSpan& span,
-                             const rt::Buffer& products, const ChannelSlice& output) {
+                             const rt::Buffer& products, const ChannelSlice& output,
+                             const ChannelSlice* gru_gate = nullptr) {
   const DeviceTensor& out = *output.tensor;
   const uint32_t c4 = u32(conv.input_blocks), o4 = u32(conv.weight_blocks);
   const ConvTiling& t = conv.tiling;
@@ -391,6 +393,7 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
     uint32_t out_c, out_c_offset, out_c_total;
     uint32_t o4;
     uint32_t activation;
+    uint32_t z_c_offset, z_c_total;
   } out_push{u32(out.h),
              u32(out.w),
              g.tiles_x,
@@ -401,7 +404,9 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
              u32(output.offset),
              u32(out.c),
              o4,
-             static_cast<uint32_t>(conv.activation)};
+             static_cast<uint32_t>(conv.activation),
+             gru_gate ? u32(gru_gate->offset) : 0u,
+             gru_gate ? u32(gru_gate->tensor->c) : 0u};
   const KernelVariants kOutput[3] = {
       {shaders::spirv_winograd_output_3x3(), shaders::spirv_winograd_output_3x3_texel(),
        shaders::spirv_winograd_output_3x3_half(), shaders::spirv_winograd_output_3x3_texel_half()},
@@ -415,13 +420,17 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
   const auto& gemm = variant(ctx, texel, "winograd_gemm", shaders::spirv_winograd_gemm(),
                              shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push,
                              t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
-  const auto& output_stage = variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 3,
-                                     sizeof out_push, kWorkgroup, {}, 0b001u);
+  const auto& output_stage = variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 5,
+                                     sizeof out_push, kWorkgroup, {gru_gate ? 1u : 0u}, 0b11001u);
   seq.dispatch(
       gemm, {vec4_arg(*span.v), vec4_arg(conv.weights), rt::out(products)},
       rt::Sequence::bytes_of(gemm_push),
       {groups_for(span.count, t.gemm_workgroup * t.gemm_tiles), o4 / t.gemm_oc_vecs, g.positions});
-  seq.dispatch(output_stage, {vec4_arg(products), rt::in(conv.bias), rt::out(out.buffer)},
+  // Without the GRU update, bindings 3 and 4 are unread views of the output.
+  const DeviceTensor& gate = gru_gate ? *gru_gate->tensor : out;
+  seq.dispatch(output_stage,
+               {vec4_arg(products), rt::in(conv.bias), rt::out(out.buffer), read_arg(gate, texel),
+                read_arg(out, texel)},
                rt::Sequence::bytes_of(out_push),
                {groups_for(span.count, kWorkgroup), u32((conv.out_c + 3) / 4), 1});
 }
@@ -490,8 +499,27 @@ void winograd_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput
                        {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)});
 }
 
+void winograd_transform_product(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v,
+                                int block_offset, const ChannelSlice& a, const ChannelSlice& b) {
+  check(a.channels() == b.channels() && a.tensor->n == b.tensor->n && a.tensor->h == b.tensor->h &&
+            a.tensor->w == b.tensor->w,
+        "winograd_transform_product: the factors differ in shape");
+  check(a.tensor->n == v.n && a.tensor->h == v.h && a.tensor->w == v.w,
+        "winograd_transform_product: the factors are not on V's map");
+  const uint32_t c4 = u32((a.channels() + 3) / 4);
+  check(block_offset >= 0 && block_offset + int(c4) <= v.blocks,
+        "winograd_transform_product: blocks past V's");
+  const bool texel = v.texel_loads && fits_texels(ctx, v.v->size() / 16) &&
+                     fits_texels(ctx, a.tensor->elements()) &&
+                     fits_texels(ctx, b.tensor->elements());
+  const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
+  winograd_input_stage(ctx, seq, v.kh, 1, v.pad_y, v.pad_x, g, {a, b}, c4, texel,
+                       {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)}, true);
+}
+
 void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
-                        const WinogradInput& v, int block_offset, const ChannelSlice& output) {
+                        const WinogradInput& v, int block_offset, const ChannelSlice& output,
+                        const ChannelSlice* gru_gate) {
   check(conv.tiling.algorithm == ConvAlgorithm::kWinograd && conv.stride == 1 && conv.kh == v.kh &&
             conv.kw == v.kw,
         "winograd_conv_from: the conv is not a Winograd conv of V's kernel");
@@ -507,9 +535,15 @@ void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& c
                      fits_texels(ctx, conv.weights.size() / 16) &&
                      fits_texels(ctx, product_bytes / 16);
   const rt::Buffer& products = seq.scratch(1, product_bytes);
+  if (gru_gate)
+    check(!out.half && !gru_gate->tensor->half && gru_gate->tensor->n == out.n &&
+              gru_gate->tensor->h == out.h && gru_gate->tensor->w == out.w &&
+              gru_gate->offset >= 0 && gru_gate->offset + conv.out_c <= gru_gate->tensor->c &&
+              gru_gate->channels() == conv.out_c,
+          "winograd_conv_from: the GRU gate is not an fp32 slice of the output's shape");
   winograd_product_stages(ctx, seq, conv, g, texel,
                           {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)}, products,
-                          output);
+                          output, gru_gate);
 }
 
 void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,

@@ -123,10 +123,17 @@ uint64_t winograd_input_bytes(const rt::Context& ctx, const DeviceConv& conv, in
 // (zeros past their channels, up to the next block).
 void winograd_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v,
                         int block_offset, std::initializer_list<ChannelSlice> inputs);
+// Records the transform of the elementwise product a * b (equal channel counts, as the GRU's
+// r * h) into V's blocks from block_offset on, without storing the product.
+void winograd_transform_product(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v,
+                                int block_offset, const ChannelSlice& a, const ChannelSlice& b);
 // Records out[slice] = act(conv(V's blocks [block_offset, block_offset + conv.input_blocks))
-// + bias): the conv's weights must follow V's channel order, zeros included.
+// + bias): the conv's weights must follow V's channel order, zeros included. With `gru_gate`
+// (z, conv.out_c fp32 channels on the output's map), the GRU's update instead:
+// out[slice] = (1 - z) out[slice] + z act(conv(...) + bias), in place.
 void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
-                        const WinogradInput& v, int block_offset, const ChannelSlice& output);
+                        const WinogradInput& v, int block_offset, const ChannelSlice& output,
+                        const ChannelSlice* gru_gate = nullptr);
 
 inline constexpr float kInstanceNormEps = 1e-5f;  // PyTorch's default
 

@@ -90,10 +90,10 @@ void UpdateBlockRecorder::gru(DeviceTensor& hidden, const DeviceTensor& context)
       winograd_transform(rec_.ctx, rec_.seq, v, 0, {all_of(hidden)});
       winograd_transform(rec_.ctx, rec_.seq, v, motion_at, {all_of(motion_)});
       winograd_conv_from(rec_.ctx, rec_.seq, pass.zr, v, 0, all_of(zr_));
-      multiply(rec_.ctx, rec_.seq, {&zr_, n}, {&hidden, 0}, {&rh_, 0}, n);
-      winograd_transform(rec_.ctx, rec_.seq, v, rh_at, {all_of(rh_)});
-      winograd_conv_from(rec_.ctx, rec_.seq, pass.q_kept, v, context_at, all_of(q_));
-      gru_update(rec_.ctx, rec_.seq, {&zr_, 0}, {&q_, 0}, {&hidden, 0}, n);
+      // r * h into V as it is transformed, and h's update in q's output stage.
+      const ChannelSlice z = slice(zr_, 0, hidden.c), r = slice(zr_, hidden.c, hidden.c);
+      winograd_transform_product(rec_.ctx, rec_.seq, v, rh_at, r, all_of(hidden));
+      winograd_conv_from(rec_.ctx, rec_.seq, pass.q_kept, v, context_at, all_of(hidden), &z);
       continue;
     }
     conv2d(rec_.ctx, rec_.seq, pass.zr, {all_of(hidden), all_of(context), all_of(motion_)},

@@ -121,6 +121,12 @@ layout(push_constant) uniform Push {
   uint v_offset, v_blocks;  // where they go among V's blocks (several convs may share V)
 } pc;
 
+// The input is the elementwise product of input 0 and input 1 (c1 = 0; off1 and tot1 place
+// its second factor), as the GRU's r * h, transformed without being stored first. A constant,
+// as GRU_UPDATE below: behind a push-constant branch, the update made every output stage 2.9x
+// slower on lavapipe.
+layout(constant_id = 3) const bool PRODUCT = false;
+
 // Where channel `c` of the concatenated input lives: which binding (0-2; 3 = past the end,
 // zero) and the first index of its plane there. The channel is the same in every lane of a
 // workgroup, so the choice is made once per channel, not once per value.
@@ -165,6 +171,16 @@ const int STEP = 1;
     values[p] = inside ? READ_SCALAR(BUF, base + uint(y) * pc.in_w + uint(x)) : 0.0;      \
   }
 
+// The patch of the product of two planes (BUF at base, in1 at base1), zero outside the image.
+#define GATHER_PRODUCT(BUF, PY, PX)                                                      \
+  for (int p = 0; p < PATCH; ++p) {                                                      \
+    int y = STEP * (y0 + (PATCH == ALPHA ? (ALONG_Y ? p : 0) : p / ALPHA)) + (PY);      \
+    int x = STEP * (x0 + (PATCH == ALPHA ? (ALONG_Y ? 0 : p) : p % ALPHA)) + (PX);      \
+    bool inside = y >= 0 && y < int(pc.in_h) && x >= 0 && x < int(pc.in_w);             \
+    uint at = uint(y) * pc.in_w + uint(x);                                               \
+    values[p] = inside ? READ_SCALAR(BUF, base + at) * READ_SCALAR(in1, base1 + at) : 0.0; \
+  }
+
 void main() {
   uint local = gl_GlobalInvocationID.x;
   uint c4 = gl_GlobalInvocationID.y;
@@ -194,14 +210,18 @@ void main() {
 #ifdef POLYPHASE
     // A stride-2 conv as a stride-1 one over the space-to-depth map: block c4 holds the four
     // phases (row parity, column parity) of input channel c4; the host rearranges the kernel.
-    uint source = channel_source(n, c4, base);
+    uint channel = c4;
     int py = k >> 1, px = k & 1;
 #else
-    uint source = channel_source(n, c4 * 4u + uint(k), base);
+    uint channel = c4 * 4u + uint(k);
     const int py = 0, px = 0;
 #endif
+    uint source = channel_source(n, channel, base);
     float values[PATCH];
-    if (source == 0u) {
+    if (PRODUCT && source == 0u) {
+      uint base1 = (n * pc.tot1 + pc.off1 + channel) * (pc.in_h * pc.in_w);
+      GATHER_PRODUCT(in0, py, px)
+    } else if (source == 0u) {
       GATHER_PATCH(in0, py, px)
     } else if (source == 1u) {
       GATHER_PATCH(in1, py, px)
@@ -288,6 +308,12 @@ void main() {
 VEC4_INPUT(0, products);
 layout(std430, binding = 1) readonly buffer Bias { vec4 bias[]; };
 layout(std430, binding = 2) writeonly buffer Out { STORED out_data[]; };
+// GRU_UPDATE: the output is the GRU's hidden state h, updated in place as h = (1 - z) h + z q
+// for this conv's activated output q: z from binding 3, h read through binding 4 (a view of
+// the output; each value is read by the invocation that writes it). A constant, as PRODUCT.
+layout(constant_id = 3) const bool GRU_UPDATE = false;
+SCALAR_INPUT(3, gate);
+SCALAR_INPUT(4, previous);
 
 layout(push_constant) uniform Push {
   uint out_h, out_w;
@@ -295,6 +321,7 @@ layout(push_constant) uniform Push {
   uint out_c, out_c_offset, out_c_total;
   uint o4;
   uint activation;  // ACT_*: a push constant, as one pipeline compiles faster than three
+  uint z_c_offset, z_c_total;  // GRU_UPDATE: z's first channel and the channels of its tensor
 } pc;
 
 // The activated tile value at (y, x) plus the block's bias b, written for every output
@@ -305,9 +332,14 @@ void store(uint n, uint ob, vec4 b, uint y, uint x, vec4 value) {
   uint plane = pc.out_h * pc.out_w;
   for (int k = 0; k < 4; ++k) {
     uint oc = ob * 4u + uint(k);
-    if (oc < pc.out_c)
-      out_data[(n * pc.out_c_total + pc.out_c_offset + oc) * plane + y * pc.out_w + x] =
-          STORED(r[k]);
+    if (oc >= pc.out_c) continue;
+    uint at = y * pc.out_w + x, o = (n * pc.out_c_total + pc.out_c_offset + oc) * plane + at;
+    float v = r[k];
+    if (GRU_UPDATE) {
+      float z = READ_SCALAR(gate, (n * pc.z_c_total + pc.z_c_offset + oc) * plane + at);
+      v = (1.0 - z) * READ_SCALAR(previous, o) + z * v;
+    }
+    out_data[o] = STORED(v);
   }
 }
 

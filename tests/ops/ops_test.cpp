@@ -995,5 +995,61 @@ TEST_F(OpsTest, KeptWinogradInputMatchesReference) {
     }
 }
 
+// The GRU's q half fused as the update block runs it: r * h transformed into V without being
+// stored, and h = (1 - z) h + z tanh(conv([r h, x])) written in place by q's output stage.
+// Against the reference conv of the stored product and the update written out, for every
+// kernel shape, texel and storage loads.
+TEST_F(OpsTest, FusedGruWinogradMatchesReference) {
+  const int h = 9, w = 14, hd = 8, xd = 6;
+  const ref::Tensor zr = random_tensor(1, 2 * hd, h, w, 411, 0.f, 1.f),
+                    hidden = random_tensor(1, hd, h, w, 412), x = random_tensor(1, xd, h, w, 413);
+  ref::Tensor rh = random_tensor(1, hd, h, w, 414);
+  const size_t plane = size_t(h) * w;
+  for (size_t i = 0; i < hd * plane; ++i) rh.data[i] = zr.data[hd * plane + i] * hidden.data[i];
+  struct Kernel {
+    int kh, kw;
+  };
+  for (const Kernel k : {Kernel{3, 3}, Kernel{1, 5}, Kernel{5, 1}})
+    for (bool texel : {true, false}) {
+      const std::string what =
+          std::to_string(k.kh) + "x" + std::to_string(k.kw) + (texel ? " texel" : " storage");
+      const int taps = k.kh * k.kw, in_c = hd + xd;
+      const float bound = std::sqrt(3.f / float(in_c * taps));
+      auto weights = random_floats(size_t(hd) * in_c * taps, 415, -bound, bound);
+      auto bias = random_floats(hd, 416);
+      const ref::Tensor q =
+          ref::conv2d({&rh, &x}, weights, bias, hd, k.kh, k.kw,
+                      ref::Conv2dParams{1, k.kh / 2, k.kw / 2, ref::Activation::kTanh});
+      std::vector<float> want(hd * plane);
+      for (size_t i = 0; i < want.size(); ++i) {
+        const float z = zr.data[i];
+        want[i] = (1.f - z) * hidden.data[i] + z * q.data[i];
+      }
+      ConvTiling t = default_conv_tiling(ctx().info(), k.kh, k.kw, 1, in_c, hd);
+      t.algorithm = ConvAlgorithm::kWinograd;
+      t.texel_loads = texel;
+      // In V's order: r h's 8 channels (2 blocks), x's 6 and 2 zeros.
+      std::vector<float> kept_weights(size_t(hd) * 16 * taps, 0.f);
+      for (int o = 0; o < hd; ++o)
+        std::copy_n(weights.begin() + size_t(o) * in_c * taps, in_c * taps,
+                    kept_weights.begin() + size_t(o) * 16 * taps);
+      DeviceConv conv = make_conv(ctx(), kept_weights, bias, hd, 16, k.kh, k.kw, 1, k.kh / 2,
+                                  k.kw / 2, Activation::kTanh, "q", &t);
+      const uint64_t bytes = winograd_input_bytes(ctx(), conv, 1, h, w, 4);
+      ASSERT_GT(bytes, 0u) << what;
+      DeviceTensor v = make_tensor(ctx(), 1, int(bytes / 4), 1, 1, "v");
+      const WinogradInput kept{k.kh, k.kw, k.kh / 2, k.kw / 2, 1, h, w, 4, texel, &v.buffer};
+      DeviceTensor dzr = upload(zr, "zr"), dh = upload(hidden, "h"), dx = upload(x, "x");
+      const ChannelSlice z = slice(dzr, 0, hd), r = slice(dzr, hd, hd);
+      run([&](rt::Sequence& seq) {
+        winograd_transform_product(ctx(), seq, kept, 0, r, all_of(dh));
+        winograd_transform(ctx(), seq, kept, 2, {all_of(dx)});
+        winograd_conv_from(ctx(), seq, conv, kept, 0, all_of(dh), &z);
+      });
+      // The bound of WinogradMatchesReference; the update adds one rounding per value.
+      expect_close(download(dh), want, {1e-5, 1e-5}, what);
+    }
+}
+
 }  // namespace
 }  // namespace vkflow::raft
