@@ -13,6 +13,7 @@
 //    row loads are uniform (scalar loads on CPU drivers) and each lane reads its own weights;
 //    weights[((ic * KH + ky) * KW + kx) * oc_groups + oc_block], OC_VECS = 1.
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
 
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
@@ -33,6 +34,9 @@ layout(constant_id = 9) const int INPUTS = 3;
 // than its multiplies.
 layout(constant_id = 10) const bool VEC4_ROWS = false;
 
+// The multiply loops carry [[unroll]]: lavapipe then ran the motion encoder's 7x7 convs over
+// the 2 flow channels 2x faster (RAFT-small 81 -> 45 ms per frame, RAFT-large 164 -> 80 ms),
+// the other convs as before.
 const int ROW = (PIXELS - 1) * STRIDE + KW;      // input samples one kernel row touches
 const int ROW_VECS = (ROW + 3) / 4;              // vec4 texels holding them (VEC4_ROWS)
 const int ACCS = PIXELS * OC_VECS;
@@ -102,10 +106,10 @@ float row[4 * ROW_VECS];
           row[j] = (ix >= 0 && ix < int(pc.in_w)) ? LOAD_INPUT(BUF, line + uint(ix)) : 0.0; \
         }                                                                                \
       }                                                                                  \
-      for (int kx = 0; kx < KW; ++kx) {                                                  \
-        for (int v = 0; v < OC_VECS; ++v) {                                              \
+      [[unroll]] for (int kx = 0; kx < KW; ++kx) {                                       \
+        [[unroll]] for (int v = 0; v < OC_VECS; ++v) {                                   \
           vec4 w = LOAD_WEIGHT(WEIGHT_INDEX(v, gic, ky, kx));                             \
-          for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] += w * row[p * STRIDE + kx]; \
+          [[unroll]] for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] += w * row[p * STRIDE + kx]; \
         }                                                                                \
       }                                                                                  \
     }                                                                                    \
