@@ -661,16 +661,19 @@ void instance_norm(rt::Context& ctx, rt::Sequence& seq, DeviceTensor& x, bool re
   // Reads through texel views (bindings 1 and 2) where the tensor fits the device's texel
   // limit. A 16-bit tensor is read through its storage binding where it does not fit one.
   const bool texel = fits_texels(ctx, x.elements());
+  // Planes of a multiple of 4 values (RAFT's: a multiple of 16) are read 4 values per load.
+  const bool vec4 = texel && x.plane() % 4 == 0;
   const auto& p =
       variant(ctx, texel, x.half, "instance_norm",
               {shaders::spirv_instance_norm(), shaders::spirv_instance_norm_texel(),
                shaders::spirv_instance_norm_half(), shaders::spirv_instance_norm_texel_half()},
-              3, sizeof push, kThreads, {relu ? 1u : 0u}, 0b110u);
+              3, sizeof push, kThreads, {relu ? 1u : 0u, vec4 ? 1u : 0u}, 0b110u);
   const rt::Buffer& r = residual ? residual->buffer : x.buffer;  // unread without a residual
-  seq.dispatch(p,
-               {rt::inout(x.buffer), texel ? rt::texels(x.buffer, x.half) : rt::in(x.buffer),
-                texel ? rt::texels(r, x.half) : rt::in(r)},
-               rt::Sequence::bytes_of(push), {u32(x.n * x.c), 1, 1});
+  auto view = [&](const rt::Buffer& b) {
+    return !texel ? rt::in(b) : vec4 ? rt::texels4(b, x.half) : rt::texels(b, x.half);
+  };
+  seq.dispatch(p, {rt::inout(x.buffer), view(x.buffer), view(r)}, rt::Sequence::bytes_of(push),
+               {u32(x.n * x.c), 1, 1});
 }
 
 namespace {

@@ -1,15 +1,19 @@
 #version 450
 // Instance norm in place: one workgroup per (image, channel) plane; biased variance over H×W,
-// eps from push constants, no affine, optional ReLU. Two passes (mean, then squared
-// deviations) keep the variance accurate where a sum of squares would cancel. HALF_STORAGE: the
-// tensor is 16-bit floats, the sums fp32. With pc.residual set, a residual block's end comes in
-// the same pass: data = relu(residual + norm(data), ReLU'd when RELU), one read and write of
-// the block's output fewer than a separate add.
+// eps from push constants, no affine, optional ReLU. One pass sums the deviations from the
+// plane's first value and their squares (shifted by a value of the plane, the sum of squares
+// does not cancel as a raw one would), a second normalises. HALF_STORAGE: the tensor is 16-bit
+// floats, the sums fp32. With pc.residual set, a residual block's end comes in the same pass:
+// data = relu(residual + norm(data), ReLU'd when RELU), one read and write of the block's
+// output fewer than a separate add.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool RELU = false;
+// VEC4 (TEXEL_INPUT, planes of a multiple of 4 values): bindings 1 and 2 are 4-component
+// views and each invocation reads 4 values per load (a quarter of the texel loads).
+layout(constant_id = 4) const bool VEC4 = false;
 const uint THREADS = gl_WorkGroupSize.x;
 
 // TEXEL_INPUT: the reads through a uniform texel view of the same buffer (binding 1), the
@@ -19,19 +23,23 @@ layout(std430, binding = 0) buffer Data { STORED data[]; };
 #ifdef TEXEL_INPUT
 layout(binding = 1) uniform samplerBuffer data_texels;
 #define LOAD(INDEX) texelFetch(data_texels, int(INDEX)).x
+#define LOAD4(INDEX4) texelFetch(data_texels, int(INDEX4))
 layout(binding = 2) uniform samplerBuffer residual_texels;
 #define LOAD_RESIDUAL(INDEX) texelFetch(residual_texels, int(INDEX)).x
+#define LOAD_RESIDUAL4(INDEX4) texelFetch(residual_texels, int(INDEX4))
 #else
 #define LOAD(INDEX) float(data[INDEX])
+#define LOAD4(INDEX4) vec4(0.0)  // VEC4 needs TEXEL_INPUT
 layout(std430, binding = 2) readonly buffer Residual { STORED residual[]; };
 #define LOAD_RESIDUAL(INDEX) float(residual[INDEX])
+#define LOAD_RESIDUAL4(INDEX4) vec4(0.0)
 #endif
 // residual: 0 or 1 (binding 2 is then a tensor of the same shape; otherwise unread).
 layout(push_constant) uniform Push { uint plane_size; float eps; uint residual; } pc;
 
-shared float partial[THREADS];
+shared vec2 partial[THREADS];
 
-float workgroup_sum(float v) {
+vec2 workgroup_sum(vec2 v) {
   uint t = gl_LocalInvocationID.x;
   partial[t] = v;
   barrier();
@@ -39,9 +47,14 @@ float workgroup_sum(float v) {
     if (t < s) partial[t] += partial[t + s];
     barrier();
   }
-  float total = partial[0];
+  vec2 total = partial[0];
   barrier();
   return total;
+}
+
+float normalised(float x, float mean, float inv_std) {
+  float v = (x - mean) * inv_std;
+  return RELU ? max(v, 0.0) : v;
 }
 
 void main() {
@@ -49,21 +62,38 @@ void main() {
   uint t = gl_LocalInvocationID.x;
   float n = float(pc.plane_size);
 
-  float s = 0.0;
-  for (uint i = t; i < pc.plane_size; i += THREADS) s += LOAD(base + i);
-  float mean = workgroup_sum(s) / n;
-
-  float q = 0.0;
-  for (uint i = t; i < pc.plane_size; i += THREADS) {
-    float d = LOAD(base + i) - mean;
-    q += d * d;
+  float shift = VEC4 ? LOAD4(base / 4u).x : LOAD(base);
+  vec2 sums = vec2(0.0);  // Σ d and Σ d², d = x - shift
+  if (VEC4) {
+    for (uint i = t; i < pc.plane_size / 4u; i += THREADS) {
+      vec4 d = LOAD4(base / 4u + i) - shift;
+      sums += vec2(d.x + d.y + d.z + d.w, dot(d, d));
+    }
+  } else {
+    for (uint i = t; i < pc.plane_size; i += THREADS) {
+      float d = LOAD(base + i) - shift;
+      sums += vec2(d, d * d);
+    }
   }
-  float inv_std = 1.0 / sqrt(workgroup_sum(q) / n + pc.eps);
+  sums = workgroup_sum(sums) / n;
+  float mean = shift + sums.x;
+  float inv_std = 1.0 / sqrt(max(sums.y - sums.x * sums.x, 0.0) + pc.eps);
 
-  for (uint i = t; i < pc.plane_size; i += THREADS) {
-    float v = (LOAD(base + i) - mean) * inv_std;
-    if (RELU) v = max(v, 0.0);
-    if (pc.residual != 0u) v = max(LOAD_RESIDUAL(base + i) + v, 0.0);
-    data[base + i] = STORED(v);
+  if (VEC4) {
+    for (uint i = t; i < pc.plane_size / 4u; i += THREADS) {
+      vec4 x = LOAD4(base / 4u + i);
+      vec4 r = pc.residual != 0u ? LOAD_RESIDUAL4(base / 4u + i) : vec4(0.0);
+      for (int k = 0; k < 4; ++k) {
+        float v = normalised(x[k], mean, inv_std);
+        if (pc.residual != 0u) v = max(r[k] + v, 0.0);
+        data[base + 4u * i + uint(k)] = STORED(v);
+      }
+    }
+  } else {
+    for (uint i = t; i < pc.plane_size; i += THREADS) {
+      float v = normalised(LOAD(base + i), mean, inv_std);
+      if (pc.residual != 0u) v = max(LOAD_RESIDUAL(base + i) + v, 0.0);
+      data[base + i] = STORED(v);
+    }
   }
 }

@@ -318,6 +318,22 @@ TEST_F(OpsTest, InstanceNormMatchesReference) {
   }
 }
 
+// The variance comes from one pass of sums shifted by a value of the plane: a plane far from
+// zero (1000 ± 1, where a raw sum of squares would cancel to noise) still matches the double
+// reference. The shifted values are exact (Sterbenz); the mean, rounded at 1000, is off by up
+// to 3e-5, which the 1/σ ≈ 1.7 scale makes ≤ 5e-5: the bound is 1e-4. Both the vec4 (64×80)
+// and the scalar (13×29) kernels.
+TEST_F(OpsTest, InstanceNormOfAPlaneFarFromZero) {
+  for (auto shape : {std::array<int, 4>{1, 3, 13, 29}, std::array<int, 4>{1, 3, 64, 80}}) {
+    ref::Tensor x = random_tensor(shape[0], shape[1], shape[2], shape[3], 13, 999.f, 1001.f);
+    const ref::Tensor want = ref::instance_norm(x, false);
+    DeviceTensor d = upload(x, "x");
+    run([&](rt::Sequence& seq) { instance_norm(ctx(), seq, d, false); });
+    expect_close(download(d), want.data, {1e-4, 1e-4},
+                 "plane of " + std::to_string(shape[2] * shape[3]) + " values near 1000");
+  }
+}
+
 // Precision::kFp16's encoder kernels: 16-bit inputs (read as texels) and outputs, each op
 // against the reference on the same rounded inputs. The output's own rounding adds at most
 // 2^-10 |ref| (one ulp: round to nearest or towards zero) to the op's fp32 tolerance.
