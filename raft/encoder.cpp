@@ -59,29 +59,32 @@ DeviceTensor& record_encoder(Recorder& rec, const Encoder& e, const DeviceTensor
   const DeviceTensor* x = &conv_norm(rec, slots, e, e.stem, image, true);
   // With instance norm, the last conv's norm also adds the skip and applies the block's ReLU,
   // in place: one pass over the block's output instead of two.
-  const bool fuse_end = e.norm == EncoderNorm::kInstance;
+  // Without a norm after it, the last conv adds the skip and applies the block's ReLU as it
+  // writes its output (conv2d's residual).
+  const bool norm_end = e.norm == EncoderNorm::kInstance;
   for (const ResidualBlock& block : e.blocks) {
+    const DeviceTensor* skip =
+        block.has_skip ? &conv_norm(rec, slots, e, block.skip, *x, false) : x;
     DeviceTensor* y = nullptr;
     for (size_t i = 0; i < block.convs.size(); ++i) {
       const bool last = i + 1 == block.convs.size();
-      DeviceTensor* next =
-          &conv_norm(rec, slots, e, block.convs[i], y ? *y : *x, true, !(last && fuse_end));
+      const DeviceTensor& in = y ? *y : *x;
+      DeviceTensor* next;
+      if (last && !norm_end) {
+        const DeviceConv& conv = block.convs[i];
+        next = &slots.tensor(slots.take(conv.out_c, skip->h, skip->w), in.n, conv.out_c, skip->h,
+                             skip->w);
+        conv2d(rec.ctx, rec.seq, conv, {all_of(in)}, all_of(*next), skip);
+      } else {
+        next = &conv_norm(rec, slots, e, block.convs[i], in, true, !last);
+      }
       if (y) slots.release(y);
       y = next;
     }
-    const DeviceTensor* skip =
-        block.has_skip ? &conv_norm(rec, slots, e, block.skip, *x, false) : x;
-    DeviceTensor* out = y;
-    if (fuse_end) {
-      instance_norm(rec.ctx, rec.seq, *y, true, kInstanceNormEps, skip);
-    } else {
-      out = &slots.tensor(slots.take(y->c, y->h, y->w), y->n, y->c, y->h, y->w);
-      add_relu(rec.ctx, rec.seq, *skip, *y, *out);
-      slots.release(y);
-    }
+    if (norm_end) instance_norm(rec.ctx, rec.seq, *y, true, kInstanceNormEps, skip);
     slots.release(x);
     if (skip != x) slots.release(skip);
-    x = out;
+    x = y;
   }
   DeviceTensor& out = rec.tensor(output, x->n, e.output.out_c, x->h, x->w);
   conv2d(rec.ctx, rec.seq, e.output, {all_of(*x)}, all_of(out));

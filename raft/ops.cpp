@@ -379,7 +379,8 @@ void winograd_input_stage(rt::Context& ctx, rt::Sequence& seq, int kh, int strid
 void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
                              const WinogradGeometry& g, bool texel, const WinogradSpan& span,
                              const rt::Buffer& products, const ChannelSlice& output,
-                             const ChannelSlice* gru_gate = nullptr) {
+                             const ChannelSlice* gru_gate = nullptr,
+                             const DeviceTensor* residual = nullptr) {
   const DeviceTensor& out = *output.tensor;
   const uint32_t c4 = u32(conv.input_blocks), o4 = u32(conv.weight_blocks);
   const ConvTiling& t = conv.tiling;
@@ -420,14 +421,15 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
   const auto& gemm = variant(ctx, texel, "winograd_gemm", shaders::spirv_winograd_gemm(),
                              shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push,
                              t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
-  const auto& output_stage = variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 5,
-                                     sizeof out_push, kWorkgroup, {gru_gate ? 1u : 0u}, 0b11001u);
+  const auto& output_stage =
+      variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 5, sizeof out_push,
+              kWorkgroup, {gru_gate ? 1u : 0u, residual ? 1u : 0u}, 0b11001u);
   seq.dispatch(
       gemm, {vec4_arg(*span.v), vec4_arg(conv.weights), rt::out(products)},
       rt::Sequence::bytes_of(gemm_push),
       {groups_for(span.count, t.gemm_workgroup * t.gemm_tiles), o4 / t.gemm_oc_vecs, g.positions});
-  // Without the GRU update, bindings 3 and 4 are unread views of the output.
-  const DeviceTensor& gate = gru_gate ? *gru_gate->tensor : out;
+  // Binding 3: z, the residual, or (unread) the output; binding 4: h, or unread.
+  const DeviceTensor& gate = gru_gate ? *gru_gate->tensor : residual ? *residual : out;
   seq.dispatch(output_stage,
                {vec4_arg(products), rt::in(conv.bias), rt::out(out.buffer), read_arg(gate, texel),
                 read_arg(out, texel)},
@@ -438,7 +440,8 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
 // Records a checked conv as Winograd (shaders/winograd.comp): per chunk of output tiles, the
 // input transform, the products at every patch position and the output transform.
 void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
-                   std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {
+                   std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output,
+                   const DeviceTensor* residual) {
   constexpr uint64_t kVec4 = 16;
   const DeviceTensor& out = *output.tensor;
   const WinogradGeometry g = winograd_geometry(conv.kh, conv.kw, out.n, out.h, out.w);
@@ -460,7 +463,7 @@ void winograd_conv(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
     const WinogradSpan span{&transformed, 0, c4, u32(offset), count};
     winograd_input_stage(ctx, seq, conv.kh, conv.stride, conv.pad_y, conv.pad_x, g, inputs, c4,
                          texel, span);
-    winograd_product_stages(ctx, seq, conv, g, texel, span, products, output);
+    winograd_product_stages(ctx, seq, conv, g, texel, span, products, output, nullptr, residual);
   }
 }
 
@@ -547,7 +550,8 @@ void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& c
 }
 
 void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
-            std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output) {
+            std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output,
+            const DeviceTensor* residual) {
   check(inputs.size() >= 1 && inputs.size() <= 3, "conv2d takes 1 to 3 input slices");
   const DeviceTensor& first = *inputs.begin()->tensor;
   int in_c = 0;
@@ -568,8 +572,13 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
             std::to_string(oh) + "x" + std::to_string(ow));
   check(output.offset >= 0 && output.offset + conv.out_c <= out.c,
         "conv2d output slice out of range");
+  if (residual)
+    check(residual->n == out.n && residual->c == out.c && residual->h == out.h &&
+              residual->w == out.w && residual->half == out.half && output.offset == 0 &&
+              conv.out_c == out.c,
+          "conv2d: the residual must match the whole output's shape and precision");
   if (conv.tiling.algorithm == ConvAlgorithm::kWinograd) {
-    winograd_conv(ctx, seq, conv, inputs, output);
+    winograd_conv(ctx, seq, conv, inputs, output, residual);
     return;
   }
 
@@ -598,7 +607,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   const auto input_arg = [&](const DeviceTensor& t) {
     return vec4_rows ? rt::texels4(t.buffer, t.half) : read_arg(t, texel);
   };
-  std::array<rt::BufferArg, 6> args;
+  std::array<rt::BufferArg, 7> args;
   size_t i = 0;
   for (const auto& s : inputs) {
     push.c[i] = u32(s.channels());
@@ -616,6 +625,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   args[3] = texel ? rt::texels4(conv.weights) : rt::in(conv.weights);
   args[4] = rt::in(conv.bias);
   args[5] = rt::out(out.buffer);
+  args[6] = read_arg(residual ? *residual : out, texel);  // unread without a residual
 
   const bool oc_lanes = conv.tiling.oc_lanes;
   if (oc_lanes && !texel)
@@ -631,12 +641,13 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
                : KernelVariants{shaders::spirv_conv2d(), shaders::spirv_conv2d_texel(),
                                 shaders::spirv_conv2d_half(), shaders::spirv_conv2d_texel_half()};
   const auto& p =
-      variant(ctx, texel, out.half, oc_lanes ? "conv2d_oc_lanes" : "conv2d", spirv, 6, sizeof push,
+      variant(ctx, texel, out.half, oc_lanes ? "conv2d_oc_lanes" : "conv2d", spirv, 7, sizeof push,
               conv.tiling.workgroup,
               {u32(conv.kh), u32(conv.kw), u32(conv.stride),
                static_cast<uint32_t>(relu_pipeline ? Activation::kRelu : conv.activation),
-               conv.tiling.pixels, conv.tiling.oc_vecs, u32(inputs.size()), vec4_rows ? 1u : 0u},
-              0b1111u);
+               conv.tiling.pixels, conv.tiling.oc_vecs, u32(inputs.size()), vec4_rows ? 1u : 0u,
+               residual ? 1u : 0u},
+              0b1001111u);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
   if (oc_lanes)
     seq.dispatch(p, args, rt::Sequence::bytes_of(push),

@@ -98,9 +98,12 @@ DeviceConv make_conv(rt::Context& ctx, const std::vector<float>& weight,
                      const std::string& name, const ConvTiling* tiling = nullptr);
 
 // Records out[slice] = act(conv(concat(inputs)) + bias). Inputs: 1 to 3 slices with the same
-// n, h, w; their channel counts must sum to conv.in_c.
+// n, h, w; their channel counts must sum to conv.in_c. With `residual` (a tensor of the whole
+// output's shape and precision), the end of a residual block in the same pass:
+// out = relu(residual + act(conv(...) + bias)).
 void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
-            std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output);
+            std::initializer_list<ChannelSlice> inputs, const ChannelSlice& output,
+            const DeviceTensor* residual = nullptr);
 // Output size of a conv along one axis.
 int conv_out_size(int in, int k, int stride, int pad);
 

@@ -33,6 +33,9 @@ layout(constant_id = 9) const int INPUTS = 3;
 // loaded and skipped): a 1x1 conv is a matrix product whose scalar loads cost lavapipe more
 // than its multiplies.
 layout(constant_id = 10) const bool VEC4_ROWS = false;
+// The end of a residual block in the same pass: out = relu(residual + act(conv)), the residual
+// (binding 6) of the output tensor's shape.
+layout(constant_id = 11) const bool RESIDUAL = false;
 
 // The multiply loops carry [[unroll]]: lavapipe then ran the motion encoder's 7x7 convs over
 // the 2 flow channels 2x faster (RAFT-small 81 -> 45 ms per frame, RAFT-large 164 -> 80 ms),
@@ -50,6 +53,8 @@ layout(binding = 3) uniform samplerBuffer weights;
 #define LOAD_INPUT(BUF, INDEX) texelFetch(BUF, int(INDEX)).x
 #define LOAD_INPUT4(BUF, INDEX4) texelFetch(BUF, int(INDEX4))
 #define LOAD_WEIGHT(INDEX) texelFetch(weights, int(INDEX))
+layout(binding = 6) uniform samplerBuffer residual;
+#define LOAD_RESIDUAL(INDEX) texelFetch(residual, int(INDEX)).x
 #else
 layout(std430, binding = 0) readonly buffer In0 { float in0[]; };
 layout(std430, binding = 1) readonly buffer In1 { float in1[]; };
@@ -58,6 +63,8 @@ layout(std430, binding = 3) readonly buffer Weights { vec4 weights[]; };
 #define LOAD_INPUT(BUF, INDEX) BUF[INDEX]
 #define LOAD_INPUT4(BUF, INDEX4) vec4(0.0)  // VEC4_ROWS needs TEXEL_INPUT
 #define LOAD_WEIGHT(INDEX) weights[INDEX]
+layout(std430, binding = 6) readonly buffer Residual { float residual[]; };
+#define LOAD_RESIDUAL(INDEX) residual[INDEX]
 #endif
 layout(std430, binding = 4) readonly buffer Bias { vec4 bias[]; };
 layout(std430, binding = 5) writeonly buffer Out { STORED out_data[]; };
@@ -152,7 +159,7 @@ void main() {
         uint oc = (ocb0 + uint(v)) * 4u + uint(k);
         if (oc >= pc.out_c) continue;
         uint index = (n * pc.out_c_total + pc.out_c_offset + oc) * plane_size + oy * pc.out_w + ox;
-        out_data[index] = STORED(r[k]);
+        out_data[index] = STORED(RESIDUAL ? max(LOAD_RESIDUAL(index) + r[k], 0.0) : r[k]);
       }
     }
   }

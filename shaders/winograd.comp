@@ -312,6 +312,9 @@ layout(std430, binding = 2) writeonly buffer Out { STORED out_data[]; };
 // for this conv's activated output q: z from binding 3, h read through binding 4 (a view of
 // the output; each value is read by the invocation that writes it). A constant, as PRODUCT.
 layout(constant_id = 3) const bool GRU_UPDATE = false;
+// RESIDUAL: the end of a residual block, out = relu(residual + act(conv)), the residual read
+// through binding 3 at the output's own index (a tensor of the output's shape).
+layout(constant_id = 4) const bool RESIDUAL = false;
 SCALAR_INPUT(3, gate);
 SCALAR_INPUT(4, previous);
 
@@ -339,6 +342,7 @@ void store(uint n, uint ob, vec4 b, uint y, uint x, vec4 value) {
       float z = READ_SCALAR(gate, (n * pc.z_c_total + pc.z_c_offset + oc) * plane + at);
       v = (1.0 - z) * READ_SCALAR(previous, o) + z * v;
     }
+    if (RESIDUAL) v = max(READ_SCALAR(gate, o) + v, 0.0);
     out_data[o] = STORED(v);
   }
 }

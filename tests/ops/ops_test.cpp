@@ -281,6 +281,38 @@ TEST_F(OpsTest, ConvReadsAndWritesChannelSlices) {
   for (size_t i = 7 * plane; i < got.size(); ++i) ASSERT_EQ(got[i], -7.f) << "channel after";
 }
 
+// The end of a residual block in the conv's own pass: relu(residual + relu(conv(x))), against
+// the reference conv followed by the reference add + ReLU, for the direct kernel (1x1 and 3x3)
+// and Winograd (3x3), texel and storage loads.
+TEST_F(OpsTest, ConvAddsAResidual) {
+  const int h = 12, w = 20, in_c = 6, out_c = 10;
+  const ref::Tensor x = random_tensor(1, in_c, h, w, 421), res = random_tensor(1, out_c, h, w, 422);
+  DeviceTensor dx = upload(x, "x"), dres = upload(res, "residual");
+  for (const int k : {1, 3})
+    for (const ConvAlgorithm algorithm : {ConvAlgorithm::kDirect, ConvAlgorithm::kWinograd})
+      for (const bool texel : {true, false}) {
+        if (k == 1 && algorithm == ConvAlgorithm::kWinograd) continue;
+        const std::string what = std::to_string(k) + "x" + std::to_string(k) +
+                                 (algorithm == ConvAlgorithm::kWinograd ? " Winograd" : " direct") +
+                                 (texel ? " texel" : " storage");
+        const float bound = std::sqrt(3.f / float(in_c * k * k));
+        auto weights = random_floats(size_t(out_c) * in_c * k * k, 423, -bound, bound);
+        auto bias = random_floats(out_c, 424);
+        const ref::Tensor conv_out = ref::conv2d({&x}, weights, bias, out_c, k, k,
+                                                 {1, k / 2, k / 2, ref::Activation::kRelu});
+        const ref::Tensor want = ref::add_relu(res, conv_out);
+        ConvTiling t = default_conv_tiling(ctx().info(), k, k, 1, in_c, out_c);
+        t.algorithm = algorithm;
+        t.texel_loads = texel;
+        DeviceConv conv = make_conv(ctx(), weights, bias, out_c, in_c, k, k, 1, k / 2, k / 2,
+                                    Activation::kRelu, "conv", &t);
+        DeviceTensor out = make_tensor(ctx(), 1, out_c, h, w, "out");
+        run([&](rt::Sequence& seq) { conv2d(ctx(), seq, conv, {all_of(dx)}, all_of(out), &dres); });
+        // The conv's bound (sums of <= 54 products) plus one rounded add.
+        expect_close(download(out), want.data, {1e-5, 1e-5}, what);
+      }
+}
+
 TEST_F(OpsTest, ConvRejectsMismatchedChannels) {
   DeviceTensor a = make_tensor(ctx(), 1, 4, 8, 8, "a"), out = make_tensor(ctx(), 1, 2, 8, 8, "o");
   DeviceConv conv = make_conv(ctx(), std::vector<float>(2 * 5 * 9, 0.f), {}, 2, 5, 3, 3, 1, 1, 1,
