@@ -64,6 +64,12 @@ void expect_close(const std::vector<float>& got, const std::vector<float>& want,
 
 class OpsTest : public testing::VulkanTest {
  protected:
+  // A kept Winograd input V of `blocks` channel blocks for conv's kernel on a 1×h×w map.
+  DeviceTensor kept_input_buffer(const DeviceConv& conv, int h, int w, int blocks) {
+    const uint64_t bytes = winograd_input_bytes(ctx(), conv, 1, h, w, blocks);
+    EXPECT_GT(bytes, 0u) << "V does not fit";
+    return make_tensor(ctx(), 1, int(std::max<uint64_t>(bytes, 4) / 4), 1, 1, "v");
+  }
   DeviceTensor upload(const ref::Tensor& t, const std::string& name) {
     DeviceTensor d = make_tensor(ctx(), t.n, t.c, t.h, t.w, name);
     rt::upload(ctx(), d.buffer, t.data.data(), t.size() * sizeof(float));
@@ -984,6 +990,22 @@ TEST_F(OpsTest, WinogradMatchesReference) {
   }
 }
 
+// Every kernel a kept Winograd input serves (3x3, 1x5, 5x1), with texel and storage loads.
+struct WinogradCase {
+  int kh, kw;
+  bool texel;
+  std::string name;
+};
+std::vector<WinogradCase> winograd_cases() {
+  std::vector<WinogradCase> cases;
+  for (const auto& [kh, kw] : {std::pair{3, 3}, std::pair{1, 5}, std::pair{5, 1}})
+    for (const bool texel : {true, false})
+      cases.push_back(
+          {kh, kw, texel,
+           std::to_string(kh) + "x" + std::to_string(kw) + (texel ? " texel" : " storage")});
+  return cases;
+}
+
 // A kept Winograd input shared by two convs, as the GRU uses it: V's blocks [a | b | c], with b
 // 6 channels (so its last block is half zeros); conv 1 reads [a, b] with its own weights, conv 2
 // reads [b, c] with weights rearranged to V's order (zeros at the gap). Each matches the
@@ -993,54 +1015,48 @@ TEST_F(OpsTest, KeptWinogradInputMatchesReference) {
   const ref::Tensor a = random_tensor(1, 8, h, w, 401), b = random_tensor(1, 6, h, w, 402),
                     c = random_tensor(1, 8, h, w, 403);
   DeviceTensor da = upload(a, "a"), db = upload(b, "b"), dc = upload(c, "c");
-  struct Kernel {
-    int kh, kw;
-  };
-  for (const Kernel k : {Kernel{3, 3}, Kernel{1, 5}, Kernel{5, 1}})
-    for (bool texel : {true, false}) {
-      const std::string what =
-          std::to_string(k.kh) + "x" + std::to_string(k.kw) + (texel ? " texel" : " storage");
-      const int taps = k.kh * k.kw;
-      const float bound = std::sqrt(3.f / float(14 * taps));
-      auto w1 = random_floats(size_t(out_c) * 14 * taps, 404, -bound, bound);
-      auto w2 = random_floats(size_t(out_c) * 14 * taps, 405, -bound, bound);
-      auto bias1 = random_floats(out_c, 406), bias2 = random_floats(out_c, 407);
-      const ref::Conv2dParams params{1, k.kh / 2, k.kw / 2, ref::Activation::kNone};
-      const ref::Tensor want1 = ref::conv2d({&a, &b}, w1, bias1, out_c, k.kh, k.kw, params);
-      const ref::Tensor want2 = ref::conv2d({&b, &c}, w2, bias2, out_c, k.kh, k.kw, params);
-      // w2 in V's order: b's 6 channels, 2 zeros, c's 8.
-      std::vector<float> w2_kept(size_t(out_c) * 16 * taps, 0.f);
-      for (int o = 0; o < out_c; ++o)
-        for (int j = 0; j < 16; ++j) {
-          const int from = j < 6 ? j : j < 8 ? -1 : j - 2;
-          if (from >= 0)
-            std::copy_n(w2.begin() + (size_t(o) * 14 + from) * taps, taps,
-                        w2_kept.begin() + (size_t(o) * 16 + j) * taps);
-        }
-      ConvTiling t = default_conv_tiling(ctx().info(), k.kh, k.kw, 1, 16, out_c);
-      t.algorithm = ConvAlgorithm::kWinograd;
-      t.texel_loads = texel;
-      DeviceConv conv1 = make_conv(ctx(), w1, bias1, out_c, 14, k.kh, k.kw, 1, k.kh / 2, k.kw / 2,
-                                   Activation::kNone, "conv1", &t);
-      DeviceConv conv2 = make_conv(ctx(), w2_kept, bias2, out_c, 16, k.kh, k.kw, 1, k.kh / 2,
-                                   k.kw / 2, Activation::kNone, "conv2", &t);
-      const uint64_t bytes = winograd_input_bytes(ctx(), conv1, 1, h, w, 6);
-      ASSERT_GT(bytes, 0u) << what;
-      DeviceTensor v = make_tensor(ctx(), 1, int(bytes / 4), 1, 1, "v");
-      const WinogradInput kept{k.kh, k.kw, k.kh / 2, k.kw / 2, 1, h, w, 6, texel, &v.buffer};
-      DeviceTensor out1 = make_tensor(ctx(), 1, out_c, h, w, "out1");
-      DeviceTensor out2 = make_tensor(ctx(), 1, out_c, h, w, "out2");
-      run([&](rt::Sequence& seq) {
-        winograd_transform(ctx(), seq, kept, 0, {all_of(da)});
-        winograd_transform(ctx(), seq, kept, 2, {all_of(db)});
-        winograd_transform(ctx(), seq, kept, 4, {all_of(dc)});
-        winograd_conv_from(ctx(), seq, conv1, kept, 0, all_of(out1));
-        winograd_conv_from(ctx(), seq, conv2, kept, 2, all_of(out2));
-      });
-      // The bound of WinogradMatchesReference (the same transforms on sums of 126 terms).
-      expect_close(download(out1), want1.data, {1e-5, 1e-5}, what + " conv 1");
-      expect_close(download(out2), want2.data, {1e-5, 1e-5}, what + " conv 2");
-    }
+  for (const WinogradCase& k : winograd_cases()) {
+    const bool texel = k.texel;
+    const std::string& what = k.name;
+    const int taps = k.kh * k.kw;
+    const float bound = std::sqrt(3.f / float(14 * taps));
+    auto w1 = random_floats(size_t(out_c) * 14 * taps, 404, -bound, bound);
+    auto w2 = random_floats(size_t(out_c) * 14 * taps, 405, -bound, bound);
+    auto bias1 = random_floats(out_c, 406), bias2 = random_floats(out_c, 407);
+    const ref::Conv2dParams params{1, k.kh / 2, k.kw / 2, ref::Activation::kNone};
+    const ref::Tensor want1 = ref::conv2d({&a, &b}, w1, bias1, out_c, k.kh, k.kw, params);
+    const ref::Tensor want2 = ref::conv2d({&b, &c}, w2, bias2, out_c, k.kh, k.kw, params);
+    // w2 in V's order: b's 6 channels, 2 zeros, c's 8.
+    std::vector<float> w2_kept(size_t(out_c) * 16 * taps, 0.f);
+    for (int o = 0; o < out_c; ++o)
+      for (int j = 0; j < 16; ++j) {
+        const int from = j < 6 ? j : j < 8 ? -1 : j - 2;
+        if (from >= 0)
+          std::copy_n(w2.begin() + (size_t(o) * 14 + from) * taps, taps,
+                      w2_kept.begin() + (size_t(o) * 16 + j) * taps);
+      }
+    ConvTiling t = default_conv_tiling(ctx().info(), k.kh, k.kw, 1, 16, out_c);
+    t.algorithm = ConvAlgorithm::kWinograd;
+    t.texel_loads = texel;
+    DeviceConv conv1 = make_conv(ctx(), w1, bias1, out_c, 14, k.kh, k.kw, 1, k.kh / 2, k.kw / 2,
+                                 Activation::kNone, "conv1", &t);
+    DeviceConv conv2 = make_conv(ctx(), w2_kept, bias2, out_c, 16, k.kh, k.kw, 1, k.kh / 2,
+                                 k.kw / 2, Activation::kNone, "conv2", &t);
+    DeviceTensor v = kept_input_buffer(conv1, h, w, 6);
+    const WinogradInput kept{k.kh, k.kw, k.kh / 2, k.kw / 2, 1, h, w, 6, texel, &v.buffer};
+    DeviceTensor out1 = make_tensor(ctx(), 1, out_c, h, w, "out1");
+    DeviceTensor out2 = make_tensor(ctx(), 1, out_c, h, w, "out2");
+    run([&](rt::Sequence& seq) {
+      winograd_transform(ctx(), seq, kept, 0, {all_of(da)});
+      winograd_transform(ctx(), seq, kept, 2, {all_of(db)});
+      winograd_transform(ctx(), seq, kept, 4, {all_of(dc)});
+      winograd_conv_from(ctx(), seq, conv1, kept, 0, all_of(out1));
+      winograd_conv_from(ctx(), seq, conv2, kept, 2, all_of(out2));
+    });
+    // The bound of WinogradMatchesReference (the same transforms on sums of 126 terms).
+    expect_close(download(out1), want1.data, {1e-5, 1e-5}, what + " conv 1");
+    expect_close(download(out2), want2.data, {1e-5, 1e-5}, what + " conv 2");
+  }
 }
 
 // The GRU's q half fused as the update block runs it: r * h transformed into V without being
@@ -1054,49 +1070,43 @@ TEST_F(OpsTest, FusedGruWinogradMatchesReference) {
   ref::Tensor rh = random_tensor(1, hd, h, w, 414);
   const size_t plane = size_t(h) * w;
   for (size_t i = 0; i < hd * plane; ++i) rh.data[i] = zr.data[hd * plane + i] * hidden.data[i];
-  struct Kernel {
-    int kh, kw;
-  };
-  for (const Kernel k : {Kernel{3, 3}, Kernel{1, 5}, Kernel{5, 1}})
-    for (bool texel : {true, false}) {
-      const std::string what =
-          std::to_string(k.kh) + "x" + std::to_string(k.kw) + (texel ? " texel" : " storage");
-      const int taps = k.kh * k.kw, in_c = hd + xd;
-      const float bound = std::sqrt(3.f / float(in_c * taps));
-      auto weights = random_floats(size_t(hd) * in_c * taps, 415, -bound, bound);
-      auto bias = random_floats(hd, 416);
-      const ref::Tensor q =
-          ref::conv2d({&rh, &x}, weights, bias, hd, k.kh, k.kw,
-                      ref::Conv2dParams{1, k.kh / 2, k.kw / 2, ref::Activation::kTanh});
-      std::vector<float> want(hd * plane);
-      for (size_t i = 0; i < want.size(); ++i) {
-        const float z = zr.data[i];
-        want[i] = (1.f - z) * hidden.data[i] + z * q.data[i];
-      }
-      ConvTiling t = default_conv_tiling(ctx().info(), k.kh, k.kw, 1, in_c, hd);
-      t.algorithm = ConvAlgorithm::kWinograd;
-      t.texel_loads = texel;
-      // In V's order: r h's 8 channels (2 blocks), x's 6 and 2 zeros.
-      std::vector<float> kept_weights(size_t(hd) * 16 * taps, 0.f);
-      for (int o = 0; o < hd; ++o)
-        std::copy_n(weights.begin() + size_t(o) * in_c * taps, in_c * taps,
-                    kept_weights.begin() + size_t(o) * 16 * taps);
-      DeviceConv conv = make_conv(ctx(), kept_weights, bias, hd, 16, k.kh, k.kw, 1, k.kh / 2,
-                                  k.kw / 2, Activation::kTanh, "q", &t);
-      const uint64_t bytes = winograd_input_bytes(ctx(), conv, 1, h, w, 4);
-      ASSERT_GT(bytes, 0u) << what;
-      DeviceTensor v = make_tensor(ctx(), 1, int(bytes / 4), 1, 1, "v");
-      const WinogradInput kept{k.kh, k.kw, k.kh / 2, k.kw / 2, 1, h, w, 4, texel, &v.buffer};
-      DeviceTensor dzr = upload(zr, "zr"), dh = upload(hidden, "h"), dx = upload(x, "x");
-      const ChannelSlice z = slice(dzr, 0, hd), r = slice(dzr, hd, hd);
-      run([&](rt::Sequence& seq) {
-        winograd_transform_product(ctx(), seq, kept, 0, r, all_of(dh));
-        winograd_transform(ctx(), seq, kept, 2, {all_of(dx)});
-        winograd_conv_from(ctx(), seq, conv, kept, 0, all_of(dh), &z);
-      });
-      // The bound of WinogradMatchesReference; the update adds one rounding per value.
-      expect_close(download(dh), want, {1e-5, 1e-5}, what);
+  for (const WinogradCase& k : winograd_cases()) {
+    const bool texel = k.texel;
+    const std::string& what = k.name;
+    const int taps = k.kh * k.kw, in_c = hd + xd;
+    const float bound = std::sqrt(3.f / float(in_c * taps));
+    auto weights = random_floats(size_t(hd) * in_c * taps, 415, -bound, bound);
+    auto bias = random_floats(hd, 416);
+    const ref::Tensor q =
+        ref::conv2d({&rh, &x}, weights, bias, hd, k.kh, k.kw,
+                    ref::Conv2dParams{1, k.kh / 2, k.kw / 2, ref::Activation::kTanh});
+    std::vector<float> want(hd * plane);
+    for (size_t i = 0; i < want.size(); ++i) {
+      const float z = zr.data[i];
+      want[i] = (1.f - z) * hidden.data[i] + z * q.data[i];
     }
+    ConvTiling t = default_conv_tiling(ctx().info(), k.kh, k.kw, 1, in_c, hd);
+    t.algorithm = ConvAlgorithm::kWinograd;
+    t.texel_loads = texel;
+    // In V's order: r h's 8 channels (2 blocks), x's 6 and 2 zeros.
+    std::vector<float> kept_weights(size_t(hd) * 16 * taps, 0.f);
+    for (int o = 0; o < hd; ++o)
+      std::copy_n(weights.begin() + size_t(o) * in_c * taps, in_c * taps,
+                  kept_weights.begin() + size_t(o) * 16 * taps);
+    DeviceConv conv = make_conv(ctx(), kept_weights, bias, hd, 16, k.kh, k.kw, 1, k.kh / 2,
+                                k.kw / 2, Activation::kTanh, "q", &t);
+    DeviceTensor v = kept_input_buffer(conv, h, w, 4);
+    const WinogradInput kept{k.kh, k.kw, k.kh / 2, k.kw / 2, 1, h, w, 4, texel, &v.buffer};
+    DeviceTensor dzr = upload(zr, "zr"), dh = upload(hidden, "h"), dx = upload(x, "x");
+    const ChannelSlice z = slice(dzr, 0, hd), r = slice(dzr, hd, hd);
+    run([&](rt::Sequence& seq) {
+      winograd_transform_product(ctx(), seq, kept, 0, r, all_of(dh));
+      winograd_transform(ctx(), seq, kept, 2, {all_of(dx)});
+      winograd_conv_from(ctx(), seq, conv, kept, 0, all_of(dh), &z);
+    });
+    // The bound of WinogradMatchesReference; the update adds one rounding per value.
+    expect_close(download(dh), want, {1e-5, 1e-5}, what);
+  }
 }
 
 }  // namespace
