@@ -44,7 +44,7 @@ TEST_P(ApiGolden, MatchesTorchvision) {
   EXPECT_EQ(full->width, 160);
   EXPECT_EQ(full->height, 128);
   EXPECT_FALSE(full->timings.empty());
-  // The bounds of tests/raft/golden_test.cpp: measured <= 8e-6 px (low) and 6e-5 px (full) on
+  // The bounds of tests/raft/golden_test.cpp: measured <= 1e-5 px (low) and 7e-5 px (full) on
   // lavapipe; 1e-4 px leaves room for other devices' fp32 rounding, and the full-resolution
   // flow is 8x the low one, so its bound is 8x.
   EXPECT_LE(max_abs_diff(full->uv, c.flow_up, GetParam() + " full"), 8e-4);

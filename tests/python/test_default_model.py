@@ -63,7 +63,8 @@ def test_readme_command_path_estimates_the_example_motion(tmp_path):
     epe = float(np.hypot(*(flow_io.read_flo(out) - gt)[valid].T).mean())
     zero = float(np.hypot(*gt[valid].T).mean())
     print(f"example pair: default model EPE {epe:.3f} px, zero flow {zero:.3f} px")
-    # Measured 1.46 px at these 24 iterations against zero flow's 5.06 (lavapipe; the stage 5
-    # default gave 1.47, the first model 2.09). Bound 2.0 px: below the first model, well clear
-    # of zero flow, and far above any device-to-device difference (1e-5 px, the golden tests).
+    # Measured 1.50 px at these 24 iterations against zero flow's 5.06 (lavapipe; the ninth
+    # run gave 1.46, the stage 5 default 1.47, the first model 2.09). Bound 2.0 px: below the
+    # first model, well clear of zero flow, and far above any device-to-device difference
+    # (1e-5 px, the golden tests).
     assert epe < 2.0

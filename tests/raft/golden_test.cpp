@@ -94,7 +94,7 @@ TEST_P(GoldenTest, MatchesTorchvision) {
   ASSERT_TRUE(result.ok()) << result.error().message;
   EXPECT_EQ(result->corr_used, c.corr);
 
-  // Measured on lavapipe: max |diff| <= 8e-6 px (low) and 6e-5 px (full) for every case. fp32
+  // Measured on lavapipe: max |diff| <= 1e-5 px (low) and 7e-5 px (full) for every case. fp32
   // in another summation order drifts by ~1e-6 per op and 12 recurrent updates amplify it
   // little; 1e-4 px (1/10 of the 1e-3 bound) leaves room for other devices' rounding.
   // The full-resolution flow is 8x the low one, plus the softmax, so its bound is 8x.
