@@ -483,41 +483,41 @@ uint64_t winograd_input_bytes(const rt::Context& ctx, const DeviceConv& conv, in
   return v_bytes;
 }
 
+namespace {
+
+// The transform into V's blocks from block_offset on of `channels` channels of `inputs` (all
+// on V's map): their concatenation, or with `product` the product of the two.
+void kept_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v, int block_offset,
+                    std::initializer_list<ChannelSlice> inputs, int channels, bool product,
+                    const std::string& what) {
+  bool texel = v.texel_loads && fits_texels(ctx, v.v->size() / 16);
+  for (const auto& s : inputs) {
+    check(s.tensor->n == v.n && s.tensor->h == v.h && s.tensor->w == v.w,
+          what + ": an input is not on V's map");
+    texel = texel && fits_texels(ctx, s.tensor->elements());
+  }
+  const uint32_t c4 = u32((channels + 3) / 4);
+  check(block_offset >= 0 && block_offset + int(c4) <= v.blocks, what + ": blocks past V's");
+  const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
+  winograd_input_stage(ctx, seq, v.kh, 1, v.pad_y, v.pad_x, g, inputs, c4, texel,
+                       {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)}, product);
+}
+
+}  // namespace
+
 void winograd_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v,
                         int block_offset, std::initializer_list<ChannelSlice> inputs) {
   check(inputs.size() >= 1 && inputs.size() <= 3, "winograd_transform takes 1 to 3 input slices");
   int channels = 0;
-  bool texel = v.texel_loads && fits_texels(ctx, v.v->size() / 16);
-  for (const auto& s : inputs) {
-    check(s.tensor->n == v.n && s.tensor->h == v.h && s.tensor->w == v.w,
-          "winograd_transform: an input is not on V's map");
-    channels += s.channels();
-    texel = texel && fits_texels(ctx, s.tensor->elements());
-  }
-  const uint32_t c4 = u32((channels + 3) / 4);
-  check(block_offset >= 0 && block_offset + int(c4) <= v.blocks,
-        "winograd_transform: blocks past V's");
-  const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
-  winograd_input_stage(ctx, seq, v.kh, 1, v.pad_y, v.pad_x, g, inputs, c4, texel,
-                       {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)});
+  for (const auto& s : inputs) channels += s.channels();
+  kept_transform(ctx, seq, v, block_offset, inputs, channels, false, "winograd_transform");
 }
 
 void winograd_transform_product(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v,
                                 int block_offset, const ChannelSlice& a, const ChannelSlice& b) {
-  check(a.channels() == b.channels() && a.tensor->n == b.tensor->n && a.tensor->h == b.tensor->h &&
-            a.tensor->w == b.tensor->w,
-        "winograd_transform_product: the factors differ in shape");
-  check(a.tensor->n == v.n && a.tensor->h == v.h && a.tensor->w == v.w,
-        "winograd_transform_product: the factors are not on V's map");
-  const uint32_t c4 = u32((a.channels() + 3) / 4);
-  check(block_offset >= 0 && block_offset + int(c4) <= v.blocks,
-        "winograd_transform_product: blocks past V's");
-  const bool texel = v.texel_loads && fits_texels(ctx, v.v->size() / 16) &&
-                     fits_texels(ctx, a.tensor->elements()) &&
-                     fits_texels(ctx, b.tensor->elements());
-  const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
-  winograd_input_stage(ctx, seq, v.kh, 1, v.pad_y, v.pad_x, g, {a, b}, c4, texel,
-                       {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)}, true);
+  check(a.channels() == b.channels(), "winograd_transform_product: the factors differ in channels");
+  kept_transform(ctx, seq, v, block_offset, {a, b}, a.channels(), true,
+                 "winograd_transform_product");
 }
 
 void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,

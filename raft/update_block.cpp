@@ -12,8 +12,6 @@ UpdateBlockRecorder::UpdateBlockRecorder(Recorder& rec, const UpdateBlock& block
       flow_features1_(rec.tensor("motion.flow1", 1, block.flow_conv1.out_c, rec.ws.h8, rec.ws.w8)),
       flow_features2_(rec.tensor("motion.flow2", 1, block.flow_conv2.out_c, rec.ws.h8, rec.ws.w8)),
       zr_(rec.tensor("gru.zr", 1, 2 * config.hidden_dim, rec.ws.h8, rec.ws.w8)),
-      rh_(rec.tensor("gru.rh", 1, config.hidden_dim, rec.ws.h8, rec.ws.w8)),
-      q_(rec.tensor("gru.q", 1, config.hidden_dim, rec.ws.h8, rec.ws.w8)),
       head_(rec.tensor("flow_head", 1, block.flow_head1.out_c, rec.ws.h8, rec.ws.w8)),
       delta_(rec.tensor("delta", 1, 2, rec.ws.h8, rec.ws.w8)) {
   for (size_t i = 0; i < block.corr_convs.size(); ++i)
@@ -96,11 +94,14 @@ void UpdateBlockRecorder::gru(DeviceTensor& hidden, const DeviceTensor& context)
       winograd_conv_from(rec_.ctx, rec_.seq, pass.q_kept, v, context_at, all_of(hidden), &z);
       continue;
     }
+    // Off the kept path r * h and q are stored (allocated only when some pass needs them).
+    DeviceTensor& rh = rec_.tensor("gru.rh", 1, hidden.c, hidden.h, hidden.w);
+    DeviceTensor& q = rec_.tensor("gru.q", 1, hidden.c, hidden.h, hidden.w);
     conv2d(rec_.ctx, rec_.seq, pass.zr, {all_of(hidden), all_of(context), all_of(motion_)},
            all_of(zr_));
-    multiply(rec_.ctx, rec_.seq, {&zr_, n}, {&hidden, 0}, {&rh_, 0}, n);
-    conv2d(rec_.ctx, rec_.seq, pass.q, {all_of(rh_), all_of(context), all_of(motion_)}, all_of(q_));
-    gru_update(rec_.ctx, rec_.seq, {&zr_, 0}, {&q_, 0}, {&hidden, 0}, n);
+    multiply(rec_.ctx, rec_.seq, {&zr_, n}, {&hidden, 0}, {&rh, 0}, n);
+    conv2d(rec_.ctx, rec_.seq, pass.q, {all_of(rh), all_of(context), all_of(motion_)}, all_of(q));
+    gru_update(rec_.ctx, rec_.seq, {&zr_, 0}, {&q, 0}, {&hidden, 0}, n);
   }
   context_kept_ = true;
 }

@@ -36,7 +36,7 @@ class UpdateBlockRecorder {
   DeviceTensor& motion_;
   std::vector<DeviceTensor*> corr_features_;  // one per conv over the correlation features
   DeviceTensor &flow_features1_, &flow_features2_;
-  DeviceTensor &zr_, &rh_, &q_;  // GRU: z and r in one tensor, r * h, the candidate
+  DeviceTensor& zr_;  // GRU: z and r in one tensor (r * h and q only off the kept path)
   DeviceTensor &head_, &delta_;
   // Per GRU pass, when its convs run as Winograd and V fits: V's blocks are
   // [h | context | motion | r·h], so z,r read the first three and q (q_kept) the last three;

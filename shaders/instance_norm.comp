@@ -52,9 +52,11 @@ vec2 workgroup_sum(vec2 v) {
   return total;
 }
 
-float normalised(float x, float mean, float inv_std) {
+// The stored value for x, with r the residual's value (unread without one).
+float normalised(float x, float r, float mean, float inv_std) {
   float v = (x - mean) * inv_std;
-  return RELU ? max(v, 0.0) : v;
+  if (RELU) v = max(v, 0.0);
+  return pc.residual != 0u ? max(r + v, 0.0) : v;
 }
 
 void main() {
@@ -83,17 +85,13 @@ void main() {
     for (uint i = t; i < pc.plane_size / 4u; i += THREADS) {
       vec4 x = LOAD4(base / 4u + i);
       vec4 r = pc.residual != 0u ? LOAD_RESIDUAL4(base / 4u + i) : vec4(0.0);
-      for (int k = 0; k < 4; ++k) {
-        float v = normalised(x[k], mean, inv_std);
-        if (pc.residual != 0u) v = max(r[k] + v, 0.0);
-        data[base + 4u * i + uint(k)] = STORED(v);
-      }
+      for (int k = 0; k < 4; ++k)
+        data[base + 4u * i + uint(k)] = STORED(normalised(x[k], r[k], mean, inv_std));
     }
   } else {
     for (uint i = t; i < pc.plane_size; i += THREADS) {
-      float v = normalised(LOAD(base + i), mean, inv_std);
-      if (pc.residual != 0u) v = max(LOAD_RESIDUAL(base + i) + v, 0.0);
-      data[base + i] = STORED(v);
+      float r = pc.residual != 0u ? LOAD_RESIDUAL(base + i) : 0.0;
+      data[base + i] = STORED(normalised(LOAD(base + i), r, mean, inv_std));
     }
   }
 }
