@@ -1,10 +1,12 @@
 // Micro-benchmark: the device's FMA peak and conv2d throughput at RAFT shapes, in one run.
 // Prints GFLOP/s and the fraction of peak for each conv tiling, from GPU timestamps.
-//   vkflow_micro_bench [--repeats N]
+//   vkflow_micro_bench [--repeats N] [--only TEXT] [--profile]
+// --only: the conv shapes whose name contains TEXT; --profile: GPU ms per shader of each conv.
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -16,11 +18,18 @@ using namespace vkflow;
 
 namespace {
 
+// Set by --profile: the convs print their GPU ms per shader (from the last submission).
+struct Settings {
+  int repeats = 5;
+  bool profile = false;
+};
+
 // Median GPU milliseconds of `repeats` submissions of one recorded sequence.
 template <class Record>
-double time_ms(rt::Context& ctx, int repeats, Record&& record) {
+double time_ms(rt::Context& ctx, const Settings& settings, Record&& record) {
+  const int repeats = settings.repeats;
   rt::Sequence seq(ctx);
-  seq.begin();
+  seq.begin(settings.profile);
   seq.begin_label("work");
   record(seq);
   seq.end_label();
@@ -31,11 +40,19 @@ double time_ms(rt::Context& ctx, int repeats, Record&& record) {
     seq.submit_and_wait();
     ms.push_back(seq.timings().at(0).milliseconds);
   }
+  if (settings.profile) {
+    std::map<std::string, double> per_shader;
+    for (const auto& t : seq.timings())
+      if (t.label.rfind("dispatch ", 0) == 0) per_shader[t.label.substr(9)] += t.milliseconds;
+    for (const auto& [shader, shader_ms] : per_shader)
+      std::printf("    %-32s %8.2f ms\n", shader.c_str(), shader_ms);
+  }
   std::sort(ms.begin(), ms.end());
   return ms[ms.size() / 2];
 }
 
 double fma_peak_gflops(rt::Context& ctx, int repeats) {
+  const Settings settings{repeats, false};
   constexpr uint32_t kInvocations = 64 * 1024, kIterations = 2048;
   rt::Buffer sink = ctx.allocator().create(kInvocations * 16, rt::MemoryKind::kDevice, "sink");
   const auto& p =
@@ -44,7 +61,7 @@ double fma_peak_gflops(rt::Context& ctx, int repeats) {
     uint32_t iterations;
     float seed;
   } push{kIterations, 0.5f};
-  const double ms = time_ms(ctx, repeats, [&](rt::Sequence& seq) {
+  const double ms = time_ms(ctx, settings, [&](rt::Sequence& seq) {
     seq.dispatch(p, {rt::out(sink)}, rt::Sequence::bytes_of(push), {kInvocations / 64, 1, 1});
   });
   const double flops = 2.0 * 4 * 8 * double(kIterations) * kInvocations;  // 8 vec4 FMA chains
@@ -59,7 +76,8 @@ struct ConvShape {
 };
 
 // Median GPU ms of one conv of shape `s` padded by k / 2 under tiling `t`.
-double conv_ms(rt::Context& ctx, int repeats, const ConvShape& s, const raft::ConvTiling& t) {
+double conv_ms(rt::Context& ctx, const Settings& settings, const ConvShape& s,
+               const raft::ConvTiling& t) {
   const int in_h = s.h * s.stride, in_w = s.w * s.stride;
   auto x = std::vector<float>(size_t(s.in_c) * in_h * in_w, 0.1f);
   auto weight = std::vector<float>(size_t(s.out_c) * s.in_c * s.k * s.k, 0.01f);
@@ -68,7 +86,7 @@ double conv_ms(rt::Context& ctx, int repeats, const ConvShape& s, const raft::Co
   raft::DeviceTensor out = raft::make_tensor(ctx, 1, s.out_c, s.h, s.w, "out");
   raft::DeviceConv conv = raft::make_conv(ctx, weight, {}, s.out_c, s.in_c, s.k, s.k, s.stride,
                                           s.k / 2, s.k / 2, raft::Activation::kRelu, "bench", &t);
-  return time_ms(ctx, repeats, [&](rt::Sequence& seq) {
+  return time_ms(ctx, settings, [&](rt::Sequence& seq) {
     raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
   });
 }
@@ -76,9 +94,27 @@ double conv_ms(rt::Context& ctx, int repeats, const ConvShape& s, const raft::Co
 }  // namespace
 
 int main(int argc, char** argv) {
-  int repeats = 5;
-  for (int i = 1; i < argc; ++i)
-    if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc) repeats = std::atoi(argv[++i]);
+  Settings settings;
+  std::string only;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc) {
+      settings.repeats = std::atoi(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--profile")) {
+      settings.profile = true;
+    } else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) {
+      only = argv[++i];
+    } else {
+      std::fprintf(stderr, "usage: vkflow_micro_bench [--repeats N] [--only TEXT] [--profile]\n");
+      return 2;
+    }
+  }
+  if (settings.repeats < 1) {
+    std::fprintf(stderr, "vkflow_micro_bench: --repeats must be at least 1\n");
+    return 2;
+  }
+  const auto selected = [&](const ConvShape& s) {
+    return only.empty() || std::string(s.name).find(only) != std::string::npos;
+  };
 
   auto created = rt::Context::create();
   if (!created.ok()) {
@@ -89,7 +125,7 @@ int main(int argc, char** argv) {
   std::printf("device: %s\n", ctx.info().describe().c_str());
 
   auto result = capture([&] {
-    const double peak = fma_peak_gflops(ctx, repeats);
+    const double peak = fma_peak_gflops(ctx, settings.repeats);
     std::printf("fma peak: %.1f GFLOP/s\n", peak);
 
     // RAFT-large at 440x1024 (1/8 grid 55x128): the motion encoder's 3x3 and the 1x1 corr conv.
@@ -99,9 +135,10 @@ int main(int argc, char** argv) {
                                         {16, 1, 16, true, true},   {16, 1, 32, true, true},
                                         {16, 1, 64, true, true},   {8, 1, 64, true, true}};
     for (const auto& s : shapes) {
+      if (!selected(s)) continue;
       const auto def = raft::default_conv_tiling(ctx.info(), s.k, s.k, 1, s.in_c, s.out_c);
       for (const auto& t : tilings) {
-        const double ms = conv_ms(ctx, repeats, s, t);
+        const double ms = conv_ms(ctx, settings, s, t);
         const double gflops = s.flops() / (ms * 1e6);
         const bool is_default = t.algorithm == def.algorithm && t.pixels == def.pixels &&
                                 t.oc_vecs == def.oc_vecs && t.workgroup == def.workgroup &&
@@ -138,13 +175,14 @@ int main(int argc, char** argv) {
                                   {"large enc s2 96->128 @55x128", 96, 128, 55, 128, 3, 2}};
     std::printf("\n3x3 convs at RAFT shapes (440x1024; s2: stride 2): direct | Winograd F(4,3)\n");
     for (const auto& s : raft_3x3) {
+      if (!selected(s)) continue;
       const auto def = raft::default_conv_tiling(ctx.info(), 3, 3, s.stride, s.in_c, s.out_c);
       const double flops = s.flops();
       double ms[2];
       for (int a = 0; a < 2; ++a) {
         raft::ConvTiling t = def;
         t.algorithm = a ? raft::ConvAlgorithm::kWinograd : raft::ConvAlgorithm::kDirect;
-        ms[a] = conv_ms(ctx, repeats, s, t);
+        ms[a] = conv_ms(ctx, settings, s, t);
       }
       std::printf("%-30s %8.2f ms %5.1f%% of peak | %8.2f ms %6.1f%% of peak  x%.2f%s\n", s.name,
                   ms[0], 100.0 * flops / (ms[0] * 1e6) / peak, ms[1],
@@ -158,20 +196,22 @@ int main(int argc, char** argv) {
     struct GemmTiling {
       uint32_t tiles, oc_vecs, workgroup;
     };
-    const GemmTiling gemm_tilings[] = {{4, 4, 8},   {4, 4, 16},  {4, 4, 4},  {8, 2, 16},
-                                       {8, 2, 8},   {16, 1, 16}, {4, 2, 16}, {8, 3, 16},
-                                       {12, 2, 16}, {8, 4, 16},  {6, 2, 16}};
+    const GemmTiling gemm_tilings[] = {{4, 4, 8},   {4, 4, 16}, {4, 4, 4},  {8, 2, 16},  {8, 2, 8},
+                                       {16, 1, 16}, {4, 2, 16}, {8, 3, 16}, {12, 2, 16}, {8, 4, 16},
+                                       {6, 2, 16},  {8, 4, 8},  {4, 8, 8},  {2, 8, 8},   {4, 6, 8}};
     std::printf("\nWinograd products, tiles x output vec4s per invocation, workgroup\n");
     for (const auto& s : {raft_3x3[5], raft_3x3[12]}) {
+      if (!selected(s)) continue;
       for (const auto& g : gemm_tilings) {
         raft::ConvTiling t = raft::default_conv_tiling(ctx.info(), 3, 3, 1, s.in_c, s.out_c);
         t.algorithm = raft::ConvAlgorithm::kWinograd;
         t.gemm_tiles = g.tiles;
         t.gemm_oc_vecs = g.oc_vecs;
         t.gemm_workgroup = g.workgroup;
-        const double ms = conv_ms(ctx, repeats, s, t);
-        std::printf("%-30s %2ux%u wg %2u: %8.2f ms %6.1f%% of peak\n", s.name, g.tiles, g.oc_vecs,
-                    g.workgroup, ms, 100.0 * s.flops() / (ms * 1e6) / peak);
+        const double ms = conv_ms(ctx, settings, s, t);
+        std::printf("%-30s %2ux%u wg %2u%s: %8.2f ms %6.1f%% of peak\n", s.name, g.tiles, g.oc_vecs,
+                    g.workgroup, raft::shuffles_weights(ctx.info(), t) ? " shuffled" : "         ",
+                    ms, 100.0 * s.flops() / (ms * 1e6) / peak);
       }
     }
   });

@@ -29,9 +29,9 @@ uint32_t u32(size_t v) {
 
 const rt::Pipeline& pipeline(rt::Context& ctx, const char* name, std::span<const uint32_t> spirv,
                              uint32_t bindings, uint32_t push_bytes, uint32_t workgroup,
-                             std::vector<uint32_t> constants) {
+                             std::vector<uint32_t> constants, uint32_t texel_mask = 0) {
   return ctx.pipelines().get(
-      {name, spirv, bindings, push_bytes, {workgroup, 1, 1}, std::move(constants)});
+      {name, spirv, bindings, push_bytes, {workgroup, 1, 1}, std::move(constants), texel_mask});
 }
 
 // A kernel's compiled variants: storage-buffer loads, texel loads (its `texel_mask` bindings
@@ -113,6 +113,11 @@ int conv_out_size(int in, int k, int stride, int pad) {
 bool winograd_kernel(int kh, int kw, int stride) {
   return (stride == 1 && ((kh == 3 && kw == 3) || (kh == 1 && kw == 5) || (kh == 5 && kw == 1))) ||
          (stride == 2 && kh == 3 && kw == 3);
+}
+
+bool shuffles_weights(const rt::DeviceInfo& device, const ConvTiling& t) {
+  return t.gemm_shuffle && t.texel_loads && device.subgroup_shuffle &&
+         device.subgroup_size == t.gemm_workgroup;
 }
 
 ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, int kh, int kw,
@@ -418,9 +423,17 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
   static constexpr const char* kOutputName[3] = {"winograd_output_3x3", "winograd_output_1x5",
                                                  "winograd_output_5x1"};
   const int shape = winograd_shape(conv.kh);
-  const auto& gemm = variant(ctx, texel, "winograd_gemm", shaders::spirv_winograd_gemm(),
-                             shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push,
-                             t.gemm_workgroup, {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
+  const bool shuffle = texel && shuffles_weights(ctx.info(), t);
+  const auto& gemm =
+      shuffle
+          ? pipeline(
+                ctx, "winograd_gemm_texel_shuffle", shaders::spirv_winograd_gemm_texel_shuffle(), 3,
+                sizeof gemm_push, t.gemm_workgroup,
+                {t.gemm_tiles, t.gemm_oc_vecs, std::max(1u, 4 * t.gemm_oc_vecs / t.gemm_workgroup)},
+                0b011u)
+          : variant(ctx, texel, "winograd_gemm", shaders::spirv_winograd_gemm(),
+                    shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push, t.gemm_workgroup,
+                    {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
   const auto& output_stage =
       variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 5, sizeof out_push,
               kWorkgroup, {gru_gate ? 1u : 0u, residual ? 1u : 0u}, 0b11001u);

@@ -73,10 +73,17 @@ struct ConvTiling {
   uint32_t gemm_tiles = 4;
   uint32_t gemm_oc_vecs = 4;
   uint32_t gemm_workgroup = 8;
+  // Share the products' weight loads across the lanes by subgroupShuffle where the device
+  // allows it (shuffles_weights); false forces one load per lane.
+  bool gemm_shuffle = true;
   // Winograd's intermediate buffers hold at most this many bytes each; larger maps run in
   // chunks of tiles.
   uint64_t scratch_bytes = 16u << 20;
 };
+// Whether Winograd's products under `t` load their weights once per workgroup and shuffle them:
+// asked for, with texel loads, and the workgroup one whole subgroup of a device with compute
+// shuffles (the lanes' subgroup ids are then 0 to workgroup - 1).
+bool shuffles_weights(const rt::DeviceInfo& device, const ConvTiling& t);
 ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
                                int out_c);
 

@@ -138,6 +138,8 @@ DeviceInfo query_info(VkPhysicalDevice pd, uint32_t index) {
   for (int i = 0; i < 3; ++i) info.max_workgroup_count[i] = p.limits.maxComputeWorkGroupCount[i];
   info.max_push_constants_size = p.limits.maxPushConstantsSize;
   info.subgroup_size = subgroup.subgroupSize;
+  info.subgroup_shuffle = (subgroup.supportedStages & VK_SHADER_STAGE_COMPUTE_BIT) &&
+                          (subgroup.supportedOperations & VK_SUBGROUP_FEATURE_SHUFFLE_BIT);
   info.timestamp_period_ns = p.limits.timestampPeriod;
 
   VkPhysicalDevice16BitStorageFeatures storage16{

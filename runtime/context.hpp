@@ -44,6 +44,8 @@ struct DeviceInfo {
   std::array<uint32_t, 3> max_workgroup_count{};
   uint32_t max_push_constants_size = 0;
   uint32_t subgroup_size = 0;
+  // subgroupShuffle in compute shaders (VK_SUBGROUP_FEATURE_SHUFFLE_BIT).
+  bool subgroup_shuffle = false;
   float timestamp_period_ns = 0.f;
   bool timestamps_supported = false;
   // 16-bit floats in storage buffers (storageBuffer16BitAccess): what Precision::kFp16 needs.

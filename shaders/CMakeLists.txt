@@ -4,7 +4,8 @@ file(GLOB shader_sources RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS 
 list(REMOVE_ITEM shader_sources winograd.comp)
 set(winograd_variants "")
 list(APPEND winograd_variants "winograd_gemm|winograd.comp|-DSTAGE_GEMM=1"
-     "winograd_gemm_texel|winograd.comp|-DSTAGE_GEMM=1 -DTEXEL_INPUT=1")
+     "winograd_gemm_texel|winograd.comp|-DSTAGE_GEMM=1 -DTEXEL_INPUT=1"
+     "winograd_gemm_texel_shuffle|winograd.comp|-DSTAGE_GEMM=1 -DTEXEL_INPUT=1 -DSHUFFLE_WEIGHTS=1")
 foreach(stage input output)
   string(TOUPPER ${stage} upper)
   foreach(kernel 3x3 1x5 5x1)

@@ -257,8 +257,16 @@ void main() {
 #elif defined(STAGE_GEMM)
 // ---- the 36 products: lanes over tiles, every lane of a workgroup on the same output channels,
 // so the weight loads are uniform; TILES tiles × OC_VECS blocks of 4 channels per invocation.
+// SHUFFLE_WEIGHTS (the workgroup is one whole subgroup): each lane loads WEIGHTS_PER_LANE of
+// the 4 × OC_VECS weight vec4s of a block of input channels and the lanes exchange them by
+// subgroupShuffle. On lavapipe a texel load is a call, the same for a uniform address, and a
+// shuffle from a constant lane one instruction: the products took a third less time.
 layout(constant_id = 3) const int TILES = 8;
 layout(constant_id = 4) const int OC_VECS = 2;
+#ifdef SHUFFLE_WEIGHTS
+#extension GL_KHR_shader_subgroup_shuffle : require
+layout(constant_id = 5) const int WEIGHTS_PER_LANE = 1;
+#endif
 
 VEC4_INPUT(0, transformed);
 VEC4_INPUT(1, weights);  // U[a][c][o4], c over c4 * 4 channels, o4 over o4 blocks (padded)
@@ -286,10 +294,24 @@ void main() {
       uint tile = min(first + uint(t) * lanes, pc.chunk - 1u);  // clamped: stores are guarded
       v[t] = READ_VEC4(transformed, v_base + c4 * pc.chunk + tile);
     }
+#ifdef SHUFFLE_WEIGHTS
+    vec4 mine[WEIGHTS_PER_LANE];  // weight vec4 number lane * WEIGHTS_PER_LANE + j (clamped)
+    for (int j = 0; j < WEIGHTS_PER_LANE; ++j) {
+      uint idx = min(gl_SubgroupInvocationID * uint(WEIGHTS_PER_LANE) + uint(j),
+                     uint(4 * OC_VECS - 1));
+      mine[j] = READ_VEC4(weights, u_base + (c4 * 4u + idx / uint(OC_VECS)) * pc.o4 +
+                                       idx % uint(OC_VECS));
+    }
+#endif
     for (int k = 0; k < 4; ++k) {
       uint u_row = u_base + (c4 * 4u + uint(k)) * pc.o4;
       for (int o = 0; o < OC_VECS; ++o) {
+#ifdef SHUFFLE_WEIGHTS
+        const int idx = k * OC_VECS + o;
+        vec4 u = subgroupShuffle(mine[idx % WEIGHTS_PER_LANE], uint(idx / WEIGHTS_PER_LANE));
+#else
         vec4 u = READ_VEC4(weights, u_row + uint(o));
+#endif
         for (int t = 0; t < TILES; ++t) acc[o * TILES + t] += u * v[t][k];
       }
     }

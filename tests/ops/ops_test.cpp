@@ -949,9 +949,14 @@ TEST_F(OpsTest, WinogradMatchesReference) {
       uint32_t tiles, oc_vecs, workgroup;
       uint64_t scratch_tiles;  // 0: the default scratch size
       bool every_kernel;       // false: 3x3 only (each variant compiles its own pipelines)
+      bool shuffle = true;     // ConvTiling::gemm_shuffle (used where shuffles_weights allows)
     };
+    // With 8-lane subgroups (lavapipe), the wg8 texel variants shuffle their weights: 4x4 two
+    // vec4s per lane, 3x2 one, 4x1 one for the first 4 lanes (the others load a clamped copy).
     const Variant variants[] = {{"texel", true, 8, 2, 16, 0, true},
                                 {"storage", false, 8, 2, 16, 0, false},
+                                {"texel 4x4 wg8", true, 4, 4, 8, 0, true},
+                                {"texel 4x4 wg8 unshuffled", true, 4, 4, 8, 0, false, false},
                                 {"texel 4x1 wg8", true, 4, 1, 8, 0, false},
                                 {"storage chunks of 5", false, 8, 2, 16, 5, true},
                                 {"texel chunks of 5", true, 3, 2, 8, 5, false}};
@@ -962,6 +967,10 @@ TEST_F(OpsTest, WinogradMatchesReference) {
       t.gemm_tiles = v.tiles;
       t.gemm_oc_vecs = v.oc_vecs;
       t.gemm_workgroup = v.workgroup;
+      t.gemm_shuffle = v.shuffle;
+      const bool shuffles = v.texel && v.shuffle && ctx().info().subgroup_shuffle &&
+                            ctx().info().subgroup_size == v.workgroup;
+      EXPECT_EQ(shuffles_weights(ctx().info(), t), shuffles) << shape << v.name;
       // One tile of the widest stage: positions x 10 blocks of 4 output channels x 16 bytes.
       if (v.scratch_tiles) t.scratch_bytes = v.scratch_tiles * k.positions * 10 * 16;
       DeviceConv conv = make_conv(ctx(), weight, bias, out_c, in_c, k.kh, k.kw, 1, k.kh / 2,
