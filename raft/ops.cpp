@@ -116,8 +116,13 @@ bool winograd_kernel(int kh, int kw, int stride) {
 }
 
 bool shuffles_weights(const rt::DeviceInfo& device, const ConvTiling& t) {
-  return t.gemm_shuffle && t.texel_loads && device.subgroup_shuffle &&
-         device.subgroup_size == t.gemm_workgroup;
+  return t.algorithm == ConvAlgorithm::kWinograd && t.shuffle_weights && t.texel_loads &&
+         device.is_cpu && device.subgroup_shuffle && device.subgroup_size > 0 &&
+         t.gemm_workgroup % device.subgroup_size == 0;
+}
+
+uint32_t weights_per_lane(const rt::DeviceInfo& device, uint32_t count) {
+  return std::max(1u, (count + device.subgroup_size - 1) / device.subgroup_size);
 }
 
 ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, int kh, int kw,
@@ -429,7 +434,7 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
           ? pipeline(
                 ctx, "winograd_gemm_texel_shuffle", shaders::spirv_winograd_gemm_texel_shuffle(), 3,
                 sizeof gemm_push, t.gemm_workgroup,
-                {t.gemm_tiles, t.gemm_oc_vecs, std::max(1u, 4 * t.gemm_oc_vecs / t.gemm_workgroup)},
+                {t.gemm_tiles, t.gemm_oc_vecs, weights_per_lane(ctx.info(), 4 * t.gemm_oc_vecs)},
                 0b011u)
           : variant(ctx, texel, "winograd_gemm", shaders::spirv_winograd_gemm(),
                     shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push, t.gemm_workgroup,

@@ -75,15 +75,19 @@ struct ConvTiling {
   uint32_t gemm_workgroup = 8;
   // Share the products' weight loads across the lanes by subgroupShuffle where the device
   // allows it (shuffles_weights); false forces one load per lane.
-  bool gemm_shuffle = true;
+  bool shuffle_weights = true;
   // Winograd's intermediate buffers hold at most this many bytes each; larger maps run in
   // chunks of tiles.
   uint64_t scratch_bytes = 16u << 20;
 };
-// Whether Winograd's products under `t` load their weights once per workgroup and shuffle them:
-// asked for, with texel loads, and the workgroup one whole subgroup of a device with compute
-// shuffles (the lanes' subgroup ids are then 0 to workgroup - 1).
+// Whether Winograd's products under `t` load each weight once per subgroup and exchange it by
+// subgroupShuffle: asked for, with texel loads, on a CPU device with compute shuffles (there a
+// texel load is a call, for a uniform address too; a GPU broadcasts uniform loads itself), and
+// gemm_workgroup a multiple of the subgroup size (CPU drivers run whole subgroups). The direct
+// kernel's weight loads, one per 16 to 64 multiplies, gained nothing from it.
 bool shuffles_weights(const rt::DeviceInfo& device, const ConvTiling& t);
+// Weight vec4s each lane loads for an exchange of `count` of them.
+uint32_t weights_per_lane(const rt::DeviceInfo& device, uint32_t count);
 ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
                                int out_c);
 

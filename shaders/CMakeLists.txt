@@ -31,7 +31,8 @@ list(APPEND winograd_variants
 # loads on lavapipe; corr_lookup_texel reads the volume levels, or the features as vec4
 # channel blocks); correlation_packed: the volume from vec4 channel blocks, by row ranges;
 # *_half: 16-bit outputs (Precision::kFp16: the volume pyramid, the encoders' temporaries);
-# conv2d_oc_lanes: lanes over output channels (uniform input loads).
+# conv2d_oc_lanes: lanes over output channels (uniform input loads); winograd_gemm_texel_shuffle:
+# weights loaded once per subgroup and exchanged by subgroupShuffle (CPU devices).
 # Chosen per device and shape in raft/ops.cpp.
 vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
                      VARIANTS "conv2d_texel|conv2d.comp|-DTEXEL_INPUT=1"

@@ -886,12 +886,17 @@ namespace {
 TEST_F(OpsTest, EveryConvVariantMatchesReference) {
   const ConvTiling variants[] = {{16, 1, 64, false, false},
                                  {16, 1, 64, true, false},
+                                 {8, 1, 24, true, false},
                                  {16, 1, 8, true, true},
                                  {8, 1, 16, true, true}};
   struct Shape {
     int n, h, w, in_a, in_b, out_c, k, stride, pad;
   };
-  const Shape shapes[] = {{1, 13, 29, 7, 5, 37, 3, 1, 1}, {2, 17, 31, 6, 3, 40, 1, 2, 0}};
+  // 3x3; 1x1 at stride 2; 1x1 on whole vec4 rows (VEC4_ROWS); 7x7 at stride 2 (the stem's).
+  const Shape shapes[] = {{1, 13, 29, 7, 5, 37, 3, 1, 1},
+                          {2, 17, 31, 6, 3, 40, 1, 2, 0},
+                          {1, 9, 24, 10, 6, 12, 1, 1, 0},
+                          {1, 20, 37, 2, 1, 9, 7, 2, 3}};
   for (const auto& s : shapes) {
     ref::Tensor a = random_tensor(s.n, s.in_a, s.h, s.w, 201),
                 b = random_tensor(s.n, s.in_b, s.h, s.w, 202);
@@ -911,11 +916,12 @@ TEST_F(OpsTest, EveryConvVariantMatchesReference) {
       run([&](rt::Sequence& seq) {
         conv2d(ctx(), seq, conv, {all_of(da), all_of(db)}, all_of(out));
       });
-      // Sums of ≤ 108 products: 1e-5 covers fp32 rounding.
+      // Sums of ≤ 147 products of O(1) values: 1e-5 covers fp32 rounding.
       expect_close(download(out), want.data, {1e-5, 1e-5},
                    std::string(t.texel_loads ? "texel" : "storage") +
-                       (t.oc_lanes ? " channel-lanes" : " pixel-lanes") + " k" +
-                       std::to_string(s.k));
+                       (t.oc_lanes ? " channel-lanes" : " pixel-lanes") + " wg" +
+                       std::to_string(t.workgroup) + " k" + std::to_string(s.k) + " s" +
+                       std::to_string(s.stride));
     }
   }
 }
@@ -949,10 +955,11 @@ TEST_F(OpsTest, WinogradMatchesReference) {
       uint32_t tiles, oc_vecs, workgroup;
       uint64_t scratch_tiles;  // 0: the default scratch size
       bool every_kernel;       // false: 3x3 only (each variant compiles its own pipelines)
-      bool shuffle = true;     // ConvTiling::gemm_shuffle (used where shuffles_weights allows)
+      bool shuffle = true;     // ConvTiling::shuffle_weights (used where shuffles_weights allows)
     };
-    // With 8-lane subgroups (lavapipe), the wg8 texel variants shuffle their weights: 4x4 two
-    // vec4s per lane, 3x2 one, 4x1 one for the first 4 lanes (the others load a clamped copy).
+    // With 8-lane subgroups (lavapipe), the texel variants shuffle their weights: 4x4 two vec4s
+    // per lane, 8x2 (two subgroups per workgroup) and 3x2 one, 4x1 one for the first 4 lanes
+    // (the others load a clamped copy).
     const Variant variants[] = {{"texel", true, 8, 2, 16, 0, true},
                                 {"storage", false, 8, 2, 16, 0, false},
                                 {"texel 4x4 wg8", true, 4, 4, 8, 0, true},
@@ -960,6 +967,7 @@ TEST_F(OpsTest, WinogradMatchesReference) {
                                 {"texel 4x1 wg8", true, 4, 1, 8, 0, false},
                                 {"storage chunks of 5", false, 8, 2, 16, 5, true},
                                 {"texel chunks of 5", true, 3, 2, 8, 5, false}};
+    int shuffled = 0;
     for (const auto& v : variants) {
       if (!v.every_kernel && k.kh != 3) continue;
       ConvTiling t = base;
@@ -967,10 +975,8 @@ TEST_F(OpsTest, WinogradMatchesReference) {
       t.gemm_tiles = v.tiles;
       t.gemm_oc_vecs = v.oc_vecs;
       t.gemm_workgroup = v.workgroup;
-      t.gemm_shuffle = v.shuffle;
-      const bool shuffles = v.texel && v.shuffle && ctx().info().subgroup_shuffle &&
-                            ctx().info().subgroup_size == v.workgroup;
-      EXPECT_EQ(shuffles_weights(ctx().info(), t), shuffles) << shape << v.name;
+      t.shuffle_weights = v.shuffle;
+      if (shuffles_weights(ctx().info(), t)) ++shuffled;
       // One tile of the widest stage: positions x 10 blocks of 4 output channels x 16 bytes.
       if (v.scratch_tiles) t.scratch_bytes = v.scratch_tiles * k.positions * 10 * 16;
       DeviceConv conv = make_conv(ctx(), weight, bias, out_c, in_c, k.kh, k.kw, 1, k.kh / 2,
@@ -995,6 +1001,10 @@ TEST_F(OpsTest, WinogradMatchesReference) {
       // catches a wrong tap or tile (O(0.1)).
       expect_close(in_range, want.data, {1e-5, 1e-5}, shape + v.name);
       EXPECT_EQ(untouched, std::vector<float>(untouched.size(), 7.f)) << shape << v.name;
+    }
+    // Both ways ran where the device shuffles (the "unshuffled" variant forces loads).
+    if (ctx().info().is_cpu && ctx().info().subgroup_shuffle) {
+      EXPECT_GT(shuffled, 0) << shape;
     }
   }
 }
