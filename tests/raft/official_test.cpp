@@ -137,16 +137,16 @@ TEST_P(ReferenceTable, EpeMatchesTorchvision) {
   EXPECT_NEAR(m->epe, p.reference_epe, 0.01) << p.name;
 }
 
-// Precision::kFp16 (the volume pyramid in 16-bit floats) on the same pairs and the same bound:
-// the fp32 engine matches torchvision to ~1e-4 px, so the table's fp32 EPE is its own.
-// Measured (lavapipe, all 18 pairs): within 0.0007 of the table on 17, but KITTI 000000 gives
-// 7.698 against fp32's 7.560 (+0.14; it was 7.796 while the pyramid's levels were pooled from
-// 16-bit levels, and 7.611 then with only the volume in fp16). There RAFT-small
-// has not settled on the large motions near the camera: 11 % of the pixels, where |flow| is
-// 110 px on average, move by over 1 px between fp32 and fp16 (fp32's own summation order
-// already moves the EPE by 0.005, against 1e-4 elsewhere), while Fl-all stays at 33.9 %. The
-// 0.01 bound is therefore not met on KITTI; it is held to 0.3 so that a regression still
-// fails, and the other pairs to 0.01.
+// Precision::kFp16 (the volume pyramid and the encoders' temporaries in 16-bit floats) on the
+// same pairs and the same bound: the fp32 engine matches torchvision to ~1e-4 px, so the
+// table's fp32 EPE is its own. Measured (lavapipe, all 18 pairs): within 0.0007 of the table on
+// 17; KITTI 000000 gives 7.578 against fp32's 7.562 and the table's 7.559 (+0.019; it was +0.14
+// with the two-pass instance norm and +0.24 while the pyramid was pooled from 16-bit levels).
+// There RAFT-small has not settled on the large motions near the camera: any perturbation
+// moves the EPE by a few hundredths (encoder temporaries in fp32 and only the volume in fp16:
+// 7.546; the context encoder alone in fp32: 7.560; the feature encoder alone: 7.632), while
+// Fl-all stays at 33.9 %. The 0.01 bound is therefore not met on KITTI; it is held to 0.05, so
+// that a regression of the size seen before still fails, and the other pairs to 0.01.
 TEST_P(ReferenceTable, Fp16EpeMatchesTorchvision) {
   VKFLOW_REQUIRE_OFFICIAL();
   if (!half_estimator_) GTEST_SKIP() << "no 16-bit storage on this device";
@@ -156,7 +156,7 @@ TEST_P(ReferenceTable, Fp16EpeMatchesTorchvision) {
   ASSERT_TRUE(m);
   std::printf("%-36s fp16 EPE %.4f (reference %.3f, difference %+.4f)\n", p.name.c_str(), m->epe,
               p.reference_epe, m->epe - p.reference_epe);
-  EXPECT_NEAR(m->epe, p.reference_epe, p.kitti ? 0.3 : 0.01) << p.name;
+  EXPECT_NEAR(m->epe, p.reference_epe, p.kitti ? 0.05 : 0.01) << p.name;
 }
 
 std::vector<Pair> reference_pairs() {
