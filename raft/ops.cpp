@@ -72,6 +72,11 @@ const rt::Pipeline& variant(rt::Context& ctx, bool texel, const std::string& nam
                  workgroup, std::move(constants), texel_mask);
 }
 
+// Weight vec4s each lane loads for an exchange of `count` of them (shuffles_weights).
+uint32_t weights_per_lane(const rt::DeviceInfo& device, uint32_t count) {
+  return std::max(1u, (count + device.subgroup_size - 1) / device.subgroup_size);
+}
+
 // Whether `values` floats fit one of the device's texel buffers.
 bool fits_texels(const rt::Context& ctx, uint64_t values) {
   return values <= ctx.info().max_texel_buffer_elements;
@@ -119,10 +124,6 @@ bool shuffles_weights(const rt::DeviceInfo& device, const ConvTiling& t) {
   return t.algorithm == ConvAlgorithm::kWinograd && t.shuffle_weights && t.texel_loads &&
          device.is_cpu && device.subgroup_shuffle && device.subgroup_size > 0 &&
          t.gemm_workgroup % device.subgroup_size == 0;
-}
-
-uint32_t weights_per_lane(const rt::DeviceInfo& device, uint32_t count) {
-  return std::max(1u, (count + device.subgroup_size - 1) / device.subgroup_size);
 }
 
 ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, int kh, int kw,

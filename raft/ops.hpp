@@ -86,8 +86,6 @@ struct ConvTiling {
 // gemm_workgroup a multiple of the subgroup size (CPU drivers run whole subgroups). The direct
 // kernel's weight loads, one per 16 to 64 multiplies, gained nothing from it.
 bool shuffles_weights(const rt::DeviceInfo& device, const ConvTiling& t);
-// Weight vec4s each lane loads for an exchange of `count` of them.
-uint32_t weights_per_lane(const rt::DeviceInfo& device, uint32_t count);
 ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
                                int out_c);
 
