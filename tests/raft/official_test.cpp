@@ -140,8 +140,9 @@ TEST_P(ReferenceTable, EpeMatchesTorchvision) {
 // Precision::kFp16 (the volume pyramid and the encoders' temporaries in 16-bit floats) on the
 // same pairs and the same bound: the fp32 engine matches torchvision to ~1e-4 px, so the
 // table's fp32 EPE is its own. Measured (lavapipe, all 18 pairs): within 0.0007 of the table on
-// 17; KITTI 000000 gives 7.578 against fp32's 7.562 and the table's 7.559 (+0.019; it was +0.14
-// with the two-pass instance norm and +0.24 while the pyramid was pooled from 16-bit levels).
+// 17; KITTI 000000 gives 7.578 against fp32's 7.562 and the table's 7.559 (+0.019; +0.14 when
+// measured before the kernel fusions and the one-pass instance norm, +0.24 while the pyramid
+// was pooled from 16-bit levels).
 // There RAFT-small has not settled on the large motions near the camera: any perturbation
 // moves the EPE by a few hundredths (encoder temporaries in fp32 and only the volume in fp16:
 // 7.546; the context encoder alone in fp32: 7.560; the feature encoder alone: 7.632), while
