@@ -257,10 +257,11 @@ void main() {
 #elif defined(STAGE_GEMM)
 // ---- the 36 products: lanes over tiles, every lane of a workgroup on the same output channels,
 // so the weight loads are uniform; TILES tiles × OC_VECS blocks of 4 channels per invocation.
-// SHUFFLE_WEIGHTS (the workgroup is one whole subgroup): each lane loads WEIGHTS_PER_LANE of
-// the 4 × OC_VECS weight vec4s of a block of input channels and the lanes exchange them by
-// subgroupShuffle. On lavapipe a texel load is a call, the same for a uniform address, and a
-// shuffle from a constant lane one instruction: the products took a third less time.
+// SHUFFLE_WEIGHTS (CPU devices, the workgroup whole subgroups): each lane loads
+// WEIGHTS_PER_LANE of the 4 × OC_VECS weight vec4s of a block of input channels and the lanes
+// of a subgroup exchange them by subgroupShuffle. On lavapipe a texel load is a call, the same
+// for a uniform address, and a shuffle from a constant lane one instruction: the products took
+// a third less time.
 layout(constant_id = 3) const int TILES = 8;
 layout(constant_id = 4) const int OC_VECS = 2;
 #ifdef SHUFFLE_WEIGHTS
