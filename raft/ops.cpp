@@ -29,9 +29,9 @@ uint32_t u32(size_t v) {
 
 const rt::Pipeline& pipeline(rt::Context& ctx, const char* name, std::span<const uint32_t> spirv,
                              uint32_t bindings, uint32_t push_bytes, uint32_t workgroup,
-                             std::vector<uint32_t> constants, uint32_t texel_mask = 0) {
+                             std::vector<uint32_t> constants) {
   return ctx.pipelines().get(
-      {name, spirv, bindings, push_bytes, {workgroup, 1, 1}, std::move(constants), texel_mask});
+      {name, spirv, bindings, push_bytes, {workgroup, 1, 1}, std::move(constants)});
 }
 
 // A kernel's compiled variants: storage-buffer loads, texel loads (its `texel_mask` bindings
@@ -430,16 +430,13 @@ void winograd_product_stages(rt::Context& ctx, rt::Sequence& seq, const DeviceCo
                                                  "winograd_output_5x1"};
   const int shape = winograd_shape(conv.kh);
   const bool shuffle = texel && shuffles_weights(ctx.info(), t);
-  const auto& gemm =
-      shuffle
-          ? pipeline(
-                ctx, "winograd_gemm_texel_shuffle", shaders::spirv_winograd_gemm_texel_shuffle(), 3,
-                sizeof gemm_push, t.gemm_workgroup,
-                {t.gemm_tiles, t.gemm_oc_vecs, weights_per_lane(ctx.info(), 4 * t.gemm_oc_vecs)},
-                0b011u)
-          : variant(ctx, texel, "winograd_gemm", shaders::spirv_winograd_gemm(),
-                    shaders::spirv_winograd_gemm_texel(), 3, sizeof gemm_push, t.gemm_workgroup,
-                    {t.gemm_tiles, t.gemm_oc_vecs}, 0b011u);
+  std::vector<uint32_t> gemm_constants{t.gemm_tiles, t.gemm_oc_vecs};
+  if (shuffle) gemm_constants.push_back(weights_per_lane(ctx.info(), 4 * t.gemm_oc_vecs));
+  const auto& gemm = variant(
+      ctx, texel, shuffle ? "winograd_gemm_shuffle" : "winograd_gemm",
+      shuffle ? std::span<const uint32_t>{} : shaders::spirv_winograd_gemm(),
+      shuffle ? shaders::spirv_winograd_gemm_texel_shuffle() : shaders::spirv_winograd_gemm_texel(),
+      3, sizeof gemm_push, t.gemm_workgroup, std::move(gemm_constants), 0b011u);
   const auto& output_stage =
       variant(ctx, texel, out.half, kOutputName[shape], kOutput[shape], 5, sizeof out_push,
               kWorkgroup, {gru_gate ? 1u : 0u, residual ? 1u : 0u}, 0b11001u);

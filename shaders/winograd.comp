@@ -305,13 +305,12 @@ void main() {
     }
 #endif
     for (int k = 0; k < 4; ++k) {
-      uint u_row = u_base + (c4 * 4u + uint(k)) * pc.o4;
       for (int o = 0; o < OC_VECS; ++o) {
 #ifdef SHUFFLE_WEIGHTS
         const int idx = k * OC_VECS + o;
         vec4 u = subgroupShuffle(mine[idx % WEIGHTS_PER_LANE], uint(idx / WEIGHTS_PER_LANE));
 #else
-        vec4 u = READ_VEC4(weights, u_row + uint(o));
+        vec4 u = READ_VEC4(weights, u_base + (c4 * 4u + uint(k)) * pc.o4 + uint(o));
 #endif
         for (int t = 0; t < TILES; ++t) acc[o * TILES + t] += u * v[t][k];
       }
