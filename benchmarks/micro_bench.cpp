@@ -1,4 +1,5 @@
-// Micro-benchmark: the device's FMA peak and conv2d throughput at RAFT shapes, in one run.
+// Micro-benchmark: the device's FMA peak, conv2d and correlation-volume throughput at RAFT
+// shapes, in one run.
 // Prints GFLOP/s and the fraction of peak for each conv tiling, from GPU timestamps.
 //   vkflow_micro_bench [--repeats N] [--only TEXT] [--profile]
 // --only: the conv shapes whose name contains TEXT; --profile: GPU ms per shader of each conv.
@@ -88,6 +89,23 @@ double conv_ms(rt::Context& ctx, const Settings& settings, const ConvShape& s,
                                           s.k / 2, s.k / 2, raft::Activation::kRelu, "bench", &t);
   return time_ms(ctx, settings, [&](rt::Sequence& seq) {
     raft::conv2d(ctx, seq, conv, {raft::all_of(in)}, raft::all_of(out));
+  });
+}
+
+// Median GPU ms of the correlation volume of two C-channel maps of h x w (channel blocks),
+// the second pooled `pooled` times, under tiling `t`.
+double correlation_ms(rt::Context& ctx, const Settings& settings, int channels, int h, int w,
+                      int pooled, const raft::CorrTiling& t) {
+  const int h2 = h >> pooled, w2 = w >> pooled;
+  auto f1 = std::vector<float>(size_t(channels) * h * w, 0.1f);
+  raft::DeviceTensor a = raft::make_tensor(ctx, 1, channels, h, w, "f1");
+  raft::DeviceTensor b = raft::make_tensor(ctx, 1, channels, h2, w2, "f2");
+  rt::upload(ctx, a.buffer, f1.data(), f1.size() * 4);
+  rt::upload(ctx, b.buffer, f1.data(), size_t(channels) * h2 * w2 * 4);
+  raft::DeviceTensor corr =
+      raft::make_tensor(ctx, h * w, 1, h2, w2, "corr", rt::MemoryKind::kDeviceRanged);
+  return time_ms(ctx, settings, [&](rt::Sequence& seq) {
+    raft::correlation_volume(ctx, seq, a, b, corr, true, 0, &t);
   });
 }
 
@@ -214,6 +232,33 @@ int main(int argc, char** argv) {
                     ms, 100.0 * s.flops() / (ms * 1e6) / peak);
       }
     }
+
+    // The correlation volume's product (channel blocks; level 1: the product with the pooled
+    // map) at 440x1024 for RAFT-small (128 channels) and RAFT-large (256).
+    const raft::CorrTiling corr_tilings[] = {
+        {8, 8, 16, false},  {40, 8, 16, false}, {8, 8, 16, true}, {16, 8, 16, true},
+        {32, 8, 16, true},  {40, 8, 16, true},  {40, 8, 8, true}, {48, 6, 16, true},
+        {24, 10, 16, true}, {64, 8, 16, true}};
+    const raft::CorrTiling corr_default = raft::default_corr_tiling(ctx.info());
+    std::printf("\ncorrelation volume @55x128, rows x columns per invocation, workgroup\n");
+    for (int channels : {128, 256})
+      for (int pooled : {0, 1}) {
+        char name[64];
+        std::snprintf(name, sizeof name, "corr volume %d ch level %d", channels, pooled);
+        if (!only.empty() && std::string(name).find(only) == std::string::npos) continue;
+        const double flops = 2.0 * channels * (55.0 * 128) * ((55 >> pooled) * (128 >> pooled));
+        for (const auto& t : corr_tilings) {
+          const double ms = correlation_ms(ctx, settings, channels, 55, 128, pooled, t);
+          const bool is_default =
+              t.rows == corr_default.rows && t.columns == corr_default.columns &&
+              t.workgroup == corr_default.workgroup &&
+              raft::shuffles_rows(ctx.info(), t) == raft::shuffles_rows(ctx.info(), corr_default);
+          std::printf("%-26s %2ux%u wg %2u%s: %8.2f ms %6.1f%% of peak%s\n", name, t.rows,
+                      t.columns, t.workgroup,
+                      raft::shuffles_rows(ctx.info(), t) ? " shuffled" : "         ", ms,
+                      100.0 * flops / (ms * 1e6) / peak, is_default ? "  (default)" : "");
+        }
+      }
   });
   if (!result.ok()) {
     std::fprintf(stderr, "vkflow_micro_bench: %s\n", result.error().message.c_str());

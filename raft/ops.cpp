@@ -126,6 +126,19 @@ bool shuffles_weights(const rt::DeviceInfo& device, const ConvTiling& t) {
          t.gemm_workgroup % device.subgroup_size == 0;
 }
 
+CorrTiling default_corr_tiling(const rt::DeviceInfo& device) {
+  // On lavapipe (a Zen 5 host, vkflow_micro_bench): RAFT-small's level 0 at 440x1024 took
+  // 160 ms with 40 x 8 shuffled, 205 unshuffled, 270 with 8 x 8; RAFT-large's 261 against 500.
+  // 8 x 8 in workgroups of 16 keeps a GPU's registers.
+  if (device.is_cpu && device.subgroup_shuffle) return {40, 8, 16, true};
+  return {8, 8, 16, false};
+}
+
+bool shuffles_rows(const rt::DeviceInfo& device, const CorrTiling& t) {
+  return t.shuffle_rows && device.is_cpu && device.subgroup_shuffle && device.subgroup_size > 0 &&
+         t.workgroup % device.subgroup_size == 0;
+}
+
 ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, int kh, int kw,
                                int stride, int in_c, int out_c) {
   // Measured on lavapipe (vkflow_micro_bench): 16 pixels per invocation beats 8 by 20-25 %;
@@ -807,7 +820,7 @@ uint64_t binding_limit(const rt::Context& ctx, uint64_t max_binding) {
 
 void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
                         const DeviceTensor& f2, DeviceTensor& corr, bool packed,
-                        uint64_t max_binding) {
+                        uint64_t max_binding, const CorrTiling* tiling) {
   check(f1.n == 1 && f2.n == 1 && f1.c == f2.c, "correlation: feature maps must both be 1xCxHxW");
   check(packed || (f1.h == f2.h && f1.w == f2.w),
         "correlation: a pooled second map needs channel blocks");
@@ -829,15 +842,23 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
     return;
   }
   check(f1.c % 4 == 0, "correlation: packed features need whole channel blocks");
-  // Lanes over q (8 columns each, a workgroup apart), 8 rows p per workgroup (uniform f1
-  // loads): the shape of the Winograd products, which reach most of lavapipe's FMA peak.
-  // Workgroups of 16 were 10 % faster than of 64 on lavapipe; 12 or 16 rows or columns per
-  // invocation spill and run 15x slower.
-  constexpr uint32_t kTileP = 8, kTileQ = 8, kWg = 16;
-  const auto& p = variant(
-      ctx, true, corr.half, "correlation_packed",
-      {{}, shaders::spirv_correlation_packed(), {}, shaders::spirv_correlation_packed_half()}, 3,
-      5 * sizeof(uint32_t), kWg, {kTileP, kTileQ}, 0b011u);
+  const CorrTiling t = tiling ? *tiling : default_corr_tiling(ctx.info());
+  check(t.rows % 4 == 0 && t.rows > 0 && t.columns > 0 && t.workgroup > 0,
+        "correlation: rows per invocation must be a positive multiple of 4");
+  const bool shuffle = shuffles_rows(ctx.info(), t);
+  std::vector<uint32_t> constants{t.rows, t.columns};
+  if (shuffle) constants.push_back(weights_per_lane(ctx.info(), t.rows));
+  const auto& p =
+      variant(ctx, true, corr.half, shuffle ? "correlation_packed_shuffle" : "correlation_packed",
+              shuffle ? KernelVariants{{},
+                                       shaders::spirv_correlation_packed_shuffle(),
+                                       {},
+                                       shaders::spirv_correlation_packed_shuffle_half()}
+                      : KernelVariants{{},
+                                       shaders::spirv_correlation_packed(),
+                                       {},
+                                       shaders::spirv_correlation_packed_half()},
+              3, 5 * sizeof(uint32_t), t.workgroup, std::move(constants), 0b011u);
   const uint64_t row_bytes = q_pixels * corr.element_bytes();
   const uint64_t rows =
       planes_per_binding(ctx.info(), row_bytes, row_bytes, binding_limit(ctx, max_binding));
@@ -850,7 +871,7 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
                  {rt::texels4(f1.buffer), rt::texels4(f2.buffer),
                   rt::out_range(corr.buffer, begin * row_bytes, count * row_bytes)},
                  rt::Sequence::bytes_of(push),
-                 {groups_for(q_pixels, kWg * kTileQ), groups_for(count, kTileP), 1});
+                 {groups_for(q_pixels, t.workgroup * t.columns), groups_for(count, t.rows), 1});
   }
 }
 

@@ -181,14 +181,29 @@ void relu_of(rt::Context& ctx, rt::Sequence& seq, Span1d a, Span1d out, size_t c
 void update_coords(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& delta,
                    DeviceTensor& coords1, const ChannelSlice& flow_out);
 
+// The packed volume's product tiling: rows p and columns q per invocation, workgroup width
+// (lanes over q, sharing their rows), and whether the lanes exchange the rows by
+// subgroupShuffle where the device allows it (as Winograd's products their weights).
+struct CorrTiling {
+  uint32_t rows = 8;
+  uint32_t columns = 8;
+  uint32_t workgroup = 16;
+  bool shuffle_rows = false;
+};
+// Per device class: large shuffled tiles on CPU devices with compute shuffles, 8 x 8 on others.
+CorrTiling default_corr_tiling(const rt::DeviceInfo& device);
+// Whether `t` runs the shuffled product on `device`: asked for, a CPU device with compute
+// shuffles, and the workgroup whole subgroups.
+bool shuffles_rows(const rt::DeviceInfo& device, const CorrTiling& t);
 // corr: (H*W) × 1 × H2 × W2 planes, one per pixel of f1 over the H2 × W2 map f2. `packed`: f1
 // and f2 are channel blocks (pack_channel_blocks), f2 may be smaller than f1 (a pooled map:
 // the volume's pyramid level), and the volume may exceed the device's storage binding: it is
 // written in ranges of planes of at most `max_binding` bytes (0: the device's
-// maxStorageBufferRange); only then may `corr` be half.
+// maxStorageBufferRange); only then may `corr` be half. `tiling`: the packed product's
+// (nullptr: default_corr_tiling).
 void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& f1,
                         const DeviceTensor& f2, DeviceTensor& corr, bool packed = false,
-                        uint64_t max_binding = 0);
+                        uint64_t max_binding = 0, const CorrTiling* tiling = nullptr);
 // 2×2 floor average pool over the last two axes of every plane (n*c planes), the output in
 // ranges of planes of at most `max_binding` bytes (0: the device's limit). Half tensors (both
 // or neither) need an input that fits one texel buffer.

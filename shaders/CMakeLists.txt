@@ -32,7 +32,8 @@ list(APPEND winograd_variants
 # channel blocks); correlation_packed: the volume from vec4 channel blocks, by row ranges;
 # *_half: 16-bit outputs (Precision::kFp16: the volume pyramid, the encoders' temporaries);
 # conv2d_oc_lanes: lanes over output channels (uniform input loads); winograd_gemm_texel_shuffle:
-# weights loaded once per subgroup and exchanged by subgroupShuffle (CPU devices).
+# weights loaded once per subgroup and exchanged by subgroupShuffle (CPU devices);
+# correlation_packed_shuffle: the same for the volume's rows.
 # Chosen per device and shape in raft/ops.cpp.
 vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
                      VARIANTS "conv2d_texel|conv2d.comp|-DTEXEL_INPUT=1"
@@ -43,6 +44,8 @@ vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
                               "corr_lookup_texel|corr_lookup.comp|-DTEXEL_INPUT=1"
                               "correlation_packed|correlation.comp|-DPACKED_FEATURES=1"
                               "correlation_packed_half|correlation.comp|-DPACKED_FEATURES=1 -DHALF_STORAGE=1"
+                              "correlation_packed_shuffle|correlation.comp|-DPACKED_FEATURES=1 -DSHUFFLE_ROWS=1"
+                              "correlation_packed_shuffle_half|correlation.comp|-DPACKED_FEATURES=1 -DSHUFFLE_ROWS=1 -DHALF_STORAGE=1"
                               "avg_pool_texel|avg_pool.comp|-DTEXEL_INPUT=1"
                               "avg_pool_texel_half|avg_pool.comp|-DTEXEL_INPUT=1 -DHALF_STORAGE=1"
                               "pointwise_texel|pointwise.comp|-DTEXEL_INPUT=1"

@@ -9,6 +9,7 @@
 // than the device's storage binding is written a range of rows at a time; HALF_STORAGE: as
 // 16-bit floats.
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
 
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
@@ -20,6 +21,15 @@ layout(constant_id = 4) const int TILE_Q = 8;
 // rows p shared (uniform f1 loads), accumulators as vec4 over 4 rows p so that every multiply
 // is a vec4 times a scalar of f2. f2 may be a pooled map (q_pixels columns): the volume of a
 // pyramid level is then built directly, since pooling commutes with the product.
+// SHUFFLE_ROWS (CPU devices, the workgroup whole subgroups): each lane loads ROWS_PER_LANE of
+// the TILE_P rows of a channel block and the lanes exchange them by subgroupShuffle, as
+// winograd.comp's products exchange their weights; large tiles then pay: on lavapipe 40 x 8
+// took 160 ms for RAFT-small's level 0 against 270 ms for 8 x 8 unshuffled. The loops carry
+// [[unroll]]: tiles past 64 accumulators, left as loops, ran 15x slower.
+#ifdef SHUFFLE_ROWS
+#extension GL_KHR_shader_subgroup_shuffle : require
+layout(constant_id = 5) const int ROWS_PER_LANE = 1;
+#endif
 layout(binding = 0) uniform samplerBuffer f1;
 layout(binding = 1) uniform samplerBuffer f2;
 layout(std430, binding = 2) writeonly buffer Corr { STORED corr[]; };
@@ -34,33 +44,46 @@ void main() {
   uint row0 = gl_WorkGroupID.y * uint(TILE_P);  // within the bound rows
   if (row0 >= pc.p_count) return;
   uint p_last = pc.p_begin + pc.p_count - 1u;
-  for (int k = 0; k < P_VECS * TILE_Q; ++k) acc[k] = vec4(0.0);
+  [[unroll]] for (int k = 0; k < P_VECS * TILE_Q; ++k) acc[k] = vec4(0.0);
 
   for (uint c4 = 0u; c4 < (pc.channels + 3u) / 4u; ++c4) {
     vec4 b[TILE_Q];
-    for (int t = 0; t < TILE_Q; ++t) {
+    [[unroll]] for (int t = 0; t < TILE_Q; ++t) {
       uint q = min(q_first + uint(t) * lanes, pc.q_pixels - 1u);  // clamped: stores are guarded
       b[t] = texelFetch(f2, int(c4 * pc.q_pixels + q));
     }
-    uint row = c4 * pc.pixels + pc.p_begin + row0;
-    for (int o = 0; o < P_VECS; ++o) {
+    uint row = c4 * pc.pixels + pc.p_begin + row0, last = c4 * pc.pixels + p_last;
+#ifdef SHUFFLE_ROWS
+    vec4 mine[ROWS_PER_LANE];  // row lane * ROWS_PER_LANE + j of the tile (clamped)
+    [[unroll]] for (int j = 0; j < ROWS_PER_LANE; ++j) {
+      uint r = min(gl_SubgroupInvocationID * uint(ROWS_PER_LANE) + uint(j), uint(TILE_P - 1));
+      mine[j] = texelFetch(f1, int(min(row + r, last)));
+    }
+#endif
+    [[unroll]] for (int o = 0; o < P_VECS; ++o) {
       vec4 a[4];
-      for (int i = 0; i < 4; ++i)
-        a[i] = texelFetch(f1, int(min(row + uint(4 * o + i), c4 * pc.pixels + p_last)));
-      for (int k = 0; k < 4; ++k) {
-        vec4 u = vec4(a[0][k], a[1][k], a[2][k], a[3][k]);
-        for (int t = 0; t < TILE_Q; ++t) acc[o * TILE_Q + t] += u * b[t][k];
+      [[unroll]] for (int i = 0; i < 4; ++i) {
+        const int r = 4 * o + i;
+#ifdef SHUFFLE_ROWS
+        a[i] = subgroupShuffle(mine[r % ROWS_PER_LANE], uint(r / ROWS_PER_LANE));
+#else
+        a[i] = texelFetch(f1, int(min(row + uint(r), last)));
+#endif
       }
+      vec4 u[4];  // channel k of the 4 rows
+      [[unroll]] for (int k = 0; k < 4; ++k) u[k] = vec4(a[0][k], a[1][k], a[2][k], a[3][k]);
+      [[unroll]] for (int t = 0; t < TILE_Q; ++t)
+        [[unroll]] for (int k = 0; k < 4; ++k) acc[o * TILE_Q + t] += u[k] * b[t][k];
     }
   }
   float scale = sqrt(float(pc.channels));
-  for (int o = 0; o < P_VECS; ++o)
-    for (int i = 0; i < 4; ++i) {
+  [[unroll]] for (int o = 0; o < P_VECS; ++o)
+    [[unroll]] for (int i = 0; i < 4; ++i) {
       uint r = row0 + uint(4 * o + i);
-      if (r >= pc.p_count) break;
-      for (int t = 0; t < TILE_Q; ++t) {
+      [[unroll]] for (int t = 0; t < TILE_Q; ++t) {
         uint q = q_first + uint(t) * lanes;
-        if (q < pc.q_pixels) corr[r * pc.q_pixels + q] = STORED(acc[o * TILE_Q + t][i] / scale);
+        if (r < pc.p_count && q < pc.q_pixels)
+          corr[r * pc.q_pixels + q] = STORED(acc[o * TILE_Q + t][i] / scale);
       }
     }
 }

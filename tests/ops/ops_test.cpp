@@ -550,6 +550,53 @@ TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
                "texel volume lookup");
 }
 
+// The packed product under every kind of tiling: shuffled rows or not, tiles smaller and
+// larger than a range of rows (a 16 KiB binding: 16 rows of level 0), rows per lane that do not
+// divide the tile (12 rows over 8 lanes: clamped), a pooled second map (level 1), fp32 and
+// fp16; compared with the reference volume.
+TEST_F(OpsTest, PackedVolumeTilingsMatchReference) {
+  const int c = 32, h = 13, w = 17;
+  ref::Tensor f1 = random_tensor(1, c, h, w, 59), f2 = random_tensor(1, c, h, w, 60);
+  const ref::Tensor pooled2 = ref::avg_pool2x2(f2);
+  const std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2),
+                                      ref::avg_pool2x2(ref::correlation_volume(f1, f2))};
+  DeviceTensor d1 = upload(f1, "f1"), b1 = make_tensor(ctx(), 1, c, h, w, "b1");
+  std::vector<DeviceTensor> maps, blocks;
+  maps.push_back(upload(f2, "f2"));
+  maps.push_back(upload(pooled2, "f2 pooled"));
+  for (const DeviceTensor& m : maps) blocks.push_back(make_tensor(ctx(), 1, c, m.h, m.w, "b2"));
+  run([&](rt::Sequence& seq) {
+    pack_channel_blocks(ctx(), seq, d1, b1);
+    for (size_t l = 0; l < maps.size(); ++l) pack_channel_blocks(ctx(), seq, maps[l], blocks[l]);
+  });
+  const CorrTiling tilings[] = {{8, 8, 16, false}, {40, 8, 16, true}, {40, 8, 16, false},
+                                {16, 4, 8, true},  {12, 6, 16, true}, {4, 8, 24, true}};
+  const bool half_too = ctx().info().storage_16bit;
+  int shuffled = 0;
+  for (const CorrTiling& t : tilings) {
+    const std::string name = std::to_string(t.rows) + "x" + std::to_string(t.columns) + " wg " +
+                             std::to_string(t.workgroup) + (t.shuffle_rows ? " shuffled" : "");
+    if (shuffles_rows(ctx().info(), t)) ++shuffled;
+    for (bool half : {false, true}) {
+      if (half && !half_too) continue;
+      for (size_t l = 0; l < maps.size(); ++l) {
+        DeviceTensor corr = make_tensor(ctx(), h * w, 1, maps[l].h, maps[l].w, "corr",
+                                        rt::MemoryKind::kDevice, half);
+        run([&](rt::Sequence& seq) {
+          correlation_volume(ctx(), seq, b1, blocks[l], corr, true, 16 << 10, &t);
+        });
+        // fp32: 32-term dot products of U(-1,1) values (~1e-6); fp16: also one rounding of
+        // at most 2^-10 relative.
+        expect_close(download(corr), want[l].data, {1e-5, half ? std::ldexp(1.0, -10) : 1e-5},
+                     name + (half ? " half" : "") + " level " + std::to_string(l));
+      }
+    }
+  }
+  if (ctx().info().is_cpu && ctx().info().subgroup_shuffle) {
+    EXPECT_GT(shuffled, 0);
+  }
+}
+
 // Precision::kFp16: the same pyramid stored as 16-bit floats, written in ranges. Every level
 // is computed in fp32 and rounded once, with a relative error of at most 2^-10 (one fp16 ulp:
 // Vulkan rounds to nearest or towards zero), so level l may be off by 2^-10 * |v_l|, and a
