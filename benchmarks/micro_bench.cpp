@@ -209,6 +209,23 @@ int main(int argc, char** argv) {
                                                                   : "  (default direct)");
     }
 
+    // The encoders' other convs (default tilings): the 7x7 stride-2 stems and RAFT-small's
+    // 1x1 bottleneck convs at 440x1024.
+    const ConvShape encoder_convs[] = {{"small stem 7x7 s2 3->32 @220x512", 3, 32, 220, 512, 7, 2},
+                                       {"large stem 7x7 s2 3->64 @220x512", 3, 64, 220, 512, 7, 2},
+                                       {"small 1x1 32->8 @220x512", 32, 8, 220, 512, 1},
+                                       {"small 1x1 8->32 @220x512", 8, 32, 220, 512, 1},
+                                       {"small 1x1 s2 32->64 @110x256", 32, 64, 110, 256, 1, 2},
+                                       {"small 1x1 64->16 @110x256", 64, 16, 110, 256, 1}};
+    std::printf("\nThe encoders' other convs (default tilings)\n");
+    for (const auto& s : encoder_convs) {
+      if (!selected(s)) continue;
+      const auto def = raft::default_conv_tiling(ctx.info(), s.k, s.k, s.stride, s.in_c, s.out_c);
+      const double ms = conv_ms(ctx, settings, s, def);
+      std::printf("%-34s %8.2f ms %5.1f%% of peak\n", s.name, ms,
+                  100.0 * s.flops() / (ms * 1e6) / peak);
+    }
+
     // Winograd's products under other tilings (tiles x blocks of 4 output channels per
     // invocation, workgroup width) at the two heaviest 3x3 shapes.
     struct GemmTiling {
