@@ -139,10 +139,9 @@ bool shuffles_rows(const rt::DeviceInfo& device, const CorrTiling& t) {
          t.workgroup % device.subgroup_size == 0;
 }
 
-ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, int kh, int kw,
-                               int stride, int in_c, int out_c) {
-  // Measured on lavapipe (vkflow_micro_bench): 16 pixels per invocation beats 8 by 20-25 %;
-  // more output channels per invocation (oc_vecs > 1) made LLVM compile for 25 s a pipeline.
+ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
+                               int out_c) {
+  // Measured on lavapipe (vkflow_micro_bench): 16 pixels per invocation beats 8 by 20-25 %.
   ConvTiling t;
   // Winograd F(4,3) against the direct kernel on lavapipe (vkflow_micro_bench, RAFT's 3x3
   // shapes): 1.4-3.6x faster from 32 channels in and out on, even at 24, 2x slower at 8 or at
@@ -152,7 +151,16 @@ ConvTiling default_conv_tiling([[maybe_unused]] const rt::DeviceInfo& device, in
   if (winograd_kernel(kh, kw, stride) && std::min(in_c, out_c) >= 32)
     t.algorithm = ConvAlgorithm::kWinograd;
   t.pixels = stride == 1 ? 16 : 8;
-  t.oc_vecs = 1;
+  // Several blocks of 4 output channels per invocation share its input loads, which cost a CPU
+  // driver more than the multiplies (vkflow_micro_bench on lavapipe, ms before -> after): the
+  // 7x7 stride-2 stems 43.4 -> 31.0 (3->32) and 87.5 -> 62.7 (3->64) with 4 blocks, the 1x1
+  // 324->256 conv 38.9 -> 23.8 with 4, the small 3x3 convs 8->8, 16->16, 24->24 by 20-30 %
+  // with 2 (more was slower there); RAFT-small's frame at 1024x440 2 438 -> 2 095 ms with the
+  // correlation's tiling. A cold first run of the example pair took 4.9 -> 6.5 s (larger
+  // kernels to compile). GPUs keep one block: 4 x 16 vec4 accumulators would spill.
+  const int blocks = (out_c + 3) / 4;
+  const int wanted = kh * kw == 9 ? 2 : 4;
+  t.oc_vecs = device.is_cpu ? uint32_t(std::min(blocks, wanted)) : 1u;
   // Lanes over output channels (oc_lanes) are not chosen by default. On lavapipe they made
   // single 1x1 convs 10-15 % faster in vkflow_micro_bench, but whole frames no faster (RAFT-small
   // at 1024x440: encoders 10 % slower, iterations 3 % faster; RAFT-large unchanged), and each
@@ -636,6 +644,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   const auto input_arg = [&](const DeviceTensor& t) {
     return vec4_rows ? rt::texels4(t.buffer, t.half) : read_arg(t, texel);
   };
+  const bool vec4_stores = ow % 4 == 0 && conv.tiling.pixels % 4 == 0;
   std::array<rt::BufferArg, 7> args;
   size_t i = 0;
   for (const auto& s : inputs) {
@@ -675,7 +684,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
               {u32(conv.kh), u32(conv.kw), u32(conv.stride),
                static_cast<uint32_t>(relu_pipeline ? Activation::kRelu : conv.activation),
                conv.tiling.pixels, conv.tiling.oc_vecs, u32(inputs.size()), vec4_rows ? 1u : 0u,
-               residual ? 1u : 0u},
+               residual ? 1u : 0u, vec4_stores ? 1u : 0u},
               0b1001111u);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
   if (oc_lanes)

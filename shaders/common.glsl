@@ -6,8 +6,10 @@
 #ifdef HALF_STORAGE
 #extension GL_EXT_shader_16bit_storage : require
 #define STORED float16_t
+#define STORED4 f16vec4
 #else
 #define STORED float
+#define STORED4 vec4
 #endif
 
 // Activation codes used by specialisation constants.

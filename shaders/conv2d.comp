@@ -36,10 +36,17 @@ layout(constant_id = 10) const bool VEC4_ROWS = false;
 // The end of a residual block in the same pass: out = relu(residual + act(conv)), the residual
 // (binding 6) of the output tensor's shape.
 layout(constant_id = 11) const bool RESIDUAL = false;
+// Four consecutive pixels of a channel per store (output width and PIXELS multiples of 4, so
+// each group of 4 is wholly inside or outside the row): on lavapipe every store is a loop
+// over the lanes, and with scalar ones the stores of 4 output blocks took most of a 1x1
+// conv's 1 s of LLVM compilation.
+layout(constant_id = 12) const bool VEC4_STORES = false;
 
 // The multiply loops carry [[unroll]]: lavapipe then ran the motion encoder's 7x7 convs over
 // the 2 flow channels 2x faster (RAFT-small 81 -> 45 ms per frame, RAFT-large 164 -> 80 ms),
-// the other convs as before.
+// the other convs as before. So does every other loop over the accumulators: left to Mesa's
+// heuristics, tiles of several output blocks (OC_VECS > 1) stayed loops, their accumulators in
+// memory, and ran 5x slower.
 const int ROW = (PIXELS - 1) * STRIDE + KW;      // input samples one kernel row touches
 const int ROW_VECS = (ROW + 3) / 4;              // vec4 texels holding them (VEC4_ROWS)
 const int ACCS = PIXELS * OC_VECS;
@@ -68,6 +75,7 @@ layout(std430, binding = 6) readonly buffer Residual { float residual[]; };
 #endif
 layout(std430, binding = 4) readonly buffer Bias { vec4 bias[]; };
 layout(std430, binding = 5) writeonly buffer Out { STORED out_data[]; };
+layout(std430, binding = 5) writeonly buffer Out4 { STORED4 out_data4[]; };  // VEC4_STORES
 
 layout(push_constant) uniform Push {
   uint in_h, in_w, out_h, out_w;
@@ -102,10 +110,10 @@ float row[4 * ROW_VECS];
       if (iy < 0 || iy >= int(pc.in_h)) continue;                                        \
       uint line = plane + uint(iy) * pc.in_w;                                            \
       if (VEC4_ROWS) {                                                                   \
-        for (int j = 0; j < ROW_VECS; ++j) {                                              \
+        [[unroll]] for (int j = 0; j < ROW_VECS; ++j) {                                   \
           int ix = ix0 + 4 * j;                                                          \
           vec4 r4 = ix < int(pc.in_w) ? LOAD_INPUT4(BUF, (line + uint(ix)) / 4u) : vec4(0.0); \
-          for (int k = 0; k < 4; ++k) row[4 * j + k] = r4[k];                            \
+          [[unroll]] for (int k = 0; k < 4; ++k) row[4 * j + k] = r4[k];                 \
         }                                                                                \
       } else {                                                                           \
         for (int j = 0; j < ROW; ++j) {                                                  \
@@ -138,9 +146,9 @@ void main() {
   uint c_in = pc.c0 + pc.c1 + pc.c2;
   int ix0 = int(ox0) * STRIDE - pc.pad_x;
 
-  for (int v = 0; v < OC_VECS; ++v) {
+  [[unroll]] for (int v = 0; v < OC_VECS; ++v) {
     vec4 b = bias[ocb0 + uint(v)];
-    for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] = b;
+    [[unroll]] for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] = b;
   }
 
   ACCUMULATE(in0, pc.c0, pc.off0, pc.tot0, 0u)
@@ -148,18 +156,34 @@ void main() {
   if (INPUTS >= 3) ACCUMULATE(in2, pc.c2, pc.off2, pc.tot2, pc.c0 + pc.c1)
 
   uint plane_size = pc.out_h * pc.out_w;
-  for (int v = 0; v < OC_VECS; ++v) {
-    for (int p = 0; p < PIXELS; ++p) {
-      uint ox = ox0 + uint(p);
-      if (ox >= pc.out_w) continue;
-      vec4 r = acc[v * PIXELS + p];
-      if (ACTIVATION != ACT_RELU) r = activate(r, ACTIVATION);
-      else if (pc.relu != 0u) r = max(r, vec4(0.0));
-      for (int k = 0; k < 4; ++k) {
-        uint oc = (ocb0 + uint(v)) * 4u + uint(k);
-        if (oc >= pc.out_c) continue;
-        uint index = (n * pc.out_c_total + pc.out_c_offset + oc) * plane_size + oy * pc.out_w + ox;
-        out_data[index] = STORED(RESIDUAL ? max(LOAD_RESIDUAL(index) + r[k], 0.0) : r[k]);
+  [[unroll]] for (int i = 0; i < ACCS; ++i) {
+    if (ACTIVATION != ACT_RELU) acc[i] = activate(acc[i], ACTIVATION);
+    else if (pc.relu != 0u) acc[i] = max(acc[i], vec4(0.0));
+  }
+  [[unroll]] for (int v = 0; v < OC_VECS; ++v) {
+    [[unroll]] for (int k = 0; k < 4; ++k) {
+      uint oc = (ocb0 + uint(v)) * 4u + uint(k);
+      if (oc >= pc.out_c) continue;
+      uint row_start = (n * pc.out_c_total + pc.out_c_offset + oc) * plane_size + oy * pc.out_w;
+      if (VEC4_STORES) {
+        [[unroll]] for (int g = 0; g < PIXELS / 4; ++g) {
+          uint index = row_start + ox0 + uint(4 * g);
+          if (ox0 + uint(4 * g) >= pc.out_w) continue;
+          vec4 r;
+          [[unroll]] for (int j = 0; j < 4; ++j) {
+            r[j] = acc[v * PIXELS + 4 * g + j][k];
+            if (RESIDUAL) r[j] = max(LOAD_RESIDUAL(index + uint(j)) + r[j], 0.0);
+          }
+          out_data4[index / 4u] = STORED4(r);
+        }
+      } else {
+        [[unroll]] for (int p = 0; p < PIXELS; ++p) {
+          uint ox = ox0 + uint(p);
+          if (ox >= pc.out_w) continue;
+          uint index = row_start + ox;
+          float r = acc[v * PIXELS + p][k];
+          out_data[index] = STORED(RESIDUAL ? max(LOAD_RESIDUAL(index) + r, 0.0) : r);
+        }
       }
     }
   }

@@ -928,14 +928,14 @@ TEST_F(OpsTest, CorrelationAtMiddleburySize) {
 namespace vkflow::raft {
 namespace {
 
-// Every kernel variant (storage or texel loads, lanes over pixels or over channels) on the
-// same concatenated-input 3×3 and strided 1×1 convs, whatever the device's default.
+// Every kernel variant (storage or texel loads, lanes over pixels or over channels, 1 to 4
+// blocks of output channels per invocation, the blocks padded past out_c) on the same
+// concatenated-input 3×3 and strided 1×1 convs, whatever the device's default.
 TEST_F(OpsTest, EveryConvVariantMatchesReference) {
-  const ConvTiling variants[] = {{16, 1, 64, false, false},
-                                 {16, 1, 64, true, false},
-                                 {8, 1, 24, true, false},
-                                 {16, 1, 8, true, true},
-                                 {8, 1, 16, true, true}};
+  const ConvTiling variants[] = {
+      {16, 1, 64, false, false}, {16, 1, 64, true, false},  {8, 1, 24, true, false},
+      {16, 1, 8, true, true},    {8, 1, 16, true, true},    {16, 2, 64, true, false},
+      {8, 4, 24, true, false},   {16, 3, 64, false, false}, {8, 2, 16, true, false}};
   struct Shape {
     int n, h, w, in_a, in_b, out_c, k, stride, pad;
   };
@@ -967,8 +967,8 @@ TEST_F(OpsTest, EveryConvVariantMatchesReference) {
       expect_close(download(out), want.data, {1e-5, 1e-5},
                    std::string(t.texel_loads ? "texel" : "storage") +
                        (t.oc_lanes ? " channel-lanes" : " pixel-lanes") + " wg" +
-                       std::to_string(t.workgroup) + " k" + std::to_string(s.k) + " s" +
-                       std::to_string(s.stride));
+                       std::to_string(t.workgroup) + " oc_vecs " + std::to_string(t.oc_vecs) +
+                       " k" + std::to_string(s.k) + " s" + std::to_string(s.stride));
     }
   }
 }
