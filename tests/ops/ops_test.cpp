@@ -556,6 +556,8 @@ TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
 // fp16; compared with the reference volume.
 TEST_F(OpsTest, PackedVolumeTilingsMatchReference) {
   const int c = 32, h = 13, w = 17;
+  if (ctx().info().max_texel_buffer_elements < uint64_t(h * w) * (h * w))
+    GTEST_SKIP() << "this device's texel buffers do not hold the volume (a device property)";
   ref::Tensor f1 = random_tensor(1, c, h, w, 59), f2 = random_tensor(1, c, h, w, 60);
   const ref::Tensor pooled2 = ref::avg_pool2x2(f2);
   const std::vector<ref::Tensor> want{ref::correlation_volume(f1, f2),
