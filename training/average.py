@@ -1,0 +1,64 @@
+"""Average the weights of several checkpoints of one architecture (a "model soup"):
+
+    python3 -m training.average OUT.pt CKPT CKPT [CKPT ...]
+
+Each CKPT is a checkpoint of training.train (checkpoint.pt / final.pt) or a plain state dict.
+Floating-point tensors are averaged in float64 and stored in their own type; integer buffers
+(batch norm's counters) are taken from the first checkpoint. OUT.pt is a checkpoint that
+training.export and model.init={"checkpoint": ...} read. Fine-tunes of one parent average
+into a model between them; whether it beats each of them is for the evaluation to say.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import sys
+from pathlib import Path
+
+import torch
+
+from .models import load_training_checkpoint
+
+
+def average(checkpoints: list[str | Path]) -> dict[str, torch.Tensor]:
+    if len(checkpoints) < 2:
+        raise ValueError("averaging needs at least two checkpoints")
+    states = [load_training_checkpoint(path) for path in checkpoints]
+    names = set(states[0])
+    for path, state in zip(checkpoints[1:], states[1:]):
+        if set(state) != names:
+            raise ValueError(f"{path} holds other tensors than {checkpoints[0]}")
+    result = {}
+    for name, first in states[0].items():
+        if any(state[name].shape != first.shape for state in states):
+            raise ValueError(f"tensor {name} differs in shape between the checkpoints")
+        if first.is_floating_point():
+            total = sum(state[name].double() for state in states)
+            result[name] = (total / len(states)).to(first.dtype)
+        else:
+            result[name] = first.clone()
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python3 -m training.average",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("output")
+    parser.add_argument("checkpoints", nargs="+")
+    args = parser.parse_args(argv)
+    try:
+        state = average(args.checkpoints)
+        torch.save({"model": state, "step": 0, "averaged": args.checkpoints}, args.output)
+    except (OSError, ValueError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
+        print(f"average: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.output} (the mean of {len(args.checkpoints)} checkpoints)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
