@@ -266,14 +266,10 @@ int main(int argc, char** argv) {
         const double flops = 2.0 * channels * (55.0 * 128) * ((55 >> pooled) * (128 >> pooled));
         for (const auto& t : corr_tilings) {
           const double ms = correlation_ms(ctx, settings, channels, 55, 128, pooled, t);
-          const bool is_default =
-              t.rows == corr_default.rows && t.columns == corr_default.columns &&
-              t.workgroup == corr_default.workgroup &&
-              raft::shuffles_rows(ctx.info(), t) == raft::shuffles_rows(ctx.info(), corr_default);
           std::printf("%-26s %2ux%u wg %2u%s: %8.2f ms %6.1f%% of peak%s\n", name, t.rows,
                       t.columns, t.workgroup,
                       raft::shuffles_rows(ctx.info(), t) ? " shuffled" : "         ", ms,
-                      100.0 * flops / (ms * 1e6) / peak, is_default ? "  (default)" : "");
+                      100.0 * flops / (ms * 1e6) / peak, t == corr_default ? "  (default)" : "");
         }
       }
   });

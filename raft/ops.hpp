@@ -189,6 +189,7 @@ struct CorrTiling {
   uint32_t columns = 8;
   uint32_t workgroup = 16;
   bool shuffle_rows = false;
+  bool operator==(const CorrTiling&) const = default;
 };
 // Per device class: large shuffled tiles on CPU devices with compute shuffles, 8 x 8 on others.
 CorrTiling default_corr_tiling(const rt::DeviceInfo& device);

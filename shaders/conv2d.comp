@@ -167,8 +167,9 @@ void main() {
       uint row_start = (n * pc.out_c_total + pc.out_c_offset + oc) * plane_size + oy * pc.out_w;
       if (VEC4_STORES) {
         [[unroll]] for (int g = 0; g < PIXELS / 4; ++g) {
-          uint index = row_start + ox0 + uint(4 * g);
-          if (ox0 + uint(4 * g) >= pc.out_w) continue;
+          uint ox = ox0 + uint(4 * g);
+          if (ox >= pc.out_w) continue;
+          uint index = row_start + ox;
           vec4 r;
           [[unroll]] for (int j = 0; j < 4; ++j) {
             r[j] = acc[v * PIXELS + 4 * g + j][k];

@@ -13,13 +13,12 @@ into a model between them; whether it beats each of them is for the evaluation t
 from __future__ import annotations
 
 import argparse
-import pickle
 import sys
 from pathlib import Path
 
 import torch
 
-from .models import load_training_checkpoint
+from .models import CHECKPOINT_ERRORS, load_training_checkpoint
 
 
 def average(
@@ -30,7 +29,8 @@ def average(
     weights = weights or [1.0] * len(checkpoints)
     if len(weights) != len(checkpoints) or min(weights) < 0 or sum(weights) <= 0:
         raise ValueError("--weights needs one non-negative share per checkpoint, not all zero")
-    shares = [w / sum(weights) for w in weights]
+    total_weight = sum(weights)
+    shares = [w / total_weight for w in weights]
     states = [load_training_checkpoint(path) for path in checkpoints]
     names = set(states[0])
     for path, state in zip(checkpoints[1:], states[1:]):
@@ -62,10 +62,11 @@ def main(argv: list[str] | None = None) -> int:
         weights = [float(w) for w in args.weights.split(",")] if args.weights else None
         state = average(args.checkpoints, weights)
         torch.save({"model": state, "step": 0, "averaged": args.checkpoints}, args.output)
-    except (OSError, ValueError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
+    except CHECKPOINT_ERRORS as err:
         print(f"average: error: {err}", file=sys.stderr)
         return 2
-    print(f"wrote {args.output} (the mean of {len(args.checkpoints)} checkpoints)")
+    kind = "weighted mean" if args.weights else "mean"
+    print(f"wrote {args.output} (the {kind} of {len(args.checkpoints)} checkpoints)")
     return 0
 
 

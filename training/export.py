@@ -10,13 +10,12 @@ one converter); the written file is read back and checked against the checkpoint
 from __future__ import annotations
 
 import argparse
-import pickle
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .models import _converter, load_training_checkpoint
+from .models import CHECKPOINT_ERRORS, _converter, load_training_checkpoint
 
 
 def export(checkpoint: str | Path, output: str | Path, fp16: bool = False) -> str:
@@ -46,15 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         arch = export(args.checkpoint, args.output, args.fp16)
-    except (
-        OSError,
-        ValueError,
-        KeyError,
-        ImportError,
-        RuntimeError,
-        EOFError,
-        pickle.UnpicklingError,
-    ) as err:
+    except CHECKPOINT_ERRORS as err:
         print(f"export: error: {err}", file=sys.stderr)
         return 2
     print(f"wrote {args.output} (RAFT {arch})")

@@ -8,6 +8,8 @@ file, from the RAFT authors' checkpoint, or from a training checkpoint of this p
 
 from __future__ import annotations
 
+import pickle
+
 from pathlib import Path
 
 import torch
@@ -50,6 +52,19 @@ def load_trusted(path: str | Path, map_location="cpu"):
     """torch.load of a checkpoint this package wrote. Newer PyTorch defaults to
     weights_only=True, which rejects the scheduler state older versions pickled."""
     return torch.load(str(path), map_location=map_location, weights_only=False)
+
+
+# What reading an unreadable, truncated or foreign checkpoint raises: the command-line tools
+# report these as errors instead of tracebacks.
+CHECKPOINT_ERRORS = (
+    OSError,
+    ValueError,
+    KeyError,
+    ImportError,
+    RuntimeError,
+    EOFError,
+    pickle.UnpicklingError,
+)
 
 
 def load_training_checkpoint(path: str | Path) -> dict[str, torch.Tensor]:
