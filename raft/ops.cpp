@@ -893,12 +893,17 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
   // output in ranges of planes where it exceeds a binding.
   const bool texel = fits_texels(ctx, in.elements());
   check(texel || !in.half, "avg_pool2x2: a half input must fit one texel buffer");
+  // A row per invocation through vec4 loads (fp32 rows of 4k values), 4 outputs per vec4 store
+  // where the rows hold 8k.
+  const uint32_t row_step = texel && !in.half && in.w % 4 == 0 ? (in.w % 8 == 0 ? 4 : 2) : 0;
+  const bool vec4_input = row_step > 0;
   const auto& p = variant(ctx, texel, in.half, "avg_pool",
                           {shaders::spirv_avg_pool(),
                            shaders::spirv_avg_pool_texel(),
                            {},
                            shaders::spirv_avg_pool_texel_half()},
-                          2, 6 * sizeof(uint32_t), kWorkgroup, {}, 0b1u);
+                          2, 6 * sizeof(uint32_t), kWorkgroup,
+                          texel ? std::vector<uint32_t>{row_step} : std::vector<uint32_t>{}, 0b1u);
   const uint64_t planes = uint64_t(in.n) * in.c;
   const uint64_t in_bytes = in.plane() * in.element_bytes(),
                  out_bytes = out.plane() * out.element_bytes();
@@ -913,12 +918,14 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
     struct {
       uint32_t planes, in_h, in_w, out_h, out_w, first_plane;
     } push{u32(count), u32(in.h), u32(in.w), u32(out.h), u32(out.w), u32(begin)};
-    const rt::BufferArg src = texel ? rt::texels(in.buffer, in.half) : rt::in(in.buffer);
+    const rt::BufferArg src = vec4_input ? rt::texels4(in.buffer)
+                              : texel    ? rt::texels(in.buffer, in.half)
+                                         : rt::in(in.buffer);
     const rt::BufferArg dst = whole
                                   ? rt::out(out.buffer)
                                   : rt::out_range(out.buffer, begin * out_bytes, count * out_bytes);
     seq.dispatch(p, {src, dst}, rt::Sequence::bytes_of(push),
-                 flat_groups(count * out.plane(), kWorkgroup));
+                 flat_groups(count * (vec4_input ? out.h : out.plane()), kWorkgroup));
   }
 }
 
@@ -1008,13 +1015,17 @@ void pack_channel_blocks(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor
   const int blocks = (in.c + 3) / 4;
   check(out.n == in.n && out.c == 4 * blocks && out.h == in.h && out.w == in.w,
         "pack_channel_blocks: output must be n x 4*ceil(c/4) x h x w");
+  check(size_t(blocks) * in.n <= 65535, "pack_channel_blocks: more than 65535 channel blocks");
   struct {
-    uint32_t channels, plane, blocks;
-  } push{u32(in.c), u32(in.plane()), u32(size_t(blocks) * in.n)};
-  const auto& p = pipeline(ctx, "channel_blocks", shaders::spirv_channel_blocks(), 2, sizeof push,
-                           kWorkgroup, {});
-  seq.dispatch(p, {rt::in(in.buffer), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
-               flat_groups(size_t(push.blocks) * push.plane, kWorkgroup));
+    uint32_t channels, plane;
+  } push{u32(in.c), u32(in.plane())};
+  const bool texel = fits_texels(ctx, in.elements());
+  const auto& p =
+      variant(ctx, texel, "channel_blocks", shaders::spirv_channel_blocks(),
+              shaders::spirv_channel_blocks_texel(), 2, sizeof push, kWorkgroup, {}, 0b1u);
+  seq.dispatch(
+      p, {read_arg(in, texel), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
+      {std::min(groups_for(in.plane(), kWorkgroup), 65535u), u32(size_t(blocks) * in.n), 1});
 }
 
 namespace {

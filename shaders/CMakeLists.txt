@@ -48,6 +48,7 @@ vkflow_embed_shaders(TARGET vkflow_shaders SOURCES ${shader_sources}
                               "correlation_packed_shuffle_half|correlation.comp|-DPACKED_FEATURES=1 -DSHUFFLE_ROWS=1 -DHALF_STORAGE=1"
                               "avg_pool_texel|avg_pool.comp|-DTEXEL_INPUT=1"
                               "avg_pool_texel_half|avg_pool.comp|-DTEXEL_INPUT=1 -DHALF_STORAGE=1"
+                              "channel_blocks_texel|channel_blocks.comp|-DTEXEL_INPUT=1"
                               "pointwise_texel|pointwise.comp|-DTEXEL_INPUT=1"
                               "pointwise_texel_half|pointwise.comp|-DTEXEL_INPUT=1 -DHALF_STORAGE=1"
                               "instance_norm_texel|instance_norm.comp|-DTEXEL_INPUT=1"

@@ -913,6 +913,36 @@ TEST_F(OpsTest, LargeFlatJobsCoverEveryElement) {
   expect_close(download(pooled), want.data, {1e-6, 1e-6}, "avg_pool 5.8M");
 }
 
+// avg_pool2x2 through each of its paths: rows of 8k values (vec4 loads, one vec4 store per 4
+// outputs), of 4k + 2 (vec4 loads, scalar stores), odd rows and heights (one output per
+// invocation), each with the output written in ranges of a 4 KiB binding (several ranges,
+// the first plane of each range passed to the kernel) and whole.
+TEST_F(OpsTest, AvgPoolEveryRowPathMatchesReference) {
+  struct Shape {
+    int planes, h, w;
+  };
+  for (const Shape& s : {Shape{140, 9, 24}, Shape{140, 8, 12}, Shape{140, 7, 17}}) {
+    const std::string what = std::to_string(s.h) + "x" + std::to_string(s.w);
+    const ref::Tensor planes = random_tensor(s.planes, 1, s.h, s.w, 104 + s.w);
+    const ref::Tensor want = ref::avg_pool2x2(planes);
+    const DeviceTensor in = upload(planes, "planes");
+    DeviceTensor whole = make_tensor(ctx(), s.planes, 1, s.h / 2, s.w / 2, "whole"),
+                 ranged = make_tensor(ctx(), s.planes, 1, s.h / 2, s.w / 2, "ranged",
+                                      rt::MemoryKind::kDeviceRanged);
+    ASSERT_GT(ranged.elements() * sizeof(float), 2u * (4 << 10)) << what;
+    // Ranges of the output need the input in a texel view (a storage input is one binding).
+    const bool texels = ctx().info().max_texel_buffer_elements >= planes.data.size();
+    run([&](rt::Sequence& seq) {
+      avg_pool2x2(ctx(), seq, in, whole);
+      if (texels) avg_pool2x2(ctx(), seq, in, ranged, 4 << 10);
+    });
+    // Sums of four U(-1,1) values in fp32 against the reference's double sum: within an ulp.
+    expect_close(download(whole), want.data, {1e-6, 1e-6}, "avg_pool " + what);
+    if (texels)
+      expect_close(download(ranged), want.data, {1e-6, 1e-6}, "avg_pool in ranges " + what);
+  }
+}
+
 TEST_F(OpsTest, CorrelationAtMiddleburySize) {
   // 640×480 → a 60×80 grid: 4800 planes, a 92 MB level 0.
   const int c = 16, h = 60, w = 80;
