@@ -15,7 +15,7 @@ layout(std430, binding = 0) readonly buffer In { float src[]; };
 layout(std430, binding = 1) writeonly buffer Out { vec4 dst[]; };
 layout(push_constant) uniform Push { uint channels, plane; } pc;
 
-// A grid of pixels x blocks (N * C/4 of them), so that no invocation divides.
+// A grid of pixels x blocks (N * C/4 of them): one division per invocation, not one per value.
 void main() {
   uint c4_count = (pc.channels + 3u) / 4u, block = gl_GlobalInvocationID.y;
   uint n = block / c4_count, c0 = (block % c4_count) * 4u;
