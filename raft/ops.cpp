@@ -896,7 +896,6 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
   // A row per invocation through vec4 loads (fp32 rows of 4k values), 4 outputs per vec4 store
   // where the rows hold 8k.
   const uint32_t row_step = texel && !in.half && in.w % 4 == 0 ? (in.w % 8 == 0 ? 4 : 2) : 0;
-  const bool vec4_input = row_step > 0;
   const auto& p = variant(ctx, texel, in.half, "avg_pool",
                           {shaders::spirv_avg_pool(),
                            shaders::spirv_avg_pool_texel(),
@@ -918,14 +917,14 @@ void avg_pool2x2(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor& in, De
     struct {
       uint32_t planes, in_h, in_w, out_h, out_w, first_plane;
     } push{u32(count), u32(in.h), u32(in.w), u32(out.h), u32(out.w), u32(begin)};
-    const rt::BufferArg src = vec4_input ? rt::texels4(in.buffer)
-                              : texel    ? rt::texels(in.buffer, in.half)
-                                         : rt::in(in.buffer);
+    const rt::BufferArg src = row_step ? rt::texels4(in.buffer)
+                              : texel  ? rt::texels(in.buffer, in.half)
+                                       : rt::in(in.buffer);
     const rt::BufferArg dst = whole
                                   ? rt::out(out.buffer)
                                   : rt::out_range(out.buffer, begin * out_bytes, count * out_bytes);
     seq.dispatch(p, {src, dst}, rt::Sequence::bytes_of(push),
-                 flat_groups(count * (vec4_input ? out.h : out.plane()), kWorkgroup));
+                 flat_groups(count * (row_step ? out.h : out.plane()), kWorkgroup));
   }
 }
 
@@ -1023,9 +1022,9 @@ void pack_channel_blocks(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor
   const auto& p =
       variant(ctx, texel, "channel_blocks", shaders::spirv_channel_blocks(),
               shaders::spirv_channel_blocks_texel(), 2, sizeof push, kWorkgroup, {}, 0b1u);
-  seq.dispatch(
-      p, {read_arg(in, texel), rt::out(out.buffer)}, rt::Sequence::bytes_of(push),
-      {std::min(groups_for(in.plane(), kWorkgroup), 65535u), u32(size_t(blocks) * in.n), 1});
+  std::array<uint32_t, 3> grid = flat_groups(in.plane(), kWorkgroup);  // pixels
+  grid[1] = u32(size_t(blocks) * in.n);                                // blocks
+  seq.dispatch(p, {read_arg(in, texel), rt::out(out.buffer)}, rt::Sequence::bytes_of(push), grid);
 }
 
 namespace {
