@@ -89,7 +89,13 @@ layout(push_constant) uniform Push {
 } pc;
 
 vec4 acc[ACCS];
-float row[4 * ROW_VECS];
+// Kernel rows loaded together, so that each accumulator takes all their taps at once: lavapipe
+// keeps the accumulators in memory, and one load and store per group instead of per tap ran
+// RAFT-small's 8-24-channel encoder convs 1.4-1.6x faster. 3x3 kernels as one group; larger
+// ones a row at a time (the 7x7 stems 1.45x faster than before, slower with all rows).
+const int KY_GROUP = KH * KW <= 9 ? KH : 1;
+const int ROW_SLOTS = 4 * ROW_VECS;
+float row[KY_GROUP * ROW_SLOTS];
 
 #ifdef OC_LANES
 #define WEIGHT_INDEX(v, gic, ky, kx) \
@@ -99,35 +105,48 @@ float row[4 * ROW_VECS];
   ((((ocb0 + uint(v)) * c_in + (gic)) * uint(KH) + uint(ky)) * uint(KW) + uint(kx))
 #endif
 
+// The taps of kernel rows [ky0, ky0 + KY_GROUP) for one input channel (plane, gic). Rows
+// outside the input are read as zeros rather than skipped, so that the group stays unrolled;
+// each accumulator still takes its taps in the order (ky, kx), as before.
+#define ROW_GROUP(BUF, ky0)                                                              \
+  {                                                                                      \
+    [[unroll]] for (int g = 0; g < KY_GROUP; ++g) {                                      \
+      int iy = int(oy) * STRIDE - pc.pad_y + (ky0) + g;                                  \
+      bool inside = iy >= 0 && iy < int(pc.in_h);                                        \
+      uint line = plane + uint(clamp(iy, 0, int(pc.in_h) - 1)) * pc.in_w;                \
+      if (VEC4_ROWS) {                                                                   \
+        [[unroll]] for (int j = 0; j < ROW_VECS; ++j) {                                   \
+          int ix = ix0 + 4 * j;                                                          \
+          vec4 r4 = inside && ix < int(pc.in_w) ? LOAD_INPUT4(BUF, (line + uint(ix)) / 4u) : vec4(0.0); \
+          [[unroll]] for (int k = 0; k < 4; ++k) row[g * ROW_SLOTS + 4 * j + k] = r4[k];  \
+        }                                                                                \
+      } else {                                                                           \
+        [[unroll]] for (int j = 0; j < ROW; ++j) {                                       \
+          int ix = ix0 + j;                                                              \
+          row[g * ROW_SLOTS + j] =                                                       \
+              inside && ix >= 0 && ix < int(pc.in_w) ? LOAD_INPUT(BUF, line + uint(ix)) : 0.0; \
+        }                                                                                \
+      }                                                                                  \
+    }                                                                                    \
+    [[unroll]] for (int v = 0; v < OC_VECS; ++v) {                                       \
+      vec4 w[KY_GROUP * KW];                                                             \
+      [[unroll]] for (int k = 0; k < KY_GROUP * KW; ++k)                                 \
+        w[k] = LOAD_WEIGHT(WEIGHT_INDEX(v, gic, (ky0) + k / KW, k % KW));                \
+      [[unroll]] for (int p = 0; p < PIXELS; ++p)                                        \
+        [[unroll]] for (int k = 0; k < KY_GROUP * KW; ++k)                               \
+          acc[v * PIXELS + p] += w[k] * row[(k / KW) * ROW_SLOTS + p * STRIDE + k % KW];  \
+    }                                                                                    \
+  }
+
 // Accumulates `count` channels of one input. BUF is the buffer array, IC_BASE the index of its
-// first channel in the concatenated input.
+// first channel in the concatenated input. One group of rows is unrolled; a loop over single
+// rows keeps 7x7 kernels compact (unrolled, the stem ran 20 -> 25 ms).
 #define ACCUMULATE(BUF, COUNT, OFFSET, TOTAL, IC_BASE)                                   \
   for (uint ic = 0u; ic < COUNT; ++ic) {                                                 \
     uint plane = ((n * TOTAL + OFFSET + ic) * pc.in_h) * pc.in_w;                        \
     uint gic = IC_BASE + ic;                                                             \
-    for (int ky = 0; ky < KH; ++ky) {                                                    \
-      int iy = int(oy) * STRIDE - pc.pad_y + ky;                                         \
-      if (iy < 0 || iy >= int(pc.in_h)) continue;                                        \
-      uint line = plane + uint(iy) * pc.in_w;                                            \
-      if (VEC4_ROWS) {                                                                   \
-        [[unroll]] for (int j = 0; j < ROW_VECS; ++j) {                                   \
-          int ix = ix0 + 4 * j;                                                          \
-          vec4 r4 = ix < int(pc.in_w) ? LOAD_INPUT4(BUF, (line + uint(ix)) / 4u) : vec4(0.0); \
-          [[unroll]] for (int k = 0; k < 4; ++k) row[4 * j + k] = r4[k];                 \
-        }                                                                                \
-      } else {                                                                           \
-        for (int j = 0; j < ROW; ++j) {                                                  \
-          int ix = ix0 + j;                                                              \
-          row[j] = (ix >= 0 && ix < int(pc.in_w)) ? LOAD_INPUT(BUF, line + uint(ix)) : 0.0; \
-        }                                                                                \
-      }                                                                                  \
-      [[unroll]] for (int kx = 0; kx < KW; ++kx) {                                       \
-        [[unroll]] for (int v = 0; v < OC_VECS; ++v) {                                   \
-          vec4 w = LOAD_WEIGHT(WEIGHT_INDEX(v, gic, ky, kx));                             \
-          [[unroll]] for (int p = 0; p < PIXELS; ++p) acc[v * PIXELS + p] += w * row[p * STRIDE + kx]; \
-        }                                                                                \
-      }                                                                                  \
-    }                                                                                    \
+    if (KY_GROUP == KH) ROW_GROUP(BUF, 0)                                                \
+    else for (int ky = 0; ky < KH; ++ky) ROW_GROUP(BUF, ky)                              \
   }
 
 void main() {
