@@ -231,9 +231,10 @@ int main(int argc, char** argv) {
     struct GemmTiling {
       uint32_t tiles, oc_vecs, workgroup;
     };
-    const GemmTiling gemm_tilings[] = {{4, 4, 8},   {4, 4, 16}, {4, 4, 4},  {8, 2, 16},  {8, 2, 8},
-                                       {16, 1, 16}, {4, 2, 16}, {8, 3, 16}, {12, 2, 16}, {8, 4, 16},
-                                       {6, 2, 16},  {8, 4, 8},  {4, 8, 8},  {2, 8, 8},   {4, 6, 8}};
+    const GemmTiling gemm_tilings[] = {
+        {4, 4, 8},  {4, 4, 16},  {4, 4, 4},  {8, 2, 16}, {8, 2, 8},  {16, 1, 16}, {4, 2, 16},
+        {8, 3, 16}, {12, 2, 16}, {8, 4, 16}, {6, 2, 16}, {8, 4, 8},  {4, 8, 8},   {2, 8, 8},
+        {4, 6, 8},  {4, 8, 16},  {8, 8, 8},  {6, 8, 8},  {4, 12, 8}, {2, 16, 8}};
     std::printf("\nWinograd products, tiles x output vec4s per invocation, workgroup\n");
     for (const auto& s : {raft_3x3[5], raft_3x3[12]}) {
       if (!selected(s)) continue;

@@ -161,6 +161,10 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
   const int blocks = (out_c + 3) / 4;
   const int wanted = kh * kw == 9 ? 2 : 4;
   t.oc_vecs = device.is_cpu ? uint32_t(std::min(blocks, wanted)) : 1u;
+  // Winograd's products on lavapipe (a Zen 5 host, RAFT-small at 1024x440, vkflow_raft_bench
+  // --profile): 4 x 4 per invocation 569 ms per frame, 8 x 4 511, 8 x 8 466 (the motion
+  // encoder's 80 outputs then pad to 96); vkflow_micro_bench sweeps more shapes.
+  if (device.is_cpu) t.gemm_tiles = t.gemm_oc_vecs = 8;
   // Lanes over output channels (oc_lanes) are not chosen by default. On lavapipe they made
   // single 1x1 convs 10-15 % faster in vkflow_micro_bench, but whole frames no faster (RAFT-small
   // at 1024x440: encoders 10 % slower, iterations 3 % faster; RAFT-large unchanged), and each

@@ -67,9 +67,8 @@ struct ConvTiling {
   bool oc_lanes = false;
   ConvAlgorithm algorithm = ConvAlgorithm::kDirect;
   // Winograd's products: tiles and groups of 4 output channels per invocation, workgroup
-  // width (lanes over tiles, sharing their weight loads). 4 x 4 in workgroups of 8 took 9 %
-  // less time per RAFT-small iteration on lavapipe (a Zen 5 host) than 8 x 2 in 16, and 10 %
-  // less in RAFT-large's encoders (vkflow_raft_bench --profile; vkflow_micro_bench sweeps).
+  // width (lanes over tiles, sharing their weight loads). 4 x 4 in workgroups of 8 (16 vec4
+  // accumulators, which a GPU keeps in registers); CPU devices take 8 x 8 (default_conv_tiling).
   uint32_t gemm_tiles = 4;
   uint32_t gemm_oc_vecs = 4;
   uint32_t gemm_workgroup = 8;

@@ -14,6 +14,7 @@
 // Tiles are numbered over (image, tile row, tile column); a dispatch covers tiles
 // [tile_offset, tile_offset + chunk), and V and M hold one chunk.
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
 
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
@@ -285,39 +286,41 @@ void main() {
   uint ob = gl_WorkGroupID.y * uint(OC_VECS);
   uint lanes = gl_WorkGroupSize.x;
   uint first = gl_WorkGroupID.x * lanes * uint(TILES) + gl_LocalInvocationID.x;
-  for (int i = 0; i < TILES * OC_VECS; ++i) acc[i] = vec4(0.0);
+  [[unroll]] for (int i = 0; i < TILES * OC_VECS; ++i) acc[i] = vec4(0.0);
 
   uint v_base = (a * pc.v_blocks + pc.v_offset) * pc.chunk;
   uint u_base = a * pc.c4 * 4u * pc.o4 + ob;
   for (uint c4 = 0u; c4 < pc.c4; ++c4) {
     vec4 v[TILES];
-    for (int t = 0; t < TILES; ++t) {
+    [[unroll]] for (int t = 0; t < TILES; ++t) {
       uint tile = min(first + uint(t) * lanes, pc.chunk - 1u);  // clamped: stores are guarded
       v[t] = READ_VEC4(transformed, v_base + c4 * pc.chunk + tile);
     }
 #ifdef SHUFFLE_WEIGHTS
     vec4 mine[WEIGHTS_PER_LANE];  // weight vec4 number lane * WEIGHTS_PER_LANE + j (clamped)
-    for (int j = 0; j < WEIGHTS_PER_LANE; ++j) {
+    [[unroll]] for (int j = 0; j < WEIGHTS_PER_LANE; ++j) {
       uint idx = min(gl_SubgroupInvocationID * uint(WEIGHTS_PER_LANE) + uint(j),
                      uint(4 * OC_VECS - 1));
       mine[j] = READ_VEC4(weights, u_base + (c4 * 4u + idx / uint(OC_VECS)) * pc.o4 +
                                        idx % uint(OC_VECS));
     }
 #endif
-    for (int k = 0; k < 4; ++k) {
-      for (int o = 0; o < OC_VECS; ++o) {
+    [[unroll]] for (int o = 0; o < OC_VECS; ++o) {
+      vec4 u[4];
+      [[unroll]] for (int k = 0; k < 4; ++k) {
 #ifdef SHUFFLE_WEIGHTS
         const int idx = k * OC_VECS + o;
-        vec4 u = subgroupShuffle(mine[idx % WEIGHTS_PER_LANE], uint(idx / WEIGHTS_PER_LANE));
+        u[k] = subgroupShuffle(mine[idx % WEIGHTS_PER_LANE], uint(idx / WEIGHTS_PER_LANE));
 #else
-        vec4 u = READ_VEC4(weights, u_base + (c4 * 4u + uint(k)) * pc.o4 + uint(o));
+        u[k] = READ_VEC4(weights, u_base + (c4 * 4u + uint(k)) * pc.o4 + uint(o));
 #endif
-        for (int t = 0; t < TILES; ++t) acc[o * TILES + t] += u * v[t][k];
       }
+      [[unroll]] for (int t = 0; t < TILES; ++t)
+        [[unroll]] for (int k = 0; k < 4; ++k) acc[o * TILES + t] += u[k] * v[t][k];
     }
   }
-  for (int o = 0; o < OC_VECS; ++o)
-    for (int t = 0; t < TILES; ++t) {
+  [[unroll]] for (int o = 0; o < OC_VECS; ++o)
+    [[unroll]] for (int t = 0; t < TILES; ++t) {
       uint tile = first + uint(t) * lanes;
       if (tile < pc.chunk)
         products[(a * pc.o4 + ob + uint(o)) * pc.chunk + tile] = acc[o * TILES + t];
