@@ -1036,12 +1036,13 @@ TEST_F(OpsTest, WinogradMatchesReference) {
       bool every_kernel;       // false: 3x3 only (each variant compiles its own pipelines)
       bool shuffle = true;     // ConvTiling::shuffle_weights (used where shuffles_weights allows)
     };
-    // With 8-lane subgroups (lavapipe), the texel variants shuffle their weights: 4x4 two vec4s
-    // per lane, 8x2 (two subgroups per workgroup) and 3x2 one, 4x1 one for the first 4 lanes
-    // (the others load a clamped copy).
+    // With 8-lane subgroups (lavapipe), the texel variants shuffle their weights: 8x8 (the CPU
+    // default; 37 outputs pad to 16 blocks) four vec4s per lane, 4x4 two, 8x2 (two subgroups
+    // per workgroup) and 3x2 one, 4x1 one for the first 4 lanes (the others load a clamped copy).
     const Variant variants[] = {{"texel", true, 8, 2, 16, 0, true},
                                 {"storage", false, 8, 2, 16, 0, false},
                                 {"texel 4x4 wg8", true, 4, 4, 8, 0, true},
+                                {"texel 8x8 wg8", true, 8, 8, 8, 0, true},
                                 {"texel 4x4 wg8 unshuffled", true, 4, 4, 8, 0, false, false},
                                 {"texel 4x1 wg8", true, 4, 1, 8, 0, false},
                                 {"storage chunks of 5", false, 8, 2, 16, 5, true},
