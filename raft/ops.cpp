@@ -10,16 +10,18 @@ namespace vkflow::raft {
 namespace {
 
 constexpr uint32_t kWorkgroup = 64;
+// Workgroups per dispatch dimension that every Vulkan device allows (maxComputeWorkGroupCount).
+constexpr size_t kMaxGroups = 65535;
 
 uint32_t groups_for(size_t items, uint32_t per_group) {
   return static_cast<uint32_t>((items + per_group - 1) / per_group);
 }
 
-// A 1-D job of `items` invocations: at most 65535 workgroups along x; the shaders stride over
-// the rest (FOR_EACH_ELEMENT in shaders/common.glsl).
+// A 1-D job of `items` invocations: at most kMaxGroups workgroups along x; the shaders stride
+// over the rest (FOR_EACH_ELEMENT in shaders/common.glsl).
 std::array<uint32_t, 3> flat_groups(size_t items, uint32_t per_group) {
   const size_t groups = (items + per_group - 1) / per_group;
-  return {static_cast<uint32_t>(std::min<size_t>(groups, 65535)), 1, 1};
+  return {static_cast<uint32_t>(std::min(groups, kMaxGroups)), 1, 1};
 }
 
 uint32_t u32(size_t v) {
@@ -1018,7 +1020,8 @@ void pack_channel_blocks(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor
   const int blocks = (in.c + 3) / 4;
   check(out.n == in.n && out.c == 4 * blocks && out.h == in.h && out.w == in.w,
         "pack_channel_blocks: output must be n x 4*ceil(c/4) x h x w");
-  check(size_t(blocks) * in.n <= 65535, "pack_channel_blocks: more than 65535 channel blocks");
+  check(size_t(blocks) * in.n <= kMaxGroups,
+        "pack_channel_blocks: more than " + std::to_string(kMaxGroups) + " channel blocks");
   struct {
     uint32_t channels, plane;
   } push{u32(in.c), u32(in.plane())};
