@@ -143,7 +143,6 @@ bool shuffles_rows(const rt::DeviceInfo& device, const CorrTiling& t) {
 
 ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int stride, int in_c,
                                int out_c) {
-  // Measured on lavapipe (vkflow_micro_bench): 16 pixels per invocation beats 8 by 20-25 %.
   ConvTiling t;
   // Winograd F(4,3) against the direct kernel on lavapipe (vkflow_micro_bench, RAFT's 3x3
   // shapes): 1.4-3.6x faster from 32 channels in and out on, even at 24, 2x slower at 8 or at
@@ -152,7 +151,12 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
   // RAFT-large's 64->96 and 96->128 convs ran 2.1x and 1.7x faster (vkflow_micro_bench).
   if (winograd_kernel(kh, kw, stride) && std::min(in_c, out_c) >= 32)
     t.algorithm = ConvAlgorithm::kWinograd;
-  t.pixels = stride == 1 ? 16 : 8;
+  // Output pixels per invocation (vkflow_micro_bench on lavapipe): 16 beat 8 by 20-25 % at
+  // stride 1; on CPU devices 32 for convs with fewer outputs than a block (the flow heads, 1.2x
+  // faster), whose loads outweigh their multiplies. 16 at stride 2 ran RAFT-large's 3x3 64->96
+  // and 96->128 convs 1.3x faster, but the larger kernels added 0.4 s of LLVM compilation to a
+  // cold first run (lavapipe compiles each variant at its first dispatch).
+  t.pixels = stride == 1 ? (device.is_cpu && out_c < 4 ? 32 : 16) : 8;
   // Several blocks of 4 output channels per invocation share its input loads, which cost a CPU
   // driver more than the multiplies (vkflow_micro_bench on lavapipe, ms before -> after): the
   // 7x7 stride-2 stems 43.4 -> 31.0 (3->32) and 87.5 -> 62.7 (3->64) with 4 blocks, the 1x1
@@ -643,10 +647,13 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   push.out_c_offset = u32(output.offset);
   push.out_c_total = u32(out.c);
   const bool texel = conv_texel_loads(ctx, conv, inputs);
-  // 1x1 convs read four input samples per load where rows are whole vec4 texels
-  // (shaders/conv2d.comp, VEC4_ROWS).
-  const bool vec4_rows = texel && !conv.tiling.oc_lanes && conv.kw == 1 && conv.stride <= 2 &&
-                         conv.pad_x == 0 && first.w % 4 == 0 && conv.tiling.pixels % 4 == 0;
+  // Four input samples per load where rows are whole vec4 texels (shaders/conv2d.comp,
+  // VEC4_ROWS), the loads aligned ROW_LEAD samples before the first tap. Not for 7x7 kernels:
+  // on lavapipe the stems ran 15 % faster, but the variants added 1.8 s of LLVM compilation to
+  // a cold first run of the example pair (7.7 -> 9.5 s).
+  const bool vec4_rows = texel && !conv.tiling.oc_lanes && conv.stride <= 2 &&
+                         conv.kh * conv.kw <= 9 && first.w % 4 == 0 && conv.tiling.pixels % 4 == 0;
+  const uint32_t row_lead = vec4_rows ? u32((4 - conv.pad_x % 4) % 4) : 0u;
   const auto input_arg = [&](const DeviceTensor& t) {
     return vec4_rows ? rt::texels4(t.buffer, t.half) : read_arg(t, texel);
   };
@@ -672,6 +679,8 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
   args[6] = read_arg(residual ? *residual : out, texel);  // unread without a residual
 
   const bool oc_lanes = conv.tiling.oc_lanes;
+  // A conv with fewer than 4 outputs has one block (with lanes over pixels), partly in use.
+  const uint32_t oc_used = oc_lanes ? 4u : u32(std::min(conv.out_c, 4));
   if (oc_lanes && !texel)
     fail(ErrorCode::kTooLarge,
          "conv2d: a tensor exceeds the device's texel buffer limit; "
@@ -690,7 +699,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
               {u32(conv.kh), u32(conv.kw), u32(conv.stride),
                static_cast<uint32_t>(relu_pipeline ? Activation::kRelu : conv.activation),
                conv.tiling.pixels, conv.tiling.oc_vecs, u32(inputs.size()), vec4_rows ? 1u : 0u,
-               residual ? 1u : 0u, vec4_stores ? 1u : 0u},
+               residual ? 1u : 0u, vec4_stores ? 1u : 0u, row_lead, oc_used},
               0b1001111u);
   const size_t tiles = size_t(oh) * ((ow + conv.tiling.pixels - 1) / conv.tiling.pixels);
   if (oc_lanes)

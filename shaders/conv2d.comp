@@ -28,11 +28,16 @@ layout(constant_id = 8) const int OC_VECS = 1;   // groups of 4 output channels 
 // Input buffers in use, 1 to 3: the unused ones' loops are compiled out, a third of the code
 // each (most convs read one input, and LLVM's compile time on lavapipe follows the code size).
 layout(constant_id = 9) const int INPUTS = 3;
-// Rows read four samples per load, from vec4 texel views of the inputs (TEXEL_INPUT, KW = 1,
-// no x padding, input width and PIXELS multiples of 4; with STRIDE 2 the odd samples are
-// loaded and skipped): a 1x1 conv is a matrix product whose scalar loads cost lavapipe more
-// than its multiplies.
+// Rows read four samples per load, from vec4 texel views of the inputs (TEXEL_INPUT, input
+// width and PIXELS multiples of 4; with STRIDE 2 the odd samples are loaded and skipped): a
+// 1x1 conv is a matrix product whose scalar loads cost lavapipe more than its multiplies, and
+// a 3x3 conv's row of 18 samples takes 6 texel loads instead of 18 gathers. The loads start at
+// a multiple of 4, ROW_LEAD samples before a tile's first tap (the x padding, mod 4).
 layout(constant_id = 10) const bool VEC4_ROWS = false;
+layout(constant_id = 13) const int ROW_LEAD = 0;  // 0 without VEC4_ROWS
+// Output channels in use of each block of 4, below 4 for a conv with fewer outputs (the flow
+// heads' 2): the unused components take no multiplies, which were half of a head's.
+layout(constant_id = 14) const int OC_USED = 4;
 // The end of a residual block in the same pass: out = relu(residual + act(conv)), the residual
 // (binding 6) of the output tensor's shape.
 layout(constant_id = 11) const bool RESIDUAL = false;
@@ -48,7 +53,7 @@ layout(constant_id = 12) const bool VEC4_STORES = false;
 // heuristics, tiles of several output blocks (OC_VECS > 1) stayed loops, their accumulators in
 // memory, and ran 5x slower.
 const int ROW = (PIXELS - 1) * STRIDE + KW;      // input samples one kernel row touches
-const int ROW_VECS = (ROW + 3) / 4;              // vec4 texels holding them (VEC4_ROWS)
+const int ROW_VECS = (ROW_LEAD + ROW + 3) / 4;   // vec4 texels holding them (VEC4_ROWS)
 const int ACCS = PIXELS * OC_VECS;
 
 #ifdef TEXEL_INPUT
@@ -105,6 +110,13 @@ float row[KY_GROUP * ROW_SLOTS];
   ((((ocb0 + uint(v)) * c_in + (gic)) * uint(KH) + uint(ky)) * uint(KW) + uint(kx))
 #endif
 
+// acc += w * x over the OC_USED components in use.
+#define MULTIPLY_ADD(ACC, W, X)                     \
+  if (OC_USED == 4) ACC += (W) * (X);               \
+  else if (OC_USED == 3) ACC.xyz += (W).xyz * (X);  \
+  else if (OC_USED == 2) ACC.xy += (W).xy * (X);    \
+  else ACC.x += (W).x * (X);
+
 // The taps of kernel rows [ky0, ky0 + KY_GROUP) for one input channel (plane, gic). Rows
 // outside the input are read as zeros rather than skipped, so that the group stays unrolled;
 // each accumulator still takes its taps in the order (ky, kx), as before.
@@ -116,8 +128,9 @@ float row[KY_GROUP * ROW_SLOTS];
       uint line = plane + uint(clamp(iy, 0, int(pc.in_h) - 1)) * pc.in_w;                \
       if (VEC4_ROWS) {                                                                   \
         [[unroll]] for (int j = 0; j < ROW_VECS; ++j) {                                   \
-          int ix = ix0 + 4 * j;                                                          \
-          vec4 r4 = inside && ix < int(pc.in_w) ? LOAD_INPUT4(BUF, (line + uint(ix)) / 4u) : vec4(0.0); \
+          int ix = ix0 - ROW_LEAD + 4 * j;                                               \
+          vec4 r4 = inside && ix >= 0 && ix < int(pc.in_w) ? LOAD_INPUT4(BUF, (line + uint(ix)) / 4u) \
+                                                           : vec4(0.0);                 \
           [[unroll]] for (int k = 0; k < 4; ++k) row[g * ROW_SLOTS + 4 * j + k] = r4[k];  \
         }                                                                                \
       } else {                                                                           \
@@ -134,7 +147,7 @@ float row[KY_GROUP * ROW_SLOTS];
         w[k] = LOAD_WEIGHT(WEIGHT_INDEX(v, gic, (ky0) + k / KW, k % KW));                \
       [[unroll]] for (int p = 0; p < PIXELS; ++p)                                        \
         [[unroll]] for (int k = 0; k < KY_GROUP * KW; ++k)                               \
-          acc[v * PIXELS + p] += w[k] * row[(k / KW) * ROW_SLOTS + p * STRIDE + k % KW];  \
+          MULTIPLY_ADD(acc[v * PIXELS + p], w[k], row[(k / KW) * ROW_SLOTS + ROW_LEAD + p * STRIDE + k % KW]); \
     }                                                                                    \
   }
 

@@ -176,7 +176,12 @@ struct ConvCase {
   std::vector<int> in_channels;  // one entry per concatenated input
   int out_c, kh, kw, stride, pad_y, pad_x;
   ref::Activation act;
+  bool winograd = false;  // forced; otherwise the device's default algorithm
 };
+
+void PrintTo(const ConvCase& c, std::ostream* os) {
+  *os << c.name;
+}
 
 Activation to_gpu(ref::Activation a) {
   return static_cast<Activation>(a);
@@ -204,8 +209,10 @@ TEST_P(ConvTest, MatchesReference) {
   std::vector<DeviceTensor> dev;
   for (size_t i = 0; i < inputs.size(); ++i)
     dev.push_back(upload(inputs[i], "in" + std::to_string(i)));
+  ConvTiling tiling = default_conv_tiling(ctx().info(), c.kh, c.kw, c.stride, in_c, c.out_c);
+  if (c.winograd) tiling.algorithm = ConvAlgorithm::kWinograd;
   DeviceConv conv = make_conv(ctx(), weight, bias, c.out_c, in_c, c.kh, c.kw, c.stride, c.pad_y,
-                              c.pad_x, to_gpu(c.act), c.name);
+                              c.pad_x, to_gpu(c.act), c.name, &tiling);
   DeviceTensor out = make_tensor(ctx(), want.n, want.c, want.h, want.w, "out");
   run([&](rt::Sequence& seq) {
     if (dev.size() == 1) conv2d(ctx(), seq, conv, {all_of(dev[0])}, all_of(out));
@@ -228,9 +235,19 @@ INSTANTIATE_TEST_SUITE_P(
         ConvCase{"k1x5", 1, 11, 23, {9}, 6, 1, 5, 1, 0, 2, ref::Activation::kSigmoid},
         ConvCase{"k5x1", 1, 11, 23, {9}, 6, 5, 1, 1, 2, 0, ref::Activation::kTanh},
         ConvCase{"k3_s2", 2, 17, 31, {6}, 10, 3, 3, 2, 1, 1, ref::Activation::kRelu},
-        // From 32 channels, stride 2 runs through Winograd over the input's phases (odd sizes:
-        // the last phase row and column are partly outside the image).
-        ConvCase{"k3_s2_winograd", 2, 19, 29, {40, 24}, 36, 3, 3, 2, 1, 1, ref::Activation::kRelu},
+        // Stride 2 through Winograd over the input's phases (GPUs' default from 32 channels;
+        // odd sizes: the last phase row and column are partly outside the image).
+        ConvCase{
+            "k3_s2_winograd", 2, 19, 29, {40, 24}, 36, 3, 3, 2, 1, 1, ref::Activation::kRelu, true},
+        // Rows of whole vec4 texels (widths that are multiples of 4), the loads starting before
+        // the x padding: 3x3 at strides 1 and 2, 1x5 (2 columns of padding), the 7x7 stem (3).
+        ConvCase{"k3_rows", 1, 13, 28, {5, 3}, 7, 3, 3, 1, 1, 1, ref::Activation::kRelu},
+        ConvCase{"k3_s2_rows", 2, 17, 32, {6}, 10, 3, 3, 2, 1, 1, ref::Activation::kRelu},
+        ConvCase{"k1x5_rows", 1, 11, 24, {9}, 6, 1, 5, 1, 0, 2, ref::Activation::kSigmoid},
+        ConvCase{"k7_s2_rows", 1, 37, 44, {3}, 16, 7, 7, 2, 3, 3, ref::Activation::kNone},
+        // Fewer outputs than a block of 4 (only those channels multiplied): 1 and 3.
+        ConvCase{"k3_one_output", 1, 13, 24, {9}, 1, 3, 3, 1, 1, 1, ref::Activation::kNone},
+        ConvCase{"k3_three_outputs", 1, 13, 29, {9}, 3, 3, 3, 1, 1, 1, ref::Activation::kTanh},
         ConvCase{"k1_s2_skip", 2, 17, 31, {6}, 12, 1, 1, 2, 0, 0, ref::Activation::kNone},
         ConvCase{"k3_no_pad", 1, 9, 12, {4}, 3, 3, 3, 1, 0, 0, ref::Activation::kNone},
         ConvCase{"concat3_gru", 1, 10, 14, {5, 3, 6}, 9, 3, 3, 1, 1, 1, ref::Activation::kSigmoid},
@@ -391,23 +408,30 @@ TEST_F(OpsTest, HalfTensorsMatchReference) {
     int in_c, out_c, kh, stride, pad;
     bool half_out;
     int width = 26;
+    bool winograd = false;  // forced (CPU devices run these shapes direct)
   };
-  // The encoders' convs: the 7x7 stem (fp32 image in), 3x3 through Winograd, 3x3 stride 2,
-  // the 1x1 skip (channel lanes), the 1x1 output conv back to fp32, and a 1x1 conv over rows of
-  // whole vec4 texels (VEC4_ROWS: a width that is a multiple of 4), at stride 1 and 2.
+  // The encoders' convs: the 7x7 stem (fp32 image in), 3x3 direct and through Winograd, 3x3
+  // stride 2 direct and through Winograd, the 1x1 skip (channel lanes), the 1x1 output conv back
+  // to fp32, and convs over rows of whole vec4 texels (VEC4_ROWS: a width that is a multiple of
+  // 4): 1x1 and 3x3 at stride 1 and 2.
   for (const Case& c :
-       {Case{"stem", 3, 32, 7, 2, 3, true}, Case{"winograd", 32, 32, 3, 1, 1, true},
-        Case{"k3_s2", 32, 48, 3, 2, 1, true}, Case{"skip", 32, 48, 1, 2, 0, true},
-        Case{"output", 48, 64, 1, 1, 0, false}, Case{"rows_1x1", 32, 48, 1, 1, 0, true, 20},
-        Case{"rows_1x1_s2", 32, 48, 1, 2, 0, true, 20}}) {
+       {Case{"stem", 3, 32, 7, 2, 3, true}, Case{"k3", 32, 32, 3, 1, 1, true},
+        Case{"winograd", 32, 32, 3, 1, 1, true, 26, true}, Case{"k3_s2", 32, 48, 3, 2, 1, true},
+        Case{"k3_s2_winograd", 32, 48, 3, 2, 1, true, 26, true},
+        Case{"skip", 32, 48, 1, 2, 0, true}, Case{"output", 48, 64, 1, 1, 0, false},
+        Case{"rows_1x1", 32, 48, 1, 1, 0, true, 20}, Case{"rows_1x1_s2", 32, 48, 1, 2, 0, true, 20},
+        Case{"rows_3x3", 32, 48, 3, 1, 1, true, 20},
+        Case{"rows_3x3_s2", 32, 48, 3, 2, 1, true, 20}}) {
     const bool half_in = c.in_c != 3;
     ref::Tensor x = random_tensor(1, c.in_c, 21, c.width, 71);
     DeviceTensor dx = half_in ? upload_half(x, "x") : upload(x, "x");
     const float bound = std::sqrt(3.f / float(c.in_c * c.kh * c.kh));
     const auto weight = random_floats(size_t(c.out_c) * c.in_c * c.kh * c.kh, 72, -bound, bound);
     const auto bias = random_floats(c.out_c, 73, -0.5f, 0.5f);
+    ConvTiling tiling = default_conv_tiling(ctx().info(), c.kh, c.kh, c.stride, c.in_c, c.out_c);
+    if (c.winograd) tiling.algorithm = ConvAlgorithm::kWinograd;
     DeviceConv conv = make_conv(ctx(), weight, bias, c.out_c, c.in_c, c.kh, c.kh, c.stride, c.pad,
-                                c.pad, Activation::kRelu, c.name);
+                                c.pad, Activation::kRelu, c.name, &tiling);
     ref::Tensor want = ref::conv2d({&x}, weight, bias, c.out_c, c.kh, c.kh,
                                    {c.stride, c.pad, c.pad, ref::Activation::kRelu});
     DeviceTensor out =
@@ -964,18 +988,20 @@ namespace {
 // blocks of output channels per invocation, the blocks padded past out_c) on the same
 // concatenated-input 3×3 and strided 1×1 convs, whatever the device's default.
 TEST_F(OpsTest, EveryConvVariantMatchesReference) {
-  const ConvTiling variants[] = {
-      {16, 1, 64, false, false}, {16, 1, 64, true, false},  {8, 1, 24, true, false},
-      {16, 1, 8, true, true},    {8, 1, 16, true, true},    {16, 2, 64, true, false},
-      {8, 4, 24, true, false},   {16, 3, 64, false, false}, {8, 2, 16, true, false}};
+  const ConvTiling variants[] = {{16, 1, 64, false, false}, {16, 1, 64, true, false},
+                                 {8, 1, 24, true, false},   {16, 1, 8, true, true},
+                                 {8, 1, 16, true, true},    {16, 2, 64, true, false},
+                                 {8, 4, 24, true, false},   {16, 3, 64, false, false},
+                                 {8, 2, 16, true, false},   {32, 1, 64, true, false}};
   struct Shape {
     int n, h, w, in_a, in_b, out_c, k, stride, pad;
   };
-  // 3x3; 1x1 at stride 2; 1x1 on whole vec4 rows (VEC4_ROWS); 7x7 at stride 2 (the stem's).
-  const Shape shapes[] = {{1, 13, 29, 7, 5, 37, 3, 1, 1},
-                          {2, 17, 31, 6, 3, 40, 1, 2, 0},
-                          {1, 9, 24, 10, 6, 12, 1, 1, 0},
-                          {1, 20, 37, 2, 1, 9, 7, 2, 3}};
+  // 3x3; 1x1 at stride 2; 1x1 on whole vec4 rows (VEC4_ROWS); 7x7 at stride 2 (the stem's);
+  // 3x3 at strides 1 and 2 and 7x7 at stride 2 on whole vec4 rows.
+  const Shape shapes[] = {{1, 13, 29, 7, 5, 37, 3, 1, 1}, {2, 17, 31, 6, 3, 40, 1, 2, 0},
+                          {1, 9, 24, 10, 6, 12, 1, 1, 0}, {1, 20, 37, 2, 1, 9, 7, 2, 3},
+                          {1, 13, 28, 7, 5, 37, 3, 1, 1}, {2, 17, 32, 6, 3, 21, 3, 2, 1},
+                          {1, 20, 36, 2, 1, 9, 7, 2, 3}};
   for (const auto& s : shapes) {
     ref::Tensor a = random_tensor(s.n, s.in_a, s.h, s.w, 201),
                 b = random_tensor(s.n, s.in_b, s.h, s.w, 202);
