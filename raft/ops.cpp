@@ -145,11 +145,17 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
                                int out_c) {
   ConvTiling t;
   // Winograd F(4,3) against the direct kernel on lavapipe (vkflow_micro_bench, RAFT's 3x3
-  // shapes): 1.4-3.6x faster from 32 channels in and out on, even at 24, 2x slower at 8 or at
-  // 2 outputs (the transforms cost more than the multiplies they save). At stride 2 (over the
-  // input's four phases: as many multiplies as the direct kernel, but at the products' speed)
-  // RAFT-large's 64->96 and 96->128 convs ran 2.1x and 1.7x faster (vkflow_micro_bench).
-  if (winograd_kernel(kh, kw, stride) && std::min(in_c, out_c) >= 32)
+  // shapes), when the direct kernel read its rows sample by sample: 1.4-3.6x faster from 32
+  // channels in and out on, 2x slower at 8 or at 2 outputs (the transforms cost more than the
+  // multiplies they save); at stride 2 (over the input's four phases) 1.7-2.1x faster. With
+  // rows through vec4 texels the direct kernel runs at 64-83 % of the FMA peak there, and on
+  // CPU devices Winograd now wins from 80 channels in and out on only (64->64 at 220x512:
+  // direct 102 ms against 118; 64->32 at 55x128: 3.0 against 5.1; 128->64 even; 128->80 and
+  // 96->96 10 % faster through Winograd), and not at stride 2 (RAFT-large's 64->96 and 96->128:
+  // direct 59 and 28 ms against 103 and 45). GPUs keep the first rule.
+  const int winograd_from = device.is_cpu ? 65 : 32;
+  if (winograd_kernel(kh, kw, stride) && std::min(in_c, out_c) >= winograd_from &&
+      !(device.is_cpu && stride == 2))
     t.algorithm = ConvAlgorithm::kWinograd;
   // Output pixels per invocation (vkflow_micro_bench on lavapipe): 16 beat 8 by 20-25 % at
   // stride 1; on CPU devices 32 for convs with fewer outputs than a block (the flow heads, 1.2x
