@@ -139,8 +139,8 @@ TEST_P(ReferenceTable, EpeMatchesTorchvision) {
 
 // Precision::kFp16 (the volume pyramid and the encoders' temporaries in 16-bit floats) on the
 // same pairs and the same bound: the fp32 engine matches torchvision to ~1e-4 px, so the
-// table's fp32 EPE is its own. Measured (lavapipe, all 18 pairs): within 0.0007 of the table on
-// 17; KITTI 000000 gives 7.578 against fp32's 7.562 and the table's 7.559 (+0.019; +0.14 when
+// table's fp32 EPE is its own. Measured (lavapipe, all 18 pairs): within 0.0008 of the table on
+// 17; KITTI 000000 gives 7.578 against fp32's 7.560 and the table's 7.559 (+0.019; +0.14 when
 // measured before the kernel fusions and the one-pass instance norm, +0.24 while the pyramid
 // was pooled from 16-bit levels).
 // There RAFT-small has not settled on the large motions near the camera: any perturbation
