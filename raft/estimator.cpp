@@ -91,6 +91,7 @@ void Estimator::record(const RecordKey& key, CorrelationMode mode) {
   Recorder rec{model_->context(), seq, ws};
   recorded_.reset();  // until the recording completes
   seq.begin(key.profile_dispatches);
+  ws.begin_recording();
   if (!key.device_source)
     for (const HostLink& link : ws.image_bytes) link.record_copy_in(seq);
   ws.init_coords.record_copy_in(seq);

@@ -54,9 +54,13 @@ std::unique_ptr<Workspace> Workspace::create(rt::Context& ctx, int height, int w
 DeviceTensor& Workspace::tensor(rt::Context& ctx, const std::string& name, int n, int c, int h,
                                 int w, rt::MemoryKind kind, bool half) {
   auto it = tensors.find(name);
+  const bool used_in_recording = !recorded.insert(name).second;
   if (it != tensors.end()) {
     const DeviceTensor& t = it->second;
     if (t.n == n && t.c == c && t.h == h && t.w == w && t.half == half) return it->second;
+    if (used_in_recording)
+      fail(ErrorCode::kInternal,
+           "tensor '" + name + "' asked for with two shapes or precisions in one recording");
     tensors.erase(it);
   }
   return tensors.emplace(name, make_tensor(ctx, n, c, h, w, name, kind, half)).first->second;

@@ -5,6 +5,7 @@
 
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 
 #include "raft/corr_block.hpp"
@@ -58,15 +59,20 @@ struct Workspace {
 
   std::map<std::string, DeviceTensor> tensors;  // the forward pass's, by name
   std::unique_ptr<rt::Sequence> sequence;
+  // The tensors asked for since begin_recording: one of them the recorded commands already use.
+  std::set<std::string> recorded;
 
   static std::unique_ptr<Workspace> create(rt::Context& ctx, int height, int width, Pad pad,
                                            CorrelationMode mode, size_t image_bytes);
   size_t plane8() const { return size_t(h8) * w8; }
   Backward& backward_links(rt::Context& ctx);
   // The tensor called `name`, made (or remade, if its shape changed) on first use, so a
-  // re-recording with other options reuses every buffer it can.
+  // re-recording with other options reuses every buffer it can. Within one recording a name
+  // keeps its shape: a remade buffer would be freed under commands already recorded, so that
+  // is an internal error.
   DeviceTensor& tensor(rt::Context& ctx, const std::string& name, int n, int c, int h, int w,
                        rt::MemoryKind kind = rt::MemoryKind::kDevice, bool half = false);
+  void begin_recording() { recorded.clear(); }
 };
 
 // What every module's recorder works with: the device, the sequence being recorded and the
