@@ -11,63 +11,17 @@
 #include <string>
 #include <vector>
 
+#include "bench_timing.hpp"
 #include "raft/ops.hpp"
 #include "runtime/transfer.hpp"
 #include "vkflow_spirv.hpp"
 
 using namespace vkflow;
+using bench::fma_peak_gflops;
+using bench::Settings;
+using bench::time_ms;
 
 namespace {
-
-// Set by --profile: the convs print their GPU ms per shader (from the last submission).
-struct Settings {
-  int repeats = 5;
-  bool profile = false;
-};
-
-// Median GPU milliseconds of `repeats` submissions of one recorded sequence.
-template <class Record>
-double time_ms(rt::Context& ctx, const Settings& settings, Record&& record) {
-  const int repeats = settings.repeats;
-  rt::Sequence seq(ctx);
-  seq.begin(settings.profile);
-  seq.begin_label("work");
-  record(seq);
-  seq.end_label();
-  seq.end();
-  seq.submit_and_wait();  // warm-up: pipeline compilation happens at the first dispatch
-  std::vector<double> ms;
-  for (int i = 0; i < repeats; ++i) {
-    seq.submit_and_wait();
-    ms.push_back(seq.timings().at(0).milliseconds);
-  }
-  if (settings.profile) {
-    std::map<std::string, double> per_shader;
-    for (const auto& t : seq.timings())
-      if (t.label.rfind("dispatch ", 0) == 0) per_shader[t.label.substr(9)] += t.milliseconds;
-    for (const auto& [shader, shader_ms] : per_shader)
-      std::printf("    %-32s %8.2f ms\n", shader.c_str(), shader_ms);
-  }
-  std::sort(ms.begin(), ms.end());
-  return ms[ms.size() / 2];
-}
-
-double fma_peak_gflops(rt::Context& ctx, int repeats) {
-  const Settings settings{repeats, false};
-  constexpr uint32_t kInvocations = 64 * 1024, kIterations = 2048;
-  rt::Buffer sink = ctx.allocator().create(kInvocations * 16, rt::MemoryKind::kDevice, "sink");
-  const auto& p =
-      ctx.pipelines().get({"fma_peak", shaders::spirv_fma_peak(), 1, 8, {64, 1, 1}, {}});
-  struct {
-    uint32_t iterations;
-    float seed;
-  } push{kIterations, 0.5f};
-  const double ms = time_ms(ctx, settings, [&](rt::Sequence& seq) {
-    seq.dispatch(p, {rt::out(sink)}, rt::Sequence::bytes_of(push), {kInvocations / 64, 1, 1});
-  });
-  const double flops = 2.0 * 4 * 8 * double(kIterations) * kInvocations;  // 8 vec4 FMA chains
-  return flops / (ms * 1e6);
-}
 
 struct ConvShape {
   const char* name;
@@ -170,10 +124,12 @@ int main(int argc, char** argv) {
       }
     }
 
-    // Every 3x3 stride-1 conv shape of RAFT-small and RAFT-large at 440x1024, direct against
-    // Winograd F(4,3); GFLOP/s counts the direct multiplies for both.
+    // Every 3x3 conv shape of RAFT-small and RAFT-large at 440x1024 (the size is the output's),
+    // direct against Winograd F(4,3); GFLOP/s counts the direct multiplies for both.
     const ConvShape raft_3x3[] = {{"small enc 8->8     @220x512", 8, 8, 220, 512, 3},
+                                  {"small enc s2 16->16 @110x256", 16, 16, 110, 256, 3, 2},
                                   {"small enc 16->16   @110x256", 16, 16, 110, 256, 3},
+                                  {"small enc s2 24->24 @55x128", 24, 24, 55, 128, 3, 2},
                                   {"small enc 24->24   @55x128 ", 24, 24, 55, 128, 3},
                                   {"small flow 64->32  @55x128 ", 64, 32, 55, 128, 3},
                                   {"small motion 128->80 @55x128", 128, 80, 55, 128, 3},

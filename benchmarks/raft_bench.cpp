@@ -4,7 +4,10 @@
 //                     [--repeats 2] [--corr auto|volume|onthefly] [--save-pair DIR]
 //                     [--profile]
 // One warm-up frame (pipeline compilation, recording, allocation), then N timed frames.
-// The last line of stdout is one JSON object with the same numbers.
+// --profile times every dispatch: GPU ms per shader and, per kind of op (convs by kernel and
+// algorithm, the correlation volume and lookup), ms, GFLOP and GFLOP/s as a share of the
+// device's FMA peak, measured first. The last line of stdout is one JSON object with the same
+// numbers.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -19,6 +22,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "bench_timing.hpp"
 #include "raft/estimator.hpp"
 #include "raft/model.hpp"
 #include "raft/weights.hpp"
@@ -191,6 +195,10 @@ Status run(const Args& a) {
   std::map<std::string, std::vector<double>> stage_ms;
   std::vector<double> total_ms, wall_ms;
   std::map<std::string, std::map<std::string, double>> profile;  // group -> shader -> mean ms
+  struct OpTotals {
+    double ms = 0, flops = 0;  // per frame
+  };
+  std::map<std::string, std::map<std::string, OpTotals>> ops;  // group -> kind of op
   CorrelationMode used = warm->corr_used;
   double flow_mean_u = 0, flow_mean_v = 0;
   for (int r = 0; r < a.repeats; ++r) {
@@ -204,6 +212,12 @@ Status run(const Args& a) {
     for (const auto& t : result->timings) {
       if (t.label.rfind("dispatch ", 0) == 0) {  // --profile: one dispatch inside stage_group
         profile[stage_group][t.label.substr(9)] += t.milliseconds / a.repeats;
+        continue;
+      }
+      if (t.label.rfind("op ", 0) == 0) {  // --profile: one op's dispatches
+        OpTotals& o = ops[stage_group][t.label.substr(3)];
+        o.ms += t.milliseconds / a.repeats;
+        o.flops += t.flops / a.repeats;
         continue;
       }
       stage_group = t.label.rfind("iteration ", 0) == 0 ? "iterations" : t.label;
@@ -234,6 +248,8 @@ Status run(const Args& a) {
     if (s.rfind("iteration ", 0) == 0) iteration_medians.push_back(m);
     std::printf("  %-14s %10.2f\n", s.c_str(), m);
   }
+  nlohmann::ordered_json ops_json = nlohmann::ordered_json::object();
+  const double peak = a.profile ? bench::fma_peak_gflops(ctx, 3) : 0.0;
   for (const auto& [group, shaders] : profile) {
     std::vector<std::pair<double, std::string>> rows;
     double sum = 0;
@@ -243,6 +259,24 @@ Status run(const Args& a) {
                 group.c_str(), sum);
     for (const auto& [ms, shader] : rows)
       std::printf("  %-24s %10.2f  %5.1f%%\n", shader.c_str(), ms, 100.0 * ms / sum);
+    // The same time by kind of op; GFLOP/s counts a conv's direct multiplies whatever
+    // algorithm runs it, as vkflow_micro_bench does.
+    std::vector<std::pair<OpTotals, std::string>> op_rows;
+    double in_ops = 0;
+    for (const auto& [name, o] : ops[group]) op_rows.emplace_back(o, name), in_ops += o.ms;
+    std::sort(op_rows.begin(), op_rows.end(),
+              [](const auto& x, const auto& y) { return x.first.ms > y.first.ms; });
+    std::printf("  by kind of op (FMA peak %.1f GFLOP/s):\n", peak);
+    for (const auto& [o, name] : op_rows) {
+      const double gflops = o.ms > 0 ? o.flops / (o.ms * 1e6) : 0.0;
+      if (o.flops > 0)
+        std::printf("    %-34s %10.2f ms %8.2f GFLOP %7.1f GFLOP/s %5.1f%% of peak\n", name.c_str(),
+                    o.ms, o.flops * 1e-9, gflops, 100.0 * gflops / peak);
+      else
+        std::printf("    %-34s %10.2f ms\n", name.c_str(), o.ms);
+      ops_json[group][name] = {{"ms", o.ms}, {"gflop", o.flops * 1e-9}};
+    }
+    std::printf("    %-34s %10.2f ms\n", "(other dispatches)", std::max(0.0, sum - in_ops));
   }
   double iteration_mean = 0;
   for (double m : iteration_medians) iteration_mean += m;
@@ -287,6 +321,10 @@ Status run(const Args& a) {
   j["weights_bytes"] = after_model.peak_live_bytes;
   j["device_memory_allocations"] = stats.device_memory_allocations;
   j["mean_flow"] = {flow_mean_u, flow_mean_v};
+  if (a.profile) {
+    j["fma_peak_gflops"] = peak;
+    j["ops"] = ops_json;
+  }
   std::printf("%s\n", j.dump().c_str());
   return {};
 }

@@ -95,6 +95,32 @@ rt::BufferArg read_arg(const DeviceTensor& t, bool texel) {
   return texel ? rt::texels(t.buffer, t.half) : rt::in(t.buffer);
 }
 
+// The dispatches of one op as one scope of a profiled recording, with the floating-point
+// operations it does (rt::Sequence::begin_op): the benchmark's GFLOP/s per kind of op.
+class OpScope {
+ public:
+  OpScope(rt::Sequence& seq, const std::string& name, double flops) : seq_(seq) {
+    seq_.begin_op(name, flops);
+  }
+  ~OpScope() { seq_.end_op(); }
+  OpScope(const OpScope&) = delete;
+  OpScope& operator=(const OpScope&) = delete;
+
+ private:
+  rt::Sequence& seq_;
+};
+
+// "conv 3x3 s2 direct" and the like; flops of the direct algorithm whatever runs it.
+std::string conv_op_name(const DeviceConv& conv, const char* suffix = "") {
+  std::string name = "conv " + std::to_string(conv.kh) + "x" + std::to_string(conv.kw);
+  if (conv.stride != 1) name += " s" + std::to_string(conv.stride);
+  name += conv.tiling.algorithm == ConvAlgorithm::kWinograd ? " winograd" : " direct";
+  return name + suffix;
+}
+double conv_flops(const DeviceConv& conv, int n, int oh, int ow) {
+  return 2.0 * n * oh * ow * conv.out_c * conv.in_c * conv.kh * conv.kw;
+}
+
 }  // namespace
 
 DeviceTensor make_tensor(rt::Context& ctx, int n, int c, int h, int w, const std::string& name,
@@ -552,6 +578,7 @@ void kept_transform(rt::Context& ctx, rt::Sequence& seq, const WinogradInput& v,
   const uint32_t c4 = u32((channels + 3) / 4);
   check(block_offset >= 0 && block_offset + int(c4) <= v.blocks, what + ": blocks past V's");
   const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
+  const OpScope op(seq, "winograd input transform, kept", 0);
   winograd_input_stage(ctx, seq, v.kh, 1, v.pad_y, v.pad_x, g, inputs, c4, texel,
                        {v.v, u32(block_offset), u32(v.blocks), 0, u32(g.tiles)}, product);
 }
@@ -586,6 +613,8 @@ void winograd_conv_from(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& c
             output.offset + conv.out_c <= out.c,
         "winograd_conv_from: the output is not on V's map");
   const WinogradGeometry g = winograd_geometry(v.kh, v.kw, v.n, v.h, v.w);
+  // Its input transform is kept_transform's, recorded apart (shared with another conv).
+  const OpScope op(seq, conv_op_name(conv, ", kept input"), conv_flops(conv, out.n, out.h, out.w));
   const uint64_t product_bytes = uint64_t(g.positions) * u32(conv.weight_blocks) * g.tiles * 16;
   const bool texel = v.texel_loads && fits_texels(ctx, v.v->size() / 16) &&
                      fits_texels(ctx, conv.weights.size() / 16) &&
@@ -630,6 +659,7 @@ void conv2d(rt::Context& ctx, rt::Sequence& seq, const DeviceConv& conv,
               residual->w == out.w && residual->half == out.half && output.offset == 0 &&
               conv.out_c == out.c,
           "conv2d: the residual must match the whole output's shape and precision");
+  const OpScope op(seq, conv_op_name(conv), conv_flops(conv, first.n, oh, ow));
   if (conv.tiling.algorithm == ConvAlgorithm::kWinograd) {
     winograd_conv(ctx, seq, conv, inputs, output, residual);
     return;
@@ -858,6 +888,7 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
   check(corr.elements() == pixels * q_pixels && corr.h == f2.h && corr.w == f2.w,
         "correlation: volume has the wrong size");
   check(packed || !corr.half, "correlation: a half volume is built from channel blocks only");
+  const OpScope op(seq, "correlation volume", 2.0 * double(pixels) * double(q_pixels) * f1.c);
   if (!packed) {
     struct {
       uint32_t channels, pixels;
@@ -963,6 +994,7 @@ void lookup(rt::Context& ctx, rt::Sequence& seq, bool on_the_fly, bool texel,
   const auto& p = variant(ctx, texel, "corr_lookup", shaders::spirv_corr_lookup(),
                           shaders::spirv_corr_lookup_texel(), 7, sizeof push, kWorkgroup,
                           {u32(radius), on_the_fly ? 1u : 0u}, 0b11111u);
+  const OpScope op(seq, on_the_fly ? "correlation lookup, on the fly" : "correlation lookup", 0);
   seq.dispatch(p, args, rt::Sequence::bytes_of(push), {groups_for(pixels, kWorkgroup), 4, 1});
 }
 

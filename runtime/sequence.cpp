@@ -273,7 +273,7 @@ const Buffer& Sequence::scratch(uint32_t slot, uint64_t bytes) {
 void Sequence::begin_label(std::string label) {
   if (!queries_ || query_count_ + 2 > query_capacity_) return;
   open_labels_.push_back(static_cast<uint32_t>(labels_.size()));
-  labels_.emplace_back(std::move(label), query_count_);
+  labels_.push_back({std::move(label), query_count_, 0.0});
   vkCmdWriteTimestamp(cmd_, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, queries_.get(), query_count_++);
   // The end query is written by end_label; reserve its slot now so nesting works.
   ++query_count_;
@@ -281,9 +281,20 @@ void Sequence::begin_label(std::string label) {
 
 void Sequence::end_label() {
   if (open_labels_.empty()) return;
-  const uint32_t first = labels_[open_labels_.back()].second;
+  const uint32_t first = labels_[open_labels_.back()].first_query;
   open_labels_.pop_back();
   vkCmdWriteTimestamp(cmd_, VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT, queries_.get(), first + 1);
+}
+
+void Sequence::begin_op(const std::string& name, double flops) {
+  if (!profile_dispatches_) return;
+  const size_t before = labels_.size();
+  begin_label("op " + name);
+  if (labels_.size() > before) labels_.back().flops = flops;
+}
+
+void Sequence::end_op() {
+  if (profile_dispatches_ && recording_) end_label();
 }
 
 void Sequence::end() {
@@ -315,10 +326,10 @@ void Sequence::submit_and_wait() {
 std::vector<StageTiming> Sequence::timings() const {
   std::vector<StageTiming> out;
   const double ns = context_.info().timestamp_period_ns;
-  for (const auto& [label, first] : labels_) {
-    if (first + 1 >= last_results_.size()) continue;
-    const uint64_t t0 = last_results_[first], t1 = last_results_[first + 1];
-    out.push_back({label, t1 >= t0 ? static_cast<double>(t1 - t0) * ns * 1e-6 : 0.0});
+  for (const Label& l : labels_) {
+    if (l.first_query + 1 >= last_results_.size()) continue;
+    const uint64_t t0 = last_results_[l.first_query], t1 = last_results_[l.first_query + 1];
+    out.push_back({l.name, t1 >= t0 ? static_cast<double>(t1 - t0) * ns * 1e-6 : 0.0, l.flops});
   }
   return out;
 }

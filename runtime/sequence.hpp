@@ -82,6 +82,7 @@ class CommandBuffer {
 struct StageTiming {
   std::string label;
   double milliseconds;
+  double flops = 0;  // the arithmetic an op scope declared (begin_op), else 0
 };
 
 class Sequence {
@@ -112,6 +113,11 @@ class Sequence {
   // Timestamp scopes: everything recorded between begin_label and end_label.
   void begin_label(std::string label);
   void end_label();
+  // In a profiled recording only (diagnostics), the dispatches until end_op as one timestamp
+  // scope "op <name>" that carries the floating-point operations they do, so that a benchmark
+  // can give GFLOP/s per kind of op; otherwise neither records anything.
+  void begin_op(const std::string& name, double flops);
+  void end_op();
   void end();
 
   // Submits the recording and waits; afterwards timings() holds this run's stage times.
@@ -138,7 +144,12 @@ class Sequence {
   OwnedQueryPool queries_;
   uint32_t query_capacity_ = 0;
   uint32_t query_count_ = 0;
-  std::vector<std::pair<std::string, uint32_t>> labels_;  // label, first query index
+  struct Label {
+    std::string name;
+    uint32_t first_query;
+    double flops;
+  };
+  std::vector<Label> labels_;
   std::vector<uint32_t> open_labels_;
   std::vector<uint64_t> last_results_;
   bool recording_ = false, recorded_ = false, profile_dispatches_ = false;

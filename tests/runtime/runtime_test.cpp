@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <string>
+#include <vector>
 
 #include "runtime/context.hpp"
 #include "runtime/sequence.hpp"
@@ -45,6 +47,40 @@ TEST_F(RuntimeTest, FillKernelWritesEveryElement) {
   ASSERT_EQ(t.size(), 1u);
   EXPECT_EQ(t[0].label, "fill");
   EXPECT_GE(t[0].milliseconds, 0.0);
+}
+
+// An op scope is a timestamp scope with its FLOPs in a profiled recording, and nothing in
+// another; the dispatch scopes nest inside it.
+TEST_F(RuntimeTest, OpScopesCarryTheirFlopsWhenProfiling) {
+  Buffer out_buf = ctx().allocator().create(64 * 4, MemoryKind::kDevice, "fill");
+  const Pipeline& p = ctx().pipelines().get({"noop", shaders::spirv_noop(), 1, 8, {64, 1, 1}, {}});
+  struct {
+    uint32_t count;
+    float value;
+  } push{64, 1.f};
+  for (const bool profile : {false, true}) {
+    Sequence seq(ctx());
+    seq.begin(profile);
+    seq.begin_label("stage");
+    seq.begin_op("fill", 1234.0);
+    seq.dispatch(p, {out(out_buf)}, Sequence::bytes_of(push), {1, 1, 1});
+    seq.end_op();
+    seq.end_label();
+    seq.end();
+    seq.submit_and_wait();
+    const auto t = seq.timings();
+    std::vector<std::string> labels;
+    for (const auto& s : t) labels.push_back(s.label);
+    if (!profile) {
+      EXPECT_EQ(labels, std::vector<std::string>{"stage"});
+      continue;
+    }
+    ASSERT_EQ(labels, (std::vector<std::string>{"stage", "op fill", "dispatch noop"}));
+    EXPECT_EQ(t[0].flops, 0.0);
+    EXPECT_EQ(t[1].flops, 1234.0);
+    EXPECT_EQ(t[2].flops, 0.0);
+    EXPECT_GE(t[0].milliseconds, t[1].milliseconds);
+  }
 }
 
 TEST_F(RuntimeTest, PipelinesAreCachedBySpecialisation) {
