@@ -3,12 +3,15 @@
 # same iterations, in one run; prints a table. See benchmarks/README.md.
 #
 #   benchmarks/run_raft_bench.sh [--large W.safetensors] [--small W.safetensors]
-#       [--build DIR] [--out DIR] [--height 440] [--width 1024] [--iters 12] [--repeats 2]
+#       [--build DIR] [--out DIR] [--sizes 1024x440,1280x966] [--iters 12] [--repeats 2]
 #       [--corr auto|volume|onthefly] [--precisions fp32,fp16] [--threads T] [--wait-idle]
 #       [--max-load L] [--busy-ok]
 #
-# --precisions: vkflow runs each model once per precision (default fp32,fp16); torchvision
-# runs in fp32, and every row's ratio is against it.
+# --sizes: width x height of each run (default 1024x440 and 1280x966; --height H --width W
+# sets one). --precisions: vkflow runs each model once per precision (default fp32,fp16);
+# torchvision runs in fp32, and every row's ratio is against it. Each vkflow run starts with
+# empty shader and pipeline caches (a folder of its own under --out): its first frame is the
+# cold one; a second process then times the warm first frame and the steady frames.
 # Without --large/--small, seeded random weights are generated (timing does not depend on
 # the values). --threads sets torchvision's threads (default: torch's default, all cores).
 # --wait-idle waits, before timing, until no vkflow test binary runs (up to 30 min) and then
@@ -24,7 +27,8 @@ python=/usr/bin/python3
 build="$repo/build"
 out=""
 large="" small=""
-height=440 width=1024 iters=12 repeats=2 corr=auto threads=0 wait_idle=0 max_load=1 busy_ok=0
+sizes=1024x440,1280x966 height="" width=""
+iters=12 repeats=2 corr=auto threads=0 wait_idle=0 max_load=1 busy_ok=0
 precisions=fp32,fp16
 
 while [[ $# -gt 0 ]]; do
@@ -33,6 +37,7 @@ while [[ $# -gt 0 ]]; do
     --small) small=$2; shift 2 ;;
     --build) build=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
+    --sizes) sizes=$2; shift 2 ;;
     --height) height=$2; shift 2 ;;
     --width) width=$2; shift 2 ;;
     --iters) iters=$2; shift 2 ;;
@@ -43,11 +48,15 @@ while [[ $# -gt 0 ]]; do
     --wait-idle) wait_idle=1; shift ;;
     --busy-ok) busy_ok=1; shift ;;
     --max-load) max_load=$2; shift 2 ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
     *) echo "run_raft_bench.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
 
+if [[ -n "$height" || -n "$width" ]]; then sizes="${width:-1024}x${height:-440}"; fi
+for size in ${sizes//,/ }; do
+  [[ "$size" =~ ^[0-9]+x[0-9]+$ ]] || { echo "run_raft_bench.sh: --sizes takes WxH[,WxH...], not '$size'" >&2; exit 2; }
+done
 bench="$build/benchmarks/vkflow_raft_bench"
 if [[ ! -x "$bench" ]]; then
   echo "run_raft_bench.sh: $bench not found; build it: cmake --build $build --target vkflow_raft_bench" >&2
@@ -101,41 +110,58 @@ echo "== load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 
 threads_arg=()
 [[ "$threads" != 0 ]] && threads_arg=(--threads "$threads")
-for model in large small; do
-  weights=$large
-  [[ $model == small ]] && weights=$small
-  for precision in ${precisions//,/ }; do
-    echo "== vkflow RAFT-$model $precision"
-    "$bench" --weights "$weights" --height "$height" --width "$width" --iters "$iters" \
-      --repeats "$repeats" --corr "$corr" --precision "$precision" --save-pair "$out/pair" |
-      tee "$out/vkflow_${model}_$precision.log"
+for size in ${sizes//,/ }; do
+  width=${size%x*} height=${size#*x}
+  dir="$out/$size"
+  mkdir -p "$dir"
+  for model in large small; do
+    weights=$large
+    [[ $model == small ]] && weights=$small
+    for precision in ${precisions//,/ }; do
+      run=(--weights "$weights" --height "$height" --width "$width" --iters "$iters" --corr "$corr"
+           --precision "$precision")
+      cache="$dir/cache_${model}_$precision"
+      rm -rf "$cache" && mkdir -p "$cache"
+      echo "== vkflow RAFT-$model $precision $size: cold first frame (empty caches)"
+      MESA_SHADER_CACHE_DIR="$cache" VKFLOW_PIPELINE_CACHE_DIR="$cache" "$bench" "${run[@]}" \
+        --repeats 1 | tee "$dir/vkflow_${model}_${precision}_cold.log"
+      echo "== vkflow RAFT-$model $precision $size"
+      MESA_SHADER_CACHE_DIR="$cache" VKFLOW_PIPELINE_CACHE_DIR="$cache" "$bench" "${run[@]}" \
+        --repeats "$repeats" --save-pair "$dir/pair" | tee "$dir/vkflow_${model}_$precision.log"
+    done
+    echo "== torchvision RAFT-$model $size"
+    "$python" "$repo/benchmarks/torchvision_bench.py" "$weights" "$dir/pair" --iters "$iters" \
+      --repeats "$repeats" "${threads_arg[@]}" | tee "$dir/torchvision_$model.log"
   done
-  echo "== torchvision RAFT-$model"
-  "$python" "$repo/benchmarks/torchvision_bench.py" "$weights" "$out/pair" --iters "$iters" \
-    --repeats "$repeats" "${threads_arg[@]}" | tee "$out/torchvision_$model.log"
 done
 echo "== load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 
-"$python" - "$out" "$precisions" <<'PY'
+"$python" - "$out" "$precisions" "$sizes" <<'PY'
 import json, os, sys
-out, precisions = sys.argv[1], sys.argv[2].split(",")
+out, precisions, sizes = sys.argv[1], sys.argv[2].split(","), sys.argv[3].split(",")
 last = lambda path: json.loads(open(path).read().strip().splitlines()[-1])
-rows = []
-for model in ("large", "small"):
-  t = last(os.path.join(out, f"torchvision_{model}.log"))
-  for precision in precisions:
-    v = last(os.path.join(out, f"vkflow_{model}_{precision}.log"))
-    rows.append((f"RAFT-{model}", precision, v["corr"], f"{v['gpu_ms']:.0f}", f"{v['wall_ms']:.0f}",
-                 f"{v['iteration_mean_ms']:.0f}", f"{t['wall_ms']:.0f} ({t['threads']} thr)",
-                 f"{t['wall_ms'] / v['gpu_ms']:.2f}",
-                 f"{v['reserved_bytes'] / 2**20:.0f} / {v['peak_live_bytes'] / 2**20:.0f}",
-                 f"{v['mean_flow'][0]:.3f},{v['mean_flow'][1]:.3f} | "
-                 f"{t['mean_flow'][0]:.3f},{t['mean_flow'][1]:.3f}"))
-    size = f"{v['width']}x{v['height']}, {v['iterations']} iterations, {v['repeats']} timed runs (medians)"
 head = ("model", "precision", "corr", "vkflow GPU ms", "vkflow wall ms", "ms/iteration", "torchvision ms",
-        "ratio tv/vkflow", "device MiB reserved / peak live", "mean flow vkflow | torchvision")
-widths = [max(len(str(r[i])) for r in rows + [head]) for i in range(len(head))]
-print(f"\n{size}; ratio = torchvision ms / vkflow GPU ms (> 1: vkflow faster)")
-for r in [head] + rows:
+        "ratio tv/vkflow", "first frame cold / warm s", "device MiB reserved / peak live",
+        "mean flow vkflow | torchvision")
+for size in sizes:
+  d = os.path.join(out, size)
+  rows = []
+  for model in ("large", "small"):
+    t = last(os.path.join(d, f"torchvision_{model}.log"))
+    for precision in precisions:
+      v = last(os.path.join(d, f"vkflow_{model}_{precision}.log"))
+      cold = last(os.path.join(d, f"vkflow_{model}_{precision}_cold.log"))
+      rows.append((f"RAFT-{model}", precision, v["corr"], f"{v['gpu_ms']:.0f}", f"{v['wall_ms']:.0f}",
+                   f"{v['iteration_mean_ms']:.0f}", f"{t['wall_ms']:.0f} ({t['threads']} thr)",
+                   f"{t['wall_ms'] / v['gpu_ms']:.2f}",
+                   f"{cold['warmup_wall_ms'] / 1e3:.2f} / {v['warmup_wall_ms'] / 1e3:.2f}",
+                   f"{v['reserved_bytes'] / 2**20:.0f} / {v['peak_live_bytes'] / 2**20:.0f}",
+                   f"{v['mean_flow'][0]:.3f},{v['mean_flow'][1]:.3f} | "
+                   f"{t['mean_flow'][0]:.3f},{t['mean_flow'][1]:.3f}"))
+      info = f"{v['width']}x{v['height']}, {v['iterations']} iterations, {v['repeats']} timed runs (medians)"
+  widths = [max(len(str(r[i])) for r in rows + [head]) for i in range(len(head))]
+  print(f"\n{info}; ratio = torchvision ms / vkflow GPU ms (> 1: vkflow faster); first frame: the "
+        "estimate's wall time, pipeline compilation included, with empty and with warm caches")
+  for r in [head] + rows:
     print("  ".join(str(c).ljust(w) for c, w in zip(r, widths)))
 PY
