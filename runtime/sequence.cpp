@@ -10,6 +10,7 @@ namespace {
 constexpr uint32_t kSetsPerPool = 256;
 constexpr uint32_t kMaxQueries = 512;
 constexpr uint32_t kMaxProfiledQueries = 16384;  // a timestamp pair per dispatch
+constexpr uint32_t kUntimed = UINT32_MAX;        // an open scope that got no queries
 
 bool contains(const std::vector<VkBuffer>& v, VkBuffer b) {
   return std::find(v.begin(), v.end(), b) != v.end();
@@ -271,7 +272,12 @@ const Buffer& Sequence::scratch(uint32_t slot, uint64_t bytes) {
 }
 
 void Sequence::begin_label(std::string label) {
-  if (!queries_ || query_count_ + 2 > query_capacity_) return;
+  // Past the query pool's capacity a scope is not timed, but still opened, so that its
+  // end_label closes it and not the scope around it.
+  if (!queries_ || query_count_ + 2 > query_capacity_) {
+    open_labels_.push_back(kUntimed);
+    return;
+  }
   open_labels_.push_back(static_cast<uint32_t>(labels_.size()));
   labels_.push_back({std::move(label), query_count_, 0.0});
   vkCmdWriteTimestamp(cmd_, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, queries_.get(), query_count_++);
@@ -281,8 +287,10 @@ void Sequence::begin_label(std::string label) {
 
 void Sequence::end_label() {
   if (open_labels_.empty()) return;
-  const uint32_t first = labels_[open_labels_.back()].first_query;
+  const uint32_t open = open_labels_.back();
   open_labels_.pop_back();
+  if (open == kUntimed) return;
+  const uint32_t first = labels_[open].first_query;
   vkCmdWriteTimestamp(cmd_, VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT, queries_.get(), first + 1);
 }
 

@@ -83,6 +83,48 @@ TEST_F(RuntimeTest, OpScopesCarryTheirFlopsWhenProfiling) {
   }
 }
 
+// Past the query pool's capacity scopes go untimed, and each end_label still closes its own
+// scope: the enclosing one keeps its end after the work recorded at its end.
+TEST_F(RuntimeTest, UntimedScopesPastThePoolLeaveTheEnclosingScopeWhole) {
+  constexpr uint32_t kInvocations = 16 * 1024;
+  Buffer sink = ctx().allocator().create(kInvocations * 16, MemoryKind::kDevice, "sink");
+  const Pipeline& p =
+      ctx().pipelines().get({"fma_peak", shaders::spirv_fma_peak(), 1, 8, {64, 1, 1}, {}});
+  struct {
+    uint32_t iterations;
+    float seed;
+  } push{4096, 0.5f};
+  auto heavy = [&](Sequence& seq) {
+    seq.dispatch(p, {out(sink)}, Sequence::bytes_of(push), {kInvocations / 64, 1, 1});
+  };
+  Sequence alone(ctx());
+  alone.begin();
+  alone.begin_label("heavy");
+  heavy(alone);
+  alone.end_label();
+  alone.end();
+  alone.submit_and_wait();  // compiles
+  alone.submit_and_wait();
+  const double heavy_ms = alone.timings().at(0).milliseconds;
+
+  Sequence seq(ctx());
+  seq.begin();
+  seq.begin_label("outer");
+  for (int i = 0; i < 400; ++i) {  // more scopes than an unprofiled pool times
+    seq.begin_label("inner");
+    seq.end_label();
+  }
+  heavy(seq);
+  seq.end_label();
+  seq.end();
+  seq.submit_and_wait();
+  const auto t = seq.timings();
+  ASSERT_FALSE(t.empty());
+  EXPECT_EQ(t[0].label, "outer");
+  EXPECT_LT(t.size(), 401u);
+  EXPECT_GT(t[0].milliseconds, 0.5 * heavy_ms) << "the outer scope ended before its work";
+}
+
 TEST_F(RuntimeTest, PipelinesAreCachedBySpecialisation) {
   const size_t before = ctx().pipelines().size();
   const Pipeline& a = ctx().pipelines().get({"noop", shaders::spirv_noop(), 1, 8, {32, 1, 1}, {}});
