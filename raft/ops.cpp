@@ -178,7 +178,8 @@ ConvTiling default_conv_tiling(const rt::DeviceInfo& device, int kh, int kw, int
   // CPU devices Winograd now wins from 80 channels in and out on only (64->64 at 220x512:
   // direct 102 ms against 118; 64->32 at 55x128: 3.0 against 5.1; 128->64 even; 128->80 and
   // 96->96 10 % faster through Winograd), and not at stride 2 (RAFT-large's 64->96 and 96->128:
-  // direct 59 and 28 ms against 103 and 45). GPUs keep the first rule.
+  // direct 59 and 28 ms against 103 and 45). So on CPU devices the threshold sits just above
+  // 64 channels, the largest RAFT count where direct measured faster; GPUs keep the first rule.
   const int winograd_from = device.is_cpu ? 65 : 32;
   if (winograd_kernel(kh, kw, stride) && std::min(in_c, out_c) >= winograd_from &&
       !(device.is_cpu && stride == 2))
