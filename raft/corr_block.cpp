@@ -69,11 +69,17 @@ CorrBlock::CorrBlock(Recorder& rec, CorrelationMode mode, Precision precision,
     // pooled l times: a quarter of the work per level, and no pass over the volume.
     const DeviceTensor* f1 = pack(fmap1, "corr.fmap1");
     const auto maps = pool_chain(fmap2, "fmap2_", rt::MemoryKind::kDevice, false);
+    // vec4 stores only where every level's planes allow them: one product pipeline to compile,
+    // not two (a cold first run of the example pair, whose level 3 has 35 pixels, took 0.4 s
+    // longer with both).
+    CorrTiling tiling = default_corr_tiling(rec.ctx.info());
+    for (int l = 0; l < levels; ++l) tiling.vec4_stores &= maps[l]->plane() % 4 == 0;
     for (int l = 0; l < levels; ++l) {
       const std::string name = std::to_string(l);
       DeviceTensor& level = rec.tensor("corr" + name, pairs, 1, maps[l]->h, maps[l]->w,
                                        rt::MemoryKind::kDeviceRanged, half);
-      correlation_volume(rec.ctx, rec.seq, *f1, *pack(*maps[l], "corr.fmap2_" + name), level, true);
+      correlation_volume(rec.ctx, rec.seq, *f1, *pack(*maps[l], "corr.fmap2_" + name), level, true,
+                         0, &tiling);
       pyramid_[l] = &level;
     }
     return;

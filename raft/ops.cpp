@@ -156,7 +156,8 @@ bool shuffles_weights(const rt::DeviceInfo& device, const ConvTiling& t) {
 
 CorrTiling default_corr_tiling(const rt::DeviceInfo& device) {
   // On lavapipe (a Zen 5 host, vkflow_micro_bench): RAFT-small's level 0 at 440x1024 took
-  // 160 ms with 40 x 8 shuffled, 205 unshuffled, 270 with 8 x 8; RAFT-large's 261 against 500.
+  // 160 ms with 40 x 8 shuffled (145 once its rows were stored as vec4s), 205 unshuffled, 270
+  // with 8 x 8; RAFT-large's 261 against 500.
   // 8 x 8 in workgroups of 16 keeps a GPU's registers.
   if (device.is_cpu && device.subgroup_shuffle) return {40, 8, 16, true};
   return {8, 8, 16, false};
@@ -909,7 +910,10 @@ void correlation_volume(rt::Context& ctx, rt::Sequence& seq, const DeviceTensor&
         "correlation: rows per invocation must be a positive multiple of 4");
   const bool shuffle = shuffles_rows(ctx.info(), t);
   std::vector<uint32_t> constants{t.rows, t.columns};
-  if (shuffle) constants.push_back(weights_per_lane(ctx.info(), t.rows));
+  if (shuffle) {
+    constants.push_back(weights_per_lane(ctx.info(), t.rows));
+    constants.push_back(t.vec4_stores && q_pixels % 4 == 0 && t.columns % 4 == 0);
+  }
   const auto& p =
       variant(ctx, true, corr.half, shuffle ? "correlation_packed_shuffle" : "correlation_packed",
               shuffle ? KernelVariants{{},

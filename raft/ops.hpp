@@ -188,6 +188,9 @@ struct CorrTiling {
   uint32_t columns = 8;
   uint32_t workgroup = 16;
   bool shuffle_rows = false;
+  // The shuffled product stores its rows as vec4s where the planes are whole vec4s (and the
+  // columns per lane a multiple of 4); each choice is one more pipeline to compile.
+  bool vec4_stores = true;
   bool operator==(const CorrTiling&) const = default;
 };
 // Per device class: large shuffled tiles on CPU devices with compute shuffles, 8 x 8 on others.

@@ -25,14 +25,22 @@ layout(constant_id = 4) const int TILE_Q = 8;
 // the TILE_P rows of a channel block and the lanes exchange them by subgroupShuffle, as
 // winograd.comp's products exchange their weights; large tiles then pay: on lavapipe 40 x 8
 // took 160 ms for RAFT-small's level 0 against 270 ms for 8 x 8 unshuffled. The loops carry
-// [[unroll]]: tiles past 64 accumulators, left as loops, ran 15x slower.
+// [[unroll]]: tiles past 64 accumulators, left as loops, ran 15x slower. With SHUFFLE_ROWS a
+// lane's columns are also adjacent, and with VEC4_STORES (planes of whole vec4s, TILE_Q a
+// multiple of 4) its rows are stored as vec4s: lavapipe stores lane by lane, one loop over the
+// lanes per store whatever its width (RAFT-small's level 0 at 440x1024: 161 -> 145 ms). A
+// constant, not a branch: lavapipe runs both sides of a branch, masked.
 #ifdef SHUFFLE_ROWS
 #extension GL_KHR_shader_subgroup_shuffle : require
 layout(constant_id = 5) const int ROWS_PER_LANE = 1;
+layout(constant_id = 6) const bool VEC4_STORES = false;
+#else
+const bool VEC4_STORES = false;
 #endif
 layout(binding = 0) uniform samplerBuffer f1;
 layout(binding = 1) uniform samplerBuffer f2;
 layout(std430, binding = 2) writeonly buffer Corr { STORED corr[]; };
+layout(std430, binding = 2) writeonly buffer Corr4 { STORED4 corr4[]; };
 layout(push_constant) uniform Push { uint channels, pixels, p_begin, p_count, q_pixels; } pc;
 
 const int P_VECS = TILE_P / 4;
@@ -40,7 +48,11 @@ vec4 acc[P_VECS * TILE_Q];
 
 void main() {
   uint lanes = gl_WorkGroupSize.x;
-  uint q_first = gl_WorkGroupID.x * lanes * uint(TILE_Q) + gl_LocalInvocationID.x;
+#ifdef SHUFFLE_ROWS
+  uint q_first = (gl_WorkGroupID.x * lanes + gl_LocalInvocationID.x) * uint(TILE_Q), q_step = 1u;
+#else
+  uint q_first = gl_WorkGroupID.x * lanes * uint(TILE_Q) + gl_LocalInvocationID.x, q_step = lanes;
+#endif
   uint row0 = gl_WorkGroupID.y * uint(TILE_P);  // within the bound rows
   if (row0 >= pc.p_count) return;
   uint p_last = pc.p_begin + pc.p_count - 1u;
@@ -49,7 +61,7 @@ void main() {
   for (uint c4 = 0u; c4 < (pc.channels + 3u) / 4u; ++c4) {
     vec4 b[TILE_Q];
     [[unroll]] for (int t = 0; t < TILE_Q; ++t) {
-      uint q = min(q_first + uint(t) * lanes, pc.q_pixels - 1u);  // clamped: stores are guarded
+      uint q = min(q_first + uint(t) * q_step, pc.q_pixels - 1u);  // clamped: stores are guarded
       b[t] = texelFetch(f2, int(c4 * pc.q_pixels + q));
     }
     uint row = c4 * pc.pixels + pc.p_begin + row0, last = c4 * pc.pixels + p_last;
@@ -77,11 +89,25 @@ void main() {
     }
   }
   float scale = sqrt(float(pc.channels));
+  if (VEC4_STORES) {
+    [[unroll]] for (int o = 0; o < P_VECS; ++o)
+      [[unroll]] for (int i = 0; i < 4; ++i) {
+        uint r = row0 + uint(4 * o + i);
+        [[unroll]] for (int t = 0; t < TILE_Q; t += 4) {
+          uint q = q_first + uint(t);  // a multiple of 4, as the plane's start
+          const int k = o * TILE_Q + t;
+          if (r < pc.p_count && q < pc.q_pixels)
+            corr4[(r * pc.q_pixels + q) / 4u] = STORED4(
+                vec4(acc[k][i], acc[k + 1][i], acc[k + 2][i], acc[k + 3][i]) / scale);
+        }
+      }
+    return;
+  }
   [[unroll]] for (int o = 0; o < P_VECS; ++o)
     [[unroll]] for (int i = 0; i < 4; ++i) {
       uint r = row0 + uint(4 * o + i);
       [[unroll]] for (int t = 0; t < TILE_Q; ++t) {
-        uint q = q_first + uint(t) * lanes;
+        uint q = q_first + uint(t) * q_step;
         if (r < pc.p_count && q < pc.q_pixels)
           corr[r * pc.q_pixels + q] = STORED(acc[o * TILE_Q + t][i] / scale);
       }

@@ -126,6 +126,8 @@ class OpsTest : public testing::VulkanTest {
   // The pyramid of f1, f2 built from channel blocks and written in ranges of a 16 KiB binding
   // (several ranges), 16-bit or not, and its texel lookup at coords: the four levels and the
   // lookup, downloaded.
+  // The packed product of two 32-channel h x w maps under each tiling, against the reference.
+  void packed_tilings_match_reference(int h, int w);
   std::vector<std::vector<float>> packed_pyramid(const ref::Tensor& f1, const ref::Tensor& f2,
                                                  const ref::Tensor& coords, int radius, bool half) {
     const int c = f1.c, h = f1.h, w = f1.w, side = 2 * radius + 1;
@@ -577,9 +579,17 @@ TEST_F(OpsTest, PackedVolumeInRangesMatchesReference) {
 // The packed product under every kind of tiling: shuffled rows or not, tiles smaller and
 // larger than a range of rows (a 16 KiB binding: 16 rows of level 0), rows per lane that do not
 // divide the tile (12 rows over 8 lanes: clamped), a pooled second map (level 1), fp32 and
-// fp16; compared with the reference volume.
+// fp16, planes of whole vec4s or not (13 x 17: level 0 not, level 1 of 6 x 8 so; 13 x 20: both,
+// each ending in half a lane's 8 columns); compared with the reference volume.
 TEST_F(OpsTest, PackedVolumeTilingsMatchReference) {
-  const int c = 32, h = 13, w = 17;
+  for (const int w : {17, 20}) {
+    SCOPED_TRACE("13 x " + std::to_string(w));
+    packed_tilings_match_reference(13, w);
+  }
+}
+
+void OpsTest::packed_tilings_match_reference(int h, int w) {
+  const int c = 32;
   if (ctx().info().max_texel_buffer_elements < uint64_t(h * w) * (h * w))
     GTEST_SKIP() << "this device's texel buffers do not hold the volume (a device property)";
   ref::Tensor f1 = random_tensor(1, c, h, w, 59), f2 = random_tensor(1, c, h, w, 60);
