@@ -20,7 +20,7 @@ layout(std430, binding = 0) readonly buffer In { float src[]; };
 const uint ROW_STEP = 0u;
 #endif
 layout(std430, binding = 1) writeonly buffer Out { STORED dst[]; };
-layout(std430, binding = 1) writeonly buffer Out4 { STORED4 dst4[]; };  // ROW_STEP 4
+layout(std430, binding = 1) writeonly buffer Out4 { STORED4_WORDS dst4[]; };  // ROW_STEP 4
 // first_plane: the input plane that the output binding's first plane comes from.
 layout(push_constant) uniform Push { uint planes, in_h, in_w, out_h, out_w, first_plane; } pc;
 
@@ -51,7 +51,7 @@ void pool_row(uint row) {
     vec2 left = pool_texels(texelFetch(src, int(t)), texelFetch(src, int(b)));
     if (ROW_STEP == 4u) {
       vec2 right = pool_texels(texelFetch(src, int(t + 1u)), texelFetch(src, int(b + 1u)));
-      dst4[(first + x) / 4u] = STORED4(vec4(left, right));
+      dst4[(first + x) / 4u] = TO_STORED4(vec4(left, right));
     } else {
       dst[first + x] = STORED(left.x);
       dst[first + x + 1u] = STORED(left.y);

@@ -80,7 +80,7 @@ layout(std430, binding = 6) readonly buffer Residual { float residual[]; };
 #endif
 layout(std430, binding = 4) readonly buffer Bias { vec4 bias[]; };
 layout(std430, binding = 5) writeonly buffer Out { STORED out_data[]; };
-layout(std430, binding = 5) writeonly buffer Out4 { STORED4 out_data4[]; };  // VEC4_STORES
+layout(std430, binding = 5) writeonly buffer Out4 { STORED4_WORDS out_data4[]; };  // VEC4_STORES
 
 layout(push_constant) uniform Push {
   uint in_h, in_w, out_h, out_w;
@@ -207,7 +207,7 @@ void main() {
             r[j] = acc[v * PIXELS + 4 * g + j][k];
             if (RESIDUAL) r[j] = max(LOAD_RESIDUAL(index + uint(j)) + r[j], 0.0);
           }
-          out_data4[index / 4u] = STORED4(r);
+          out_data4[index / 4u] = TO_STORED4(r);
         }
       } else {
         [[unroll]] for (int p = 0; p < PIXELS; ++p) {

@@ -40,7 +40,7 @@ const bool VEC4_STORES = false;
 layout(binding = 0) uniform samplerBuffer f1;
 layout(binding = 1) uniform samplerBuffer f2;
 layout(std430, binding = 2) writeonly buffer Corr { STORED corr[]; };
-layout(std430, binding = 2) writeonly buffer Corr4 { STORED4 corr4[]; };
+layout(std430, binding = 2) writeonly buffer Corr4 { STORED4_WORDS corr4[]; };
 layout(push_constant) uniform Push { uint channels, pixels, p_begin, p_count, q_pixels; } pc;
 
 const int P_VECS = TILE_P / 4;
@@ -97,7 +97,7 @@ void main() {
           uint q = q_first + uint(t);  // a multiple of 4, as the plane's start
           const int k = o * TILE_Q + t;
           if (r < pc.p_count && q < pc.q_pixels)
-            corr4[(r * pc.q_pixels + q) / 4u] = STORED4(
+            corr4[(r * pc.q_pixels + q) / 4u] = TO_STORED4(
                 vec4(acc[k][i], acc[k + 1][i], acc[k + 2][i], acc[k + 3][i]) / scale);
         }
       }

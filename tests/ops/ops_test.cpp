@@ -394,6 +394,78 @@ TEST_F(OpsTest, InstanceNormOfAPlaneFarFromZero) {
 // Precision::kFp16's encoder kernels: 16-bit inputs (read as texels) and outputs, each op
 // against the reference on the same rounded inputs. The output's own rounding adds at most
 // 2^-10 |ref| (one ulp: round to nearest or towards zero) to the op's fp32 tolerance.
+// 16-bit vec4 stores convert in the kernels (common.glsl's half_bits), not in the driver: every
+// value, through an identity 1x1 conv, must come out as the nearest binary16 with ties to even
+// (found here by search over the finite halves, not by the same bit manipulation), infinity from
+// 65520 on, and NaN as a NaN: ties and their neighbours in the normal and subnormal ranges, the
+// largest finite half, both sides of the smallest normal, overflow, infinities, zero.
+TEST_F(OpsTest, HalfStoresRoundToNearestEven) {
+  if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
+  auto nearest_half = [](float f) -> uint16_t {
+    const uint16_t sign = std::signbit(f) ? 0x8000u : 0u;
+    const double a = std::fabs(double(f));
+    if (a >= 65520.0) return uint16_t(sign | 0x7c00u);
+    uint16_t lo = 0, hi = 0x7bff;  // the last finite half at or below a
+    while (lo < hi) {
+      const uint16_t mid = uint16_t((lo + hi + 1) / 2);
+      if (double(half_to_float(mid)) <= a)
+        lo = mid;
+      else
+        hi = uint16_t(mid - 1);
+    }
+    const double below = half_to_float(lo), above = half_to_float(uint16_t(lo + 1));
+    const bool up = a - below > above - a || (a - below == above - a && (lo & 1u));
+    return uint16_t(sign | (up ? lo + 1 : lo));
+  };
+  std::vector<float> values{0.0f,
+                            1.0f,
+                            -1.0f,
+                            65504.0f,
+                            65519.99f,
+                            65520.0f,
+                            -65520.0f,
+                            1e6f,
+                            INFINITY,
+                            -INFINITY,
+                            std::ldexp(1.0f, -14),
+                            std::ldexp(1.0f, -24),
+                            std::nextafter(std::ldexp(1.0f, -14), 0.0f),
+                            std::ldexp(1.0f, -26)};
+  for (int k = -24; k <= 15; ++k)  // a tie, and just past and before it, at every exponent
+    for (float m : {1.0f + std::ldexp(1.0f, -11), 1.0f + 3 * std::ldexp(1.0f, -11)}) {
+      const float tie = std::ldexp(m, k);
+      values.insert(values.end(),
+                    {tie, std::nextafter(tie, 0.0f), std::nextafter(tie, INFINITY), -tie});
+    }
+  for (float v : random_floats(400, 78, -70000.f, 70000.f)) values.push_back(v);
+  for (float v : random_floats(400, 79, -1e-3f, 1e-3f)) values.push_back(v);
+  values.push_back(NAN);
+  while (values.size() % 64) values.push_back(0.5f);
+  ref::Tensor x(1, 1, int(values.size() / 64), 64);
+  x.data = values;
+  DeviceTensor dx = upload(x, "x");
+  ConvTiling tiling = default_conv_tiling(ctx().info(), 1, 1, 1, 1, 1);
+  DeviceConv identity =
+      make_conv(ctx(), {1.0f}, {0.0f}, 1, 1, 1, 1, 1, 0, 0, Activation::kNone, "identity", &tiling);
+  DeviceTensor out = make_tensor(ctx(), 1, 1, x.h, x.w, "out", rt::MemoryKind::kDevice, true);
+  run([&](rt::Sequence& seq) { conv2d(ctx(), seq, identity, {all_of(dx)}, all_of(out)); });
+  std::vector<uint16_t> bits(out.elements());
+  rt::download(ctx(), out.buffer, bits.data(), bits.size() * sizeof(uint16_t));
+  int wrong = 0;
+  for (size_t i = 0; i < values.size(); ++i) {
+    const float v = values[i];
+    if (std::isnan(v)) {
+      EXPECT_TRUE((bits[i] & 0x7c00u) == 0x7c00u && (bits[i] & 0x3ffu)) << "NaN -> " << bits[i];
+      continue;
+    }
+    // 0 + (-0) * 1 is +0: the conv's bias add drops the sign of a negative zero.
+    const uint16_t want = v == 0.0f ? 0u : nearest_half(v);
+    if (bits[i] != want && ++wrong <= 10)
+      ADD_FAILURE() << std::hexfloat << v << ": 0x" << std::hex << bits[i] << ", want 0x" << want;
+  }
+  EXPECT_EQ(wrong, 0);
+}
+
 TEST_F(OpsTest, HalfTensorsMatchReference) {
   if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
   // 16-bit tensors are read as texels only (the engine keeps larger ones in fp32).
