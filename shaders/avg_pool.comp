@@ -19,7 +19,7 @@ layout(std430, binding = 0) readonly buffer In { float src[]; };
 #define LOAD(INDEX) src[INDEX]
 const uint ROW_STEP = 0u;
 #endif
-layout(std430, binding = 1) writeonly buffer Out { STORED dst[]; };
+layout(std430, binding = 1) writeonly buffer Out { STORED_WORD dst[]; };
 layout(std430, binding = 1) writeonly buffer Out4 { STORED4_WORDS dst4[]; };  // ROW_STEP 4
 // first_plane: the input plane that the output binding's first plane comes from.
 layout(push_constant) uniform Push { uint planes, in_h, in_w, out_h, out_w, first_plane; } pc;
@@ -31,7 +31,7 @@ void process(uint i) {
   uint y = r / pc.out_w, x = r % pc.out_w;
   uint base = plane * pc.in_h * pc.in_w + (2u * y) * pc.in_w + 2u * x;
   float s = LOAD(base) + LOAD(base + 1u) + LOAD(base + pc.in_w) + LOAD(base + pc.in_w + 1u);
-  dst[i] = STORED(s * 0.25);
+  dst[i] = TO_STORED(s * 0.25);
 }
 
 #ifdef TEXEL_INPUT
@@ -53,8 +53,8 @@ void pool_row(uint row) {
       vec2 right = pool_texels(texelFetch(src, int(t + 1u)), texelFetch(src, int(b + 1u)));
       dst4[(first + x) / 4u] = TO_STORED4(vec4(left, right));
     } else {
-      dst[first + x] = STORED(left.x);
-      dst[first + x + 1u] = STORED(left.y);
+      dst[first + x] = TO_STORED(left.x);
+      dst[first + x + 1u] = TO_STORED(left.y);
     }
   }
 }

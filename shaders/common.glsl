@@ -4,43 +4,45 @@
 // (VK_KHR_16bit_storage; arithmetic stays fp32, values convert on store). Inputs of either kind
 // read as fp32 through texel views of the matching format.
 //
-// Vec4 stores go through STORED4_WORDS and TO_STORED4: for 16-bit outputs four values as the
-// bits of two uints, converted here rather than by the driver (lavapipe's conversion of a
-// vec4 to 16 bits cost RAFT-small's volume product 45 ms per frame at 440x1024; this one,
-// bit-identical, about half that).
+// Writes go through STORED_WORD / TO_STORED (scalars) and STORED4_WORDS / TO_STORED4 (vec4s):
+// for 16-bit outputs the bits of each value, converted here rather than by the driver (lavapipe's
+// conversion to 16 bits cost RAFT-small's volume product 45 ms per frame at 440x1024; this one,
+// bit-identical, about half that), four of them as the two uints of a vec4's 8 bytes; and every
+// device rounds alike (Vulkan lets a driver's conversion round towards zero).
 #ifdef HALF_STORAGE
 #extension GL_EXT_shader_16bit_storage : require
 #define STORED float16_t
 #define STORED4 f16vec4
+#define STORED_WORD uint16_t
+#define TO_STORED(X) uint16_t(half_bits(X))
 #define STORED4_WORDS uvec2
 #define TO_STORED4(V) half_words(V)
 #else
 #define STORED float
 #define STORED4 vec4
+#define STORED_WORD float
+#define TO_STORED(X) (X)
 #define STORED4_WORDS vec4
 #define TO_STORED4(V) (V)
 #endif
 
 // IEEE binary16 bits of x, rounded to nearest even, without branches.
-uvec4 half_bits(vec4 x) {
-  uvec4 f = floatBitsToUint(x);
-  uvec4 sign = (f >> 16) & 0x8000u;
+uint half_bits(float x) {
+  uint f = floatBitsToUint(x);
+  uint sign = (f >> 16) & 0x8000u;
   f &= 0x7fffffffu;
   // Below 2^-14 (subnormal or zero): adding 0.5 makes the FPU round the mantissa into place.
-  uvec4 small = floatBitsToUint(uintBitsToFloat(f) + 0.5) - 0x3f000000u;
+  uint small = floatBitsToUint(uintBitsToFloat(f) + 0.5) - 0x3f000000u;
   // Normal: the exponent rebiased (-112 << 23), rounded to nearest even at bit 13.
-  uvec4 normal = (f + 0xc8000fffu + ((f >> 13) & 1u)) >> 13;
+  uint normal = (f + 0xc8000fffu + ((f >> 13) & 1u)) >> 13;
   // From 65520 on, infinity; NaN stays a (quiet) NaN.
-  uvec4 huge = mix(uvec4(0x7c00u), uvec4(0x7e00u), greaterThan(f, uvec4(0x7f800000u)));
-  uvec4 h = mix(mix(normal, small, lessThan(f, uvec4(0x38800000u))), huge,
-                greaterThanEqual(f, uvec4(0x47800000u)));
-  return sign | h;
+  uint huge = f > 0x7f800000u ? 0x7e00u : 0x7c00u;
+  return sign | (f >= 0x47800000u ? huge : f < 0x38800000u ? small : normal);
 }
 
 // x as four binary16 values in the two uints of their 8 bytes.
 uvec2 half_words(vec4 x) {
-  uvec4 h = half_bits(x);
-  return uvec2(h.x | (h.y << 16), h.z | (h.w << 16));
+  return uvec2(half_bits(x.x) | (half_bits(x.y) << 16), half_bits(x.z) | (half_bits(x.w) << 16));
 }
 
 // Activation codes used by specialisation constants.

@@ -79,7 +79,7 @@ layout(std430, binding = 6) readonly buffer Residual { float residual[]; };
 #define LOAD_RESIDUAL(INDEX) residual[INDEX]
 #endif
 layout(std430, binding = 4) readonly buffer Bias { vec4 bias[]; };
-layout(std430, binding = 5) writeonly buffer Out { STORED out_data[]; };
+layout(std430, binding = 5) writeonly buffer Out { STORED_WORD out_data[]; };
 layout(std430, binding = 5) writeonly buffer Out4 { STORED4_WORDS out_data4[]; };  // VEC4_STORES
 
 layout(push_constant) uniform Push {
@@ -215,7 +215,7 @@ void main() {
           if (ox >= pc.out_w) continue;
           uint index = row_start + ox;
           float r = acc[v * PIXELS + p][k];
-          out_data[index] = STORED(RESIDUAL ? max(LOAD_RESIDUAL(index) + r, 0.0) : r);
+          out_data[index] = TO_STORED(RESIDUAL ? max(LOAD_RESIDUAL(index) + r, 0.0) : r);
         }
       }
     }

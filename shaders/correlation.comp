@@ -39,7 +39,7 @@ const bool VEC4_STORES = false;
 #endif
 layout(binding = 0) uniform samplerBuffer f1;
 layout(binding = 1) uniform samplerBuffer f2;
-layout(std430, binding = 2) writeonly buffer Corr { STORED corr[]; };
+layout(std430, binding = 2) writeonly buffer Corr { STORED_WORD corr[]; };
 layout(std430, binding = 2) writeonly buffer Corr4 { STORED4_WORDS corr4[]; };
 layout(push_constant) uniform Push { uint channels, pixels, p_begin, p_count, q_pixels; } pc;
 
@@ -109,7 +109,7 @@ void main() {
       [[unroll]] for (int t = 0; t < TILE_Q; ++t) {
         uint q = q_first + uint(t) * q_step;
         if (r < pc.p_count && q < pc.q_pixels)
-          corr[r * pc.q_pixels + q] = STORED(acc[o * TILE_Q + t][i] / scale);
+          corr[r * pc.q_pixels + q] = TO_STORED(acc[o * TILE_Q + t][i] / scale);
       }
     }
 }

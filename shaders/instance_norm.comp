@@ -20,6 +20,8 @@ const uint THREADS = gl_WorkGroupSize.x;
 // writes through binding 0 (faster loads on CPU drivers); each value is read before the
 // invocation that reads it last writes it.
 layout(std430, binding = 0) buffer Data { STORED data[]; };
+layout(std430, binding = 0) buffer Data4 { STORED4_WORDS data4[]; };  // VEC4
+layout(std430, binding = 0) buffer DataWords { STORED_WORD data_words[]; };
 #ifdef TEXEL_INPUT
 layout(binding = 1) uniform samplerBuffer data_texels;
 #define LOAD(INDEX) texelFetch(data_texels, int(INDEX)).x
@@ -85,13 +87,14 @@ void main() {
     for (uint i = t; i < pc.plane_size / 4u; i += THREADS) {
       vec4 x = LOAD4(base / 4u + i);
       vec4 r = pc.residual != 0u ? LOAD_RESIDUAL4(base / 4u + i) : vec4(0.0);
-      for (int k = 0; k < 4; ++k)
-        data[base + 4u * i + uint(k)] = STORED(normalised(x[k], r[k], mean, inv_std));
+      vec4 v;
+      for (int k = 0; k < 4; ++k) v[k] = normalised(x[k], r[k], mean, inv_std);
+      data4[base / 4u + i] = TO_STORED4(v);  // one store: lavapipe stores lane by lane
     }
   } else {
     for (uint i = t; i < pc.plane_size; i += THREADS) {
       float r = pc.residual != 0u ? LOAD_RESIDUAL(base + i) : 0.0;
-      data[base + i] = STORED(normalised(LOAD(base + i), r, mean, inv_std));
+      data_words[base + i] = TO_STORED(normalised(LOAD(base + i), r, mean, inv_std));
     }
   }
 }

@@ -28,8 +28,9 @@ layout(std430, binding = 1) readonly buffer B_ { float b[]; };
 #define B(INDEX) b[INDEX]
 #endif
 // HALF_STORAGE: out and aux are 16-bit floats (a and b then come through texel views).
-layout(std430, binding = 2) buffer Out { STORED out_data[]; };
-layout(std430, binding = 3) writeonly buffer Aux { STORED aux[]; };
+layout(std430, binding = 2) buffer Out { STORED out_data[]; };  // read by the GRU update
+layout(std430, binding = 2) buffer OutWords { STORED_WORD out_words[]; };
+layout(std430, binding = 3) writeonly buffer Aux { STORED_WORD aux[]; };
 
 layout(push_constant) uniform Push {
   uint count, a_offset, b_offset, out_offset, aux_offset;
@@ -39,23 +40,23 @@ layout(push_constant) uniform Push {
 void process(uint i) {
   uint o = pc.out_offset + i;
   if (OP == OP_ADD_RELU) {
-    out_data[o] = STORED(max(A(pc.a_offset + i) + B(pc.b_offset + i), 0.0));
+    out_words[o] = TO_STORED(max(A(pc.a_offset + i) + B(pc.b_offset + i), 0.0));
   } else if (OP == OP_MUL) {
-    out_data[o] = STORED(A(pc.a_offset + i) * B(pc.b_offset + i));
+    out_words[o] = TO_STORED(A(pc.a_offset + i) * B(pc.b_offset + i));
   } else if (OP == OP_GRU_UPDATE) {
     float z = A(pc.a_offset + i);
-    out_data[o] = STORED((1.0 - z) * float(out_data[o]) + z * B(pc.b_offset + i));
+    out_words[o] = TO_STORED((1.0 - z) * float(out_data[o]) + z * B(pc.b_offset + i));
   } else if (OP == OP_TANH) {
-    out_data[o] = STORED(safe_tanh(A(pc.a_offset + i)));
+    out_words[o] = TO_STORED(safe_tanh(A(pc.a_offset + i)));
   } else if (OP == OP_RELU) {
-    out_data[o] = STORED(max(A(pc.a_offset + i), 0.0));
+    out_words[o] = TO_STORED(max(A(pc.a_offset + i), 0.0));
   } else if (OP == OP_UPDATE_COORDS) {
     // i runs over the two planes (x then y) of a 1×2×H×W tensor.
     float c = float(out_data[o]) + A(pc.a_offset + i);
-    out_data[o] = STORED(c);
+    out_words[o] = TO_STORED(c);
     uint p = i % pc.plane_size;
     float grid = (i < pc.plane_size) ? float(p % pc.width) : float(p / pc.width);
-    aux[pc.aux_offset + i] = STORED(c - grid);
+    aux[pc.aux_offset + i] = TO_STORED(c - grid);
   }
 }
 

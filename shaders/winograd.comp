@@ -332,7 +332,7 @@ void main() {
 
 VEC4_INPUT(0, products);
 layout(std430, binding = 1) readonly buffer Bias { vec4 bias[]; };
-layout(std430, binding = 2) writeonly buffer Out { STORED out_data[]; };
+layout(std430, binding = 2) writeonly buffer Out { STORED_WORD out_data[]; };
 // GRU_UPDATE: the output is the GRU's hidden state h, updated in place as h = (1 - z) h + z q
 // for this conv's activated output q: z from binding 3, h read through binding 4 (a view of
 // the output; each value is read by the invocation that writes it). A constant, as PRODUCT.
@@ -368,7 +368,7 @@ void store(uint n, uint ob, vec4 b, uint y, uint x, vec4 value) {
       v = (1.0 - z) * READ_SCALAR(previous, o) + z * v;
     }
     if (RESIDUAL) v = max(READ_SCALAR(gate, o) + v, 0.0);
-    out_data[o] = STORED(v);
+    out_data[o] = TO_STORED(v);
   }
 }
 

@@ -391,16 +391,16 @@ TEST_F(OpsTest, InstanceNormOfAPlaneFarFromZero) {
   }
 }
 
-// Precision::kFp16's encoder kernels: 16-bit inputs (read as texels) and outputs, each op
-// against the reference on the same rounded inputs. The output's own rounding adds at most
-// 2^-10 |ref| (one ulp: round to nearest or towards zero) to the op's fp32 tolerance.
-// 16-bit vec4 stores convert in the kernels (common.glsl's half_bits), not in the driver: every
+// 16-bit stores convert in the kernels (common.glsl's half_bits), not in the driver: every
 // value, through an identity 1x1 conv, must come out as the nearest binary16 with ties to even
 // (found here by search over the finite halves, not by the same bit manipulation), infinity from
 // 65520 on, and NaN as a NaN: ties and their neighbours in the normal and subnormal ranges, the
 // largest finite half, both sides of the smallest normal, overflow, infinities, zero.
 TEST_F(OpsTest, HalfStoresRoundToNearestEven) {
   if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
+  // The convs run through their texel variants only, as the engine's 16-bit tensors do.
+  if (ctx().info().max_texel_buffer_elements < 4096)
+    GTEST_SKIP() << "this device's texel buffers do not hold the tensors (a device property)";
   auto nearest_half = [](float f) -> uint16_t {
     const uint16_t sign = std::signbit(f) ? 0x8000u : 0u;
     const double a = std::fabs(double(f));
@@ -440,32 +440,40 @@ TEST_F(OpsTest, HalfStoresRoundToNearestEven) {
   for (float v : random_floats(400, 78, -70000.f, 70000.f)) values.push_back(v);
   for (float v : random_floats(400, 79, -1e-3f, 1e-3f)) values.push_back(v);
   values.push_back(NAN);
-  while (values.size() % 64) values.push_back(0.5f);
-  ref::Tensor x(1, 1, int(values.size() / 64), 64);
-  x.data = values;
-  DeviceTensor dx = upload(x, "x");
   ConvTiling tiling = default_conv_tiling(ctx().info(), 1, 1, 1, 1, 1);
   DeviceConv identity =
       make_conv(ctx(), {1.0f}, {0.0f}, 1, 1, 1, 1, 1, 0, 0, Activation::kNone, "identity", &tiling);
-  DeviceTensor out = make_tensor(ctx(), 1, 1, x.h, x.w, "out", rt::MemoryKind::kDevice, true);
-  run([&](rt::Sequence& seq) { conv2d(ctx(), seq, identity, {all_of(dx)}, all_of(out)); });
-  std::vector<uint16_t> bits(out.elements());
-  rt::download(ctx(), out.buffer, bits.data(), bits.size() * sizeof(uint16_t));
-  int wrong = 0;
-  for (size_t i = 0; i < values.size(); ++i) {
-    const float v = values[i];
-    if (std::isnan(v)) {
-      EXPECT_TRUE((bits[i] & 0x7c00u) == 0x7c00u && (bits[i] & 0x3ffu)) << "NaN -> " << bits[i];
-      continue;
+  // Rows of 64 values are stored as vec4s, rows of 63 value by value.
+  for (const int width : {64, 63}) {
+    SCOPED_TRACE("rows of " + std::to_string(width));
+    std::vector<float> padded = values;
+    while (padded.size() % width) padded.push_back(0.5f);
+    ref::Tensor x(1, 1, int(padded.size() / width), width);
+    x.data = padded;
+    DeviceTensor dx = upload(x, "x");
+    DeviceTensor out = make_tensor(ctx(), 1, 1, x.h, x.w, "out", rt::MemoryKind::kDevice, true);
+    run([&](rt::Sequence& seq) { conv2d(ctx(), seq, identity, {all_of(dx)}, all_of(out)); });
+    std::vector<uint16_t> bits(out.elements());
+    rt::download(ctx(), out.buffer, bits.data(), bits.size() * sizeof(uint16_t));
+    int wrong = 0;
+    for (size_t i = 0; i < padded.size(); ++i) {
+      const float v = padded[i];
+      if (std::isnan(v)) {
+        EXPECT_TRUE((bits[i] & 0x7c00u) == 0x7c00u && (bits[i] & 0x3ffu)) << "NaN: " << bits[i];
+        continue;
+      }
+      // 0 + (-0) * 1 is +0: the conv's bias add drops the sign of a negative zero.
+      const uint16_t want = v == 0.0f ? 0u : nearest_half(v);
+      if (bits[i] != want && ++wrong <= 10)
+        ADD_FAILURE() << std::hexfloat << v << ": 0x" << std::hex << bits[i] << ", want 0x" << want;
     }
-    // 0 + (-0) * 1 is +0: the conv's bias add drops the sign of a negative zero.
-    const uint16_t want = v == 0.0f ? 0u : nearest_half(v);
-    if (bits[i] != want && ++wrong <= 10)
-      ADD_FAILURE() << std::hexfloat << v << ": 0x" << std::hex << bits[i] << ", want 0x" << want;
+    EXPECT_EQ(wrong, 0);
   }
-  EXPECT_EQ(wrong, 0);
 }
 
+// Precision::kFp16's encoder kernels: 16-bit inputs (read as texels) and outputs, each op
+// against the reference on the same rounded inputs. The output's own rounding adds at most
+// 2^-10 |ref| (one ulp: round to nearest or towards zero) to the op's fp32 tolerance.
 TEST_F(OpsTest, HalfTensorsMatchReference) {
   if (!ctx().info().storage_16bit) GTEST_SKIP() << "this device has no 16-bit storage";
   // 16-bit tensors are read as texels only (the engine keeps larger ones in fp32).
