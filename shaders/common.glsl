@@ -12,14 +12,12 @@
 #ifdef HALF_STORAGE
 #extension GL_EXT_shader_16bit_storage : require
 #define STORED float16_t
-#define STORED4 f16vec4
 #define STORED_WORD uint16_t
 #define TO_STORED(X) uint16_t(half_bits(X))
 #define STORED4_WORDS uvec2
 #define TO_STORED4(V) half_words(V)
 #else
 #define STORED float
-#define STORED4 vec4
 #define STORED_WORD float
 #define TO_STORED(X) (X)
 #define STORED4_WORDS vec4
