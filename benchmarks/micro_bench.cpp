@@ -206,8 +206,8 @@ int main(int argc, char** argv) {
       }
     }
 
-    // The correlation volume's product (channel blocks; level 1: the product with the pooled
-    // map) at 440x1024 for RAFT-small (128 channels) and RAFT-large (256).
+    // The correlation volume's product (channel blocks; level l: the product with the map
+    // pooled l times) at 440x1024 for RAFT-small (128 channels) and RAFT-large (256).
     const raft::CorrTiling corr_tilings[] = {
         {8, 8, 16, false},  {40, 8, 16, false}, {8, 8, 16, true}, {16, 8, 16, true},
         {32, 8, 16, true},  {40, 8, 16, true},  {40, 8, 8, true}, {48, 6, 16, true},
@@ -215,7 +215,7 @@ int main(int argc, char** argv) {
     const raft::CorrTiling corr_default = raft::default_corr_tiling(ctx.info());
     std::printf("\ncorrelation volume @55x128, rows x columns per invocation, workgroup\n");
     for (int channels : {128, 256})
-      for (int pooled : {0, 1}) {
+      for (int pooled : {0, 1, 2, 3}) {
         char name[64];
         std::snprintf(name, sizeof name, "corr volume %d ch level %d", channels, pooled);
         if (!only.empty() && std::string(name).find(only) == std::string::npos) continue;
